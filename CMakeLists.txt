@@ -1,0 +1,64 @@
+cmake_minimum_required(VERSION 3.25)
+project(mastsim VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "" FORCE)
+endif()
+
+option(MASTSIM_WERROR "Treat warnings as errors (on in CI)" OFF)
+option(MASTSIM_BUILD_TESTS "Build the tests" ON)
+option(MASTSIM_BUILD_BENCH "Build the benchmarks" ON)
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(CLI11 REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+
+# -Wno-restrict: GCC 12 reports false positives on std::string concatenation at -O3 (GCC PR 105329).
+set(MASTSIM_WARNINGS -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor -Wno-restrict)
+if(MASTSIM_WERROR)
+  list(APPEND MASTSIM_WARNINGS -Werror)
+endif()
+
+# One library target per top-level folder: mastsim_<folder>, built from <folder>/*.cpp.
+# A folder depends only on the folders listed in DEPS (see docs/architecture.md for the layers).
+function(mastsim_library folder)
+  cmake_parse_arguments(ARG "" "" "DEPS" ${ARGN})
+  file(GLOB sources CONFIGURE_DEPENDS "${PROJECT_SOURCE_DIR}/${folder}/*.cpp")
+  set(target mastsim_${folder})
+  if(sources)
+    add_library(${target} STATIC ${sources})
+    target_include_directories(${target} PUBLIC ${PROJECT_SOURCE_DIR})
+    target_link_libraries(${target} PUBLIC ${ARG_DEPS})
+    target_compile_options(${target} PRIVATE ${MASTSIM_WARNINGS})
+  else()
+    add_library(${target} INTERFACE)
+    target_include_directories(${target} INTERFACE ${PROJECT_SOURCE_DIR})
+    target_link_libraries(${target} INTERFACE ${ARG_DEPS})
+  endif()
+endfunction()
+
+configure_file(core/version.hpp.in ${PROJECT_BINARY_DIR}/generated/core/version.hpp @ONLY)
+
+mastsim_library(core DEPS)
+target_include_directories(mastsim_core PUBLIC ${PROJECT_BINARY_DIR}/generated)
+mastsim_library(geometry DEPS mastsim_core Eigen3::Eigen)
+mastsim_library(camera DEPS mastsim_geometry)
+mastsim_library(harness DEPS mastsim_camera nlohmann_json::nlohmann_json)
+
+file(GLOB cli_sources CONFIGURE_DEPENDS "${PROJECT_SOURCE_DIR}/cli/*.cpp")
+add_executable(mastsim ${cli_sources})
+target_link_libraries(mastsim PRIVATE mastsim_harness CLI11::CLI11)
+target_compile_options(mastsim PRIVATE ${MASTSIM_WARNINGS})
+set_target_properties(mastsim PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
+
+if(MASTSIM_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(MASTSIM_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

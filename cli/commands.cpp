@@ -1,0 +1,7 @@
+#include "cli/commands.hpp"
+
+namespace mastsim::cli {
+
+void register_commands(CLI::App& app, std::function<int()>& run) { register_cmod(app, run); }
+
+}  // namespace mastsim::cli

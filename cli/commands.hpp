@@ -1,0 +1,12 @@
+#pragma once
+#include <CLI/CLI.hpp>
+#include <functional>
+
+namespace mastsim::cli {
+
+// Adds every subcommand to `app`; the chosen one stores its handler in `run`.
+void register_commands(CLI::App& app, std::function<int()>& run);
+
+void register_cmod(CLI::App& app, std::function<int()>& run);
+
+}  // namespace mastsim::cli

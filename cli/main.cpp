@@ -1,0 +1,44 @@
+// mastsim: one binary, one subcommand table; handlers stay thin and call the harness.
+#include <CLI/CLI.hpp>
+#include <filesystem>
+#include <functional>
+#include <iostream>
+
+#include "cli/commands.hpp"
+#include "core/error.hpp"
+#include "core/version.hpp"
+
+int main(int argc, char** argv) {
+  CLI::App app{
+      "mastsim: a synthetic-image test harness for rover mast cameras.\n"
+      "Example:\n  mastsim cmod info camera.cahvor\n  echo '0 0 5' | mastsim cmod project camera.cahvor",
+      "mastsim"};
+  app.set_version_flag("--version", std::string("mastsim ") + mastsim::kVersion);
+  app.require_subcommand(1);
+  std::function<int()> run;
+  mastsim::cli::register_commands(app, run);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForVersion& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    std::cerr << "mastsim: " << e.what() << " (see --help)\n";
+    return 2;
+  }
+  try {
+    return run ? run() : 2;
+  } catch (const mastsim::InputError& e) {
+    std::cerr << "mastsim: " << e.what() << "\n";
+    return 2;
+  } catch (const std::invalid_argument& e) {
+    std::cerr << "mastsim: " << e.what() << "\n";
+    return 2;
+  } catch (const std::exception& e) {
+    std::cerr << "mastsim: error: " << e.what() << "\n";
+    return 1;
+  }
+}
