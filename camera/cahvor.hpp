@@ -2,7 +2,8 @@
 // CAHVOR: CAHV plus radial distortion about the axis O (Gennery 2001), as cmod_cahvor.c.
 //   d = P - C, ω = d·O, λ = d - ωO, τ = λ·λ/ω², μ = ρ0 + ρ1τ + ρ2τ², d' = d + μλ,
 //   then the CAHV image of d'.
-// No value for points with ω <= 0 (behind the distortion axis) or d'·A <= 0.
+// No value for points with d·A <= 0 (behind the camera), ω <= 0 (behind the distortion axis) or
+// d'·A <= 0; cmod itself would project such points mirrored.
 #include <optional>
 
 #include "camera/cahv.hpp"
@@ -50,7 +51,10 @@ std::optional<Vec2<T>> project(const Cahvor<T>& m, const Vec3<T>& p,
   using std::sqrt;
   const Vec3<T> d = p - m.c;
   const T omega = d.dot(m.o);
-  if (!(value_of(omega) > kEpsilon * value_of(sqrt(d.squaredNorm())))) return std::nullopt;
+  const double dist = value_of(sqrt(d.squaredNorm()));
+  if (!(value_of(omega) > kEpsilon * dist) || !(value_of(d.dot(m.a)) > kEpsilon * dist)) {
+    return std::nullopt;
+  }
   const Vec3<T> lambda = d - omega * m.o;
   const T tau = lambda.squaredNorm() / (omega * omega);
   const T mu = m.r[0] + (m.r[1] + m.r[2] * tau) * tau;
@@ -85,6 +89,12 @@ std::optional<Vec2<T>> project(const Cahvor<T>& m, const Vec3<T>& p,
   }
   return q;
 }
+
+namespace detail {
+// The root u of ρ2τ²u⁵ + ρ1τu³ + (1+ρ0)u - 1 = 0 by JPL's Newton loop; it depends on the pixel only
+// through τ. No value when Newton fails.
+std::optional<double> cahvor_solve_u(double tau, const Vec3d& r);
+}  // namespace detail
 
 // cmod_cahvor_2d_to_3d: the CAHV ray, then Newton on k5u⁵ + k3u³ + k1u - 1 = 0 (CONV 1e-8,
 // MAXITER 20). No value when Newton does not converge or the distortion is too negative.

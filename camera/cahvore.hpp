@@ -7,8 +7,9 @@
 // project(): θ solves ζ sinθ - λ cosθ - (θ - sinθ)(ε0 + ε1θ² + ε2θ⁴) = 0 by JPL's Newton loop in
 // double precision (start atan2(λ, ζ), stop |Δθ| < 1e-8, at most 100 iterations); one more Newton
 // step in the scalar type T then carries exact derivatives (implicit function theorem) through
-// Ceres Jets. No value when Newton fails, when θ·|L| >= π/2 - 1e-15 (cmod's bound), or when the
-// distorted point is not in front of the image plane.
+// Ceres Jets. No value when Newton fails, when θ·|L| >= π/2 - 1e-15 (cmod's bound), when the
+// distorted point is not in front of the image plane, or, for perspective linearity (L >= 1),
+// when the point is behind the camera (d·A <= 0).
 #include <optional>
 
 #include "camera/cahvor.hpp"
@@ -81,6 +82,10 @@ T cahvore_dchi(const T& theta, double L) {
   return T(1);
 }
 
+// θ for a distorted tangent χ': Newton on (1+ρ0)χ + ρ1χ³ + ρ2χ⁵ = χ', then θ(χ). The unprojection
+// depends on the pixel only through χ'. No value when Newton fails or θ(χ) is undefined.
+std::optional<double> cahvore_theta_from_chi(double chip, const Vec3d& r, double L);
+
 // Newton on f(θ) in double precision, JPL's loop. No value when it does not converge.
 std::optional<double> cahvore_solve_theta(double zeta, double lambda, const Vec3d& e);
 
@@ -99,11 +104,15 @@ std::optional<Vec2<T>> project(const Cahvore<T>& m, const Vec3<T>& p,
   const Vec3<T> l3 = d - zeta * m.o;
   const T lam2 = l3.squaredNorm();
   const T lam = value_of(lam2) > 0 ? T(sqrt(lam2)) : T(0);
+  if (L >= 1 - kEpsilon && !(value_of(d.dot(m.a)) > kEpsilon * value_of(sqrt(d.squaredNorm())))) {
+    return std::nullopt;
+  }
 
   const std::optional<double> theta0 =
       detail::cahvore_solve_theta(value_of(zeta), value_of(lam), value_of(m.e));
   if (!theta0) return std::nullopt;
-  if (*theta0 * std::abs(L) >= kPi / 2 - kEpsilon || *theta0 >= kPi || *theta0 < 0) {
+  // θ = π (straight back along O) has no defined image direction.
+  if (*theta0 * std::abs(L) >= kPi / 2 - kEpsilon || *theta0 >= kPi - 1e-8 || *theta0 < 0) {
     return std::nullopt;
   }
 

@@ -1,15 +1,14 @@
 #pragma once
-// A pixel -> ray table, so that millions of rays do not each run a Newton solve.
+// Pixel -> ray without a Newton solve per ray.
 //
-// Nodes sit at every integer pixel from -pad to W-1+pad (and H). Each node holds the exact ray
-// of its pixel; lookup() interpolates bilinearly between the four nodes around (x, y). For the
-// central models the stored direction is scaled so that its component along A is 1: for CAHV
-// that field is exactly affine in (x, y), so bilinear interpolation is exact, and for CAHVOR /
-// CAHVORE only the small distortion part is interpolated. Wide fish-eye models (a node more than
-// 75° off A) store unit directions. CAHVORE also interpolates the ray origin.
-// measure_error() reports the largest deviation from exact unprojection; docs/camera.md gives
-// the figures and tests/camera/ray_table_test.cpp bounds them.
-#include <cmath>
+// Every model's ray starts from the CAHV ray field w(x, y) = n0 - x·n1 - y·n2 (the cross product
+// (V - yA) × (H - xA), expanded once per camera), which is exact and costs six multiply-adds.
+// CAHVOR's Newton root u depends on the pixel only through τ = |λ|²/ω², and CAHVORE's angle θ (and
+// so sinθ, cosθ and the pupil shift s) only through χ' = |λ'|/ζ'. RayTable tabulates those 1-D
+// functions once per camera on a uniform grid (4096 intervals by default), with exact values and
+// exact derivatives at the nodes, and evaluates them by cubic Hermite interpolation. Its error
+// against exact unprojection is below 1e-9 px for realistic models (docs/camera.md, tested in
+// tests/camera/ray_table_test.cpp); measure_error() reports it for any model.
 #include <vector>
 
 #include "camera/camera_model.hpp"
@@ -18,57 +17,37 @@ namespace mastsim::camera {
 
 class RayTable {
  public:
-  explicit RayTable(const CameraModel& m, int pad = 2);
+  // Covers the image plus `pad` pixels on each side; pixels beyond fall back to exact unprojection.
+  explicit RayTable(const CameraModel& m, double pad = 2.0, int intervals = 4096);
 
-  // Ray at (x, y); false outside the table or where a surrounding node could not be unprojected.
-  bool lookup(double x, double y, Ray& out) const {
-    const double fx = x + pad_, fy = y + pad_;
-    if (!(fx >= 0 && fy >= 0)) return false;
-    const int ix = static_cast<int>(fx), iy = static_cast<int>(fy);
-    if (ix >= nx_ - 1 || iy >= ny_ - 1) return false;
-    const double tx = fx - ix, ty = fy - iy;
-    const size_t i00 = static_cast<size_t>(iy) * nx_ + ix;
-    const size_t i10 = i00 + 1, i01 = i00 + nx_, i11 = i01 + 1;
-    const double w00 = (1 - tx) * (1 - ty), w10 = tx * (1 - ty), w01 = (1 - tx) * ty, w11 = tx * ty;
-    const double* d = dir_.data();
-    Vec3d v;
-    for (int k = 0; k < 3; ++k) {
-      v[k] = w00 * d[3 * i00 + k] + w10 * d[3 * i10 + k] + w01 * d[3 * i01 + k] + w11 * d[3 * i11 + k];
-    }
-    if (!std::isfinite(v[0])) return false;
-    out.direction = v / v.norm();
-    if (origin_.empty()) {
-      out.origin = centre_;
-    } else {
-      const double* o = origin_.data();
-      for (int k = 0; k < 3; ++k) {
-        out.origin[k] = w00 * o[3 * i00 + k] + w10 * o[3 * i10 + k] + w01 * o[3 * i01 + k] +
-                        w11 * o[3 * i11 + k];
-      }
-    }
-    return true;
-  }
+  // The ray of pixel (x, y). False where the model has no ray.
+  bool lookup(double x, double y, Ray& out) const;
 
   struct Error {
     double max_direction_rad = 0;  // largest angle between table and exact ray
     double max_origin_m = 0;       // largest origin distance (CAHVORE)
-    double max_pixel = 0;          // largest |project(table point at 1 m ... 1 km) - q|
+    double max_pixel = 0;          // largest |project(table ray point at 1 m and 1 km) - q|
     int samples = 0;
   };
-  // Compares lookup() with exact unprojection at cell centres (where bilinear error peaks) on a
-  // grid of every `stride`-th cell, and at the image corners.
+  // Compares lookup() with exact unprojection on a grid of every `stride`-th pixel, offset by
+  // half a pixel and by a third of a pixel so samples fall between table nodes.
   Error measure_error(int stride = 1) const;
 
   const CameraModel& model() const { return model_; }
-  int pad() const { return pad_; }
 
  private:
+  double hermite(int channel, double t) const;
+
   CameraModel model_;
-  int pad_;
-  int nx_ = 0, ny_ = 0;
-  Vec3d centre_;
-  std::vector<double> dir_;     // 3 per node; NaN where unprojection failed
-  std::vector<double> origin_;  // 3 per node, CAHVORE only
+  ModelKind kind_;
+  Vec3d n0_, n1_, n2_;  // the CAHV ray field, sign-corrected to point out of the camera
+  Vec3d c_, o_;
+  double linearity_ = 1;
+  double t_max_ = 0;        // the table covers t in [0, t_max]
+  double inv_step_ = 0;     // intervals / t_max
+  int intervals_ = 0;
+  int channels_ = 0;        // CAHVOR: u; CAHVORE: sinθ, cosθ, s
+  std::vector<double> nodes_;  // per node, per channel: value, step·derivative
 };
 
 }  // namespace mastsim::camera

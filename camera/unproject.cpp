@@ -34,11 +34,21 @@ std::optional<Ray> unproject(const Cahvor<double>& m, const Vec2d& q) {
   if (!(omega > kEpsilon)) return std::nullopt;
   const Vec3d lambda = *rr - omega * m.o;
   const double tau = lambda.squaredNorm() / (omega * omega);
-  const double k1 = 1 + m.r[0];
-  const double k3 = m.r[1] * tau;
-  const double k5 = m.r[2] * tau * tau;
-  double u = 1 - (m.r[0] + k3 + k5);
-  bool converged = false;
+  const auto u = detail::cahvor_solve_u(tau, m.r);
+  if (!u) return std::nullopt;
+  Vec3d dir = *rr - (1 - *u) * lambda;
+  const double n = dir.norm();
+  if (!(n > 0)) return std::nullopt;
+  return Ray{m.c, dir / n};
+}
+
+namespace detail {
+
+std::optional<double> cahvor_solve_u(double tau, const Vec3d& r) {
+  const double k1 = 1 + r[0];
+  const double k3 = r[1] * tau;
+  const double k5 = r[2] * tau * tau;
+  double u = 1 - (r[0] + k3 + k5);
   for (int i = 0; i < kCahvorMaxIter; ++i) {
     const double u2 = u * u;
     const double poly = ((k5 * u2 + k3) * u2 + k1) * u - 1;
@@ -46,19 +56,43 @@ std::optional<Ray> unproject(const Cahvor<double>& m, const Vec2d& q) {
     if (!(deriv > kEpsilon)) return std::nullopt;  // "Distortion is too negative"
     const double du = poly / deriv;
     u -= du;
-    if (std::abs(du) < kCahvorConv) {
+    if (!std::isfinite(u)) return std::nullopt;
+    if (std::abs(du) < kCahvorConv) return u;
+  }
+  return std::nullopt;  // "Too many iterations"
+}
+
+std::optional<double> cahvore_theta_from_chi(double chip, const Vec3d& r, double L) {
+  const double k1 = 1 + r[0];
+  double chi = chip;
+  bool converged = false;
+  for (int i = 0; i < kCahvoreMaxNewton; ++i) {
+    const double c2 = chi * chi;
+    const double poly = ((r[2] * c2 + r[1]) * c2 + k1) * chi - chip;
+    const double deriv = (5 * r[2] * c2 + 3 * r[1]) * c2 + k1;
+    if (!(std::abs(deriv) > kEpsilon)) return std::nullopt;
+    const double dchi = poly / deriv;
+    chi -= dchi;
+    if (!std::isfinite(chi)) return std::nullopt;
+    if (std::abs(dchi) < kCahvoreConv) {
       converged = true;
       break;
     }
   }
-  if (!converged || !std::isfinite(u)) return std::nullopt;  // "Too many iterations"
-  Vec3d dir = *rr - (1 - u) * lambda;
-  const double n = dir.norm();
-  if (!(n > 0)) return std::nullopt;
-  return Ray{m.c, dir / n};
+  if (!converged) return std::nullopt;
+  double theta;
+  if (L > kEpsilon) {
+    theta = std::atan(L * chi) / L;
+  } else if (L < -kEpsilon) {
+    const double sl = L * chi;
+    if (std::abs(sl) > 1) return std::nullopt;
+    theta = std::asin(sl) / L;
+  } else {
+    theta = chi;
+  }
+  if (!(theta >= 0) || theta >= kPi) return std::nullopt;
+  return theta;
 }
-
-namespace detail {
 
 std::optional<double> cahvore_solve_theta(double zeta, double lambda, const Vec3d& e) {
   double theta = std::atan2(lambda, zeta);
@@ -102,35 +136,9 @@ std::optional<Ray> unproject(const Cahvore<double>& m, const Vec2d& q) {
   const double chip = lamp / zetap;
   if (chip < 1e-8) return Ray{m.c, m.o.normalized()};
 
-  const double k1 = 1 + m.r[0];
-  double chi = chip;
-  bool converged = false;
-  for (int i = 0; i < kCahvoreMaxNewton; ++i) {
-    const double c2 = chi * chi;
-    const double poly = ((m.r[2] * c2 + m.r[1]) * c2 + k1) * chi - chip;
-    const double deriv = (5 * m.r[2] * c2 + 3 * m.r[1]) * c2 + k1;
-    if (!(std::abs(deriv) > kEpsilon)) return std::nullopt;
-    const double dchi = poly / deriv;
-    chi -= dchi;
-    if (!std::isfinite(chi)) return std::nullopt;
-    if (std::abs(dchi) < kCahvoreConv) {
-      converged = true;
-      break;
-    }
-  }
-  if (!converged) return std::nullopt;
-
-  double theta;
-  if (L > kEpsilon) {
-    theta = std::atan(L * chi) / L;
-  } else if (L < -kEpsilon) {
-    const double s = L * chi;
-    if (std::abs(s) > 1) return std::nullopt;
-    theta = std::asin(s) / L;
-  } else {
-    theta = chi;
-  }
-  if (!(theta >= 0) || theta >= kPi) return std::nullopt;
+  const auto theta_opt = detail::cahvore_theta_from_chi(chip, m.r, L);
+  if (!theta_opt) return std::nullopt;
+  const double theta = *theta_opt;
   const Vec3d dir = std::sin(theta) * (l3 / lamp) + std::cos(theta) * m.o;
   return Ray{m.c + cahvore_pupil_shift(theta, m.e) * m.o, dir.normalized()};
 }

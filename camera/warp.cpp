@@ -38,8 +38,15 @@ void accumulate_limits(const CameraModel& m, const OutputAxes& ax, bool min_fov,
   if (!m.has_size()) throw std::invalid_argument("the model has no image size (Dimensions)");
   const Vec3d xp = ax.xp(), yp = ax.yp();
   const double w = m.width - 1, h = m.height - 1;
-  auto col_angle = [&](const Ray& r) { return std::atan2(r.direction.dot(xp), r.direction.dot(ax.n)); };
-  auto row_angle = [&](const Ray& r) { return std::atan2(r.direction.dot(yp), r.direction.dot(ax.n)); };
+  // A ray less than 15° in front of the output plane cannot be an output edge: it counts as lying
+  // at the clamp on its own side (side = -1 for left/top, +1 for right/bottom).
+  const double min_cos = std::sin(kMinPlaneAngle), bound = kPi / 2 - kMinPlaneAngle;
+  auto angle = [&](const Ray& r, const Vec3d& axis, double side) {
+    const double along = r.direction.dot(ax.n);
+    return along < min_cos ? side * bound : std::atan2(r.direction.dot(axis), along);
+  };
+  auto col_angle = [&](const Ray& r, double side) { return angle(r, xp, side); };
+  auto row_angle = [&](const Ray& r, double side) { return angle(r, yp, side); };
   auto ray = [&](double x, double y) {
     const auto r = unproject(m, Vec2d(x, y));
     if (!r) throw std::invalid_argument("an edge pixel of the input image cannot be unprojected");
@@ -47,12 +54,12 @@ void accumulate_limits(const CameraModel& m, const OutputAxes& ax, bool min_fov,
   };
   // Every pixel along each side, so the extreme is found even where distortion bends the edge.
   for (int i = 0; i < m.height; ++i) {
-    const double l = col_angle(ray(0, i)), r = col_angle(ray(w, i));
+    const double l = col_angle(ray(0, i), -1), r = col_angle(ray(w, i), 1);
     lim.left = min_fov ? std::max(lim.left, l) : std::min(lim.left, l);
     lim.right = min_fov ? std::min(lim.right, r) : std::max(lim.right, r);
   }
   for (int i = 0; i < m.width; ++i) {
-    const double t = row_angle(ray(i, 0)), b = row_angle(ray(i, h));
+    const double t = row_angle(ray(i, 0), -1), b = row_angle(ray(i, h), 1);
     lim.top = min_fov ? std::max(lim.top, t) : std::min(lim.top, t);
     lim.bottom = min_fov ? std::min(lim.bottom, b) : std::max(lim.bottom, b);
   }

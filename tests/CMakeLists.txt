@@ -1,1 +1,36 @@
+find_package(GTest REQUIRED)
+find_package(Ceres REQUIRED)
+include(GoogleTest)
 
+# One test program per folder (tests/<folder>/*_test.cpp), registered with CTest.
+function(mastsim_test folder)
+  cmake_parse_arguments(ARG "" "" "DEPS" ${ARGN})
+  file(GLOB sources CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/${folder}/*_test.cpp")
+  if(NOT sources)
+    return()
+  endif()
+  set(target test_${folder})
+  add_executable(${target} ${sources})
+  target_link_libraries(${target} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gtest_main)
+  target_include_directories(${target} PRIVATE ${PROJECT_SOURCE_DIR})
+  target_compile_options(${target} PRIVATE ${MASTSIM_WARNINGS})
+  target_compile_definitions(${target} PRIVATE
+    MASTSIM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    MASTSIM_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared"
+    MASTSIM_BINARY="$<TARGET_FILE:mastsim>")
+  gtest_discover_tests(${target} WORKING_DIRECTORY ${PROJECT_BINARY_DIR} DISCOVERY_TIMEOUT 60)
+endfunction()
+
+mastsim_test(core DEPS mastsim_core)
+mastsim_test(geometry DEPS mastsim_geometry)
+mastsim_test(camera DEPS mastsim_camera Ceres::ceres)
+mastsim_test(harness DEPS mastsim_harness)
+mastsim_test(cli DEPS mastsim_camera)
+if(TARGET test_cli)
+  add_dependencies(test_cli mastsim)
+endif()
+
+# Independent cross-check against mrcal (Debian's python3-mrcal, run by the system python).
+add_test(NAME mrcal_crosscheck
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/camera/mrcal_crosscheck.py
+          --mastsim $<TARGET_FILE:mastsim>)
