@@ -36,10 +36,25 @@ std::vector<std::string_view> split_ws(std::string_view s) {
   return out;
 }
 
-bool parse_double(std::string_view tok, double& out) {
+enum class NumberStatus { ok, not_a_number, out_of_range };
+
+NumberStatus parse_number(std::string_view tok, double& out) {
   if (!tok.empty() && tok.front() == '+') tok.remove_prefix(1);
   const auto [ptr, ec] = std::from_chars(tok.data(), tok.data() + tok.size(), out);
-  return ec == std::errc() && ptr == tok.data() + tok.size();
+  if (ptr != tok.data() + tok.size() || tok.empty()) return NumberStatus::not_a_number;
+  if (ec == std::errc::result_out_of_range) return NumberStatus::out_of_range;
+  return ec == std::errc() ? NumberStatus::ok : NumberStatus::not_a_number;
+}
+
+bool parse_double(std::string_view tok, double& out) { return parse_number(tok, out) == NumberStatus::ok; }
+
+// The message for a token that is not a usable number.
+std::string bad_number(std::string_view tok) {
+  double x;
+  const NumberStatus st = parse_number(tok, x);
+  if (st == NumberStatus::out_of_range) return "'" + std::string(tok) + "' is out of range for a double";
+  if (st == NumberStatus::ok) return "value is not finite";
+  return "'" + std::string(tok) + "' is not a number";
 }
 
 struct Field {
@@ -77,14 +92,12 @@ std::vector<double> Parser::numbers(const std::string& key, const Field& f, size
   const auto toks = split_ws(f.value);
   if (toks.size() != count) {
     fail(f.line, key,
-         "expected " + std::to_string(count) + " numbers, found " + std::to_string(toks.size()));
+         "expected " + std::to_string(count) + (count == 1 ? " number" : " numbers") + ", found " +
+             std::to_string(toks.size()));
   }
   std::vector<double> out(count);
   for (size_t i = 0; i < count; ++i) {
-    if (!parse_double(toks[i], out[i])) {
-      fail(f.line, key, "'" + std::string(toks[i]) + "' is not a number");
-    }
-    if (!std::isfinite(out[i])) fail(f.line, key, "value is not finite");
+    if (!parse_double(toks[i], out[i]) || !std::isfinite(out[i])) fail(f.line, key, bad_number(toks[i]));
   }
   return out;
 }
@@ -122,8 +135,14 @@ CameraModel Parser::run() {
       matrix = nullptr;
       continue;
     }
-    for (const char ch : t) {
-      if (static_cast<unsigned char>(ch) >= 0x80) fail(line_no, "line", "non-ASCII text");
+    for (size_t i = 0; i < t.size(); ++i) {
+      if (static_cast<unsigned char>(t[i]) < 0x80) continue;
+      // Name the field when the byte comes after a plain key, as in a Unicode minus sign.
+      const auto eq_pos = t.find('=');
+      std::string field = "line";
+      if (eq_pos != std::string_view::npos && eq_pos < i) field = std::string(trim(t.substr(0, eq_pos)));
+      fail(line_no, field, "non-ASCII byte at column " + std::to_string(line.find(t) + i + 1) +
+                               " (numbers must use ASCII digits, '-' and '.')");
     }
     last_line_ = line_no;
     const auto eq = t.find('=');
@@ -131,12 +150,8 @@ CameraModel Parser::run() {
       if (!matrix) fail(line_no, "line", "expected 'key = value'");
       for (const auto tok : split_ws(t)) {
         double x;
-        if (!parse_double(tok, x)) {
-          fail(line_no, matrix == &s_values_ ? "S" : "S internal",
-               "'" + std::string(tok) + "' is not a number");
-        }
-        if (!std::isfinite(x)) {
-          fail(line_no, matrix == &s_values_ ? "S" : "S internal", "value is not finite");
+        if (!parse_double(tok, x) || !std::isfinite(x)) {
+          fail(line_no, matrix == &s_values_ ? "S" : "S internal", bad_number(tok));
         }
         matrix->push_back(x);
       }
@@ -173,7 +188,7 @@ CameraModel Parser::run() {
   }
 
   for (const char* k : {"C", "A", "H", "V"}) {
-    if (!find(k)) fail(last_line_, k, "missing (the file is truncated or not a camera model)");
+    if (!find(k)) fail(0, k, "missing (the file is truncated or not a camera model)");
   }
   const bool has_o = find("O"), has_r = find("R"), has_e = find("E");
   if (has_o != has_r) fail(find(has_o ? "O" : "R")->line, has_o ? "R" : "O", "missing (O and R come together)");
@@ -331,6 +346,10 @@ CameraModel parse_model(std::string_view text, const std::string& source) {
 }
 
 CameraModel read_model_file(const std::filesystem::path& path) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec)) {
+    throw InputError(path.string(), 0, "file", "is a directory, not a model file");
+  }
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(path.string(), 0, "file", "cannot be opened");
   std::ostringstream ss;

@@ -102,26 +102,28 @@ RayTable::RayTable(const CameraModel& m, double pad, int intervals)
   }
 }
 
-double RayTable::hermite(int channel, double t) const {
+// Cubic Hermite basis at argument t: the first node of the interval and the four weights.
+inline const double* RayTable::basis(double t, double w[4]) const {
   const double s = t * inv_step_;
   int i = static_cast<int>(s);
   if (i >= intervals_) i = intervals_ - 1;
-  const double u = s - i;
-  const double* p0 = &nodes_[(static_cast<size_t>(i) * channels_ + channel) * 2];
-  const double* p1 = p0 + 2 * channels_;
-  const double u2 = u * u, u3 = u2 * u;
-  return (2 * u3 - 3 * u2 + 1) * p0[0] + (u3 - 2 * u2 + u) * p0[1] + (3 * u2 - 2 * u3) * p1[0] +
-         (u3 - u2) * p1[1];
+  const double u = s - i, u2 = u * u, u3 = u2 * u;
+  w[0] = 2 * u3 - 3 * u2 + 1;
+  w[1] = u3 - 2 * u2 + u;
+  w[2] = 3 * u2 - 2 * u3;
+  w[3] = u3 - u2;
+  return &nodes_[static_cast<size_t>(i) * channels_ * 2];
 }
 
-bool RayTable::lookup(double x, double y, Ray& out) const {
+template <bool kUnit>
+bool RayTable::lookup_impl(double x, double y, Ray& out) const {
   const Vec3d w = n0_ - x * n1_ - y * n2_;
   switch (kind_) {
     case ModelKind::cahv: {
-      const double n = w.norm();
-      if (!(n > 0)) return false;
+      const double n2 = w.squaredNorm();
+      if (!(n2 > 0)) return false;
       out.origin = c_;
-      out.direction = w / n;
+      out.direction = kUnit ? Vec3d(w * (1 / std::sqrt(n2))) : w;
       return true;
     }
     case ModelKind::cahvor: {
@@ -129,11 +131,13 @@ bool RayTable::lookup(double x, double y, Ray& out) const {
       const Vec3d lambda = w - omega * o_;
       const double tau = lambda.squaredNorm() / (omega * omega);
       if (!(omega > 0) || !(tau <= t_max_)) break;
-      const double u = hermite(0, tau);
+      double b[4];
+      const double* p = basis(tau, b);
+      const double u = b[0] * p[0] + b[1] * p[1] + b[2] * p[2] + b[3] * p[3];
       if (!std::isfinite(u)) break;
       const Vec3d d = w - (1 - u) * lambda;
       out.origin = c_;
-      out.direction = d / d.norm();
+      out.direction = kUnit ? Vec3d(d * (1 / std::sqrt(d.squaredNorm()))) : d;
       return true;
     }
     case ModelKind::cahvore: {
@@ -147,11 +151,16 @@ bool RayTable::lookup(double x, double y, Ray& out) const {
         out.direction = o_.normalized();
         return true;
       }
-      const double st = hermite(0, chip), ct = hermite(1, chip), s = hermite(2, chip);
+      double b[4];
+      const double* p = basis(chip, b);
+      const double* q = p + 6;  // the next node: channels sinθ, cosθ, s as (value, step·slope)
+      const double st = b[0] * p[0] + b[1] * p[1] + b[2] * q[0] + b[3] * q[1];
+      const double ct = b[0] * p[2] + b[1] * p[3] + b[2] * q[2] + b[3] * q[3];
+      const double s = b[0] * p[4] + b[1] * p[5] + b[2] * q[4] + b[3] * q[5];
       if (!std::isfinite(st)) break;
-      const Vec3d d = (st / lam) * l3 + ct * o_;
+      const Vec3d d = st * l3 + (ct * lam) * o_;  // λ' times the ray direction
       out.origin = c_ + s * o_;
-      out.direction = d / d.norm();
+      out.direction = kUnit ? Vec3d(d * (1 / std::sqrt(d.squaredNorm()))) : d;
       return true;
     }
   }
@@ -160,6 +169,12 @@ bool RayTable::lookup(double x, double y, Ray& out) const {
   if (!r) return false;
   out = *r;
   return true;
+}
+
+bool RayTable::lookup(double x, double y, Ray& out) const { return lookup_impl<true>(x, y, out); }
+
+bool RayTable::lookup_unnormalized(double x, double y, Ray& out) const {
+  return lookup_impl<false>(x, y, out);
 }
 
 RayTable::Error RayTable::measure_error(int stride) const {

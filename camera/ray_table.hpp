@@ -22,6 +22,9 @@ class RayTable {
 
   // The ray of pixel (x, y). False where the model has no ray.
   bool lookup(double x, double y, Ray& out) const;
+  // The same ray with a direction of some positive length, for ray casters that do not need unit
+  // directions (Embree): saves the square root and division of normalisation.
+  bool lookup_unnormalized(double x, double y, Ray& out) const;
 
   struct Error {
     double max_direction_rad = 0;  // largest angle between table and exact ray
@@ -36,7 +39,9 @@ class RayTable {
   const CameraModel& model() const { return model_; }
 
  private:
-  double hermite(int channel, double t) const;
+  template <bool kUnit>
+  bool lookup_impl(double x, double y, Ray& out) const;
+  const double* basis(double t, double w[4]) const;
 
   CameraModel model_;
   ModelKind kind_;

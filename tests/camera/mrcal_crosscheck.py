@@ -14,9 +14,13 @@ What is checked (see ../shared/ref/cahvor.md, sections 3, 4, 7.3 and 8):
   10 decimals). mastsim projects points given in the model's frame; on the mrcal side the rigid
   step is done here, p_cam = M^T (p - C) with M = [H' V' A] and C taken from the written file, and
   mrcal is used only for the lens model, q = mrcal.project(p_cam, lensmodel, intrinsics).
-  The same CAHVORE L = 1 and L = 0 files are also given to mastsim with the Model line rewritten
-  as JPL's `CAHVORE1 = perspective, distortion, pupil` and `CAHVORE2 = fish-eye` (types 1 and 2,
-  which mrcal 2.2 cannot read).
+  The rigid step does not use the cameramodel's Rodrigues extrinsics: mrcal 2.2's r_from_R is
+  wrong within ~1e-5 rad of a 180 deg rotation and loses digits well before (up to ~2e-5 px
+  here), which is printed as info. The same CAHVORE L = 1 and L = 0 files are also given to
+  mastsim with the Model line rewritten as JPL's `CAHVORE1 = perspective, distortion, pupil` and
+  `CAHVORE2 = fish-eye` (types 1 and 2, which mrcal 2.2 cannot read). The same models are also
+  written at full precision in mrcal's layout (group "A full-precision file") and compared with
+  mrcal's in-memory model at a tolerance of 1e-9 px (see TOL_EXACT_PX).
 * Direction B (mastsim writes, mrcal reads). Each of those files goes through
   `mastsim cmod move FILE --rotation 1 0 0 0 --translation 0 0 0 --out OUT` (CAHVORE:
   `--mrcal22`, so types 1/2 come out as `CAHVORE3,<L> = general`); mrcal must read OUT as the same
@@ -51,12 +55,12 @@ import mrcal.cahvor
 
 SEED = 20240611
 
-# Both sides are double-precision evaluations of the same formulas on identical numbers (the
-# model files as written: mrcal's writer prints only 10 decimals, so every comparison uses the
-# file re-read by mrcal, never the in-memory model; mastsim writes shortest round-trip decimals,
-# so its files are exact). Rounding differences are ~1e-12..1e-9 px; 1e-6 px leaves ample margin
-# yet catches any formula-level discrepancy (a 1e-6 px error at f = 4000 px is a 2.5e-10 rad ray
-# error).
+# Both sides are double-precision evaluations of the same formulas on identical numbers: mrcal's
+# writer prints only 10 decimals, so every comparison with a mrcal-written file uses that file as
+# re-read by mrcal, never the in-memory model; mastsim writes shortest round-trip decimals, so its
+# files are exact. Observed: ~1e-12 px with full-precision files, up to ~5e-8 px with mrcal's
+# 10-decimal files (see TOL_EXACT_PX). 1e-6 px leaves ample margin yet catches any formula-level
+# discrepancy (1e-6 px at f = 4000 px is a 2.5e-10 rad ray error).
 TOL_PX = 1e-6
 # With 10 decimals the [H' V' A] frame computed from the file is orthonormal only to ~1e-10 and
 # |O| - 1 ~ 1e-10, so mrcal evaluates the distortion in a frame skewed by ~1e-10 and the two

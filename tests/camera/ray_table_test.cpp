@@ -32,6 +32,11 @@ TEST(RayTable, StatedErrorHoldsForEveryKind) {
         const auto back = project(m, Vec3d(t.origin + 10.0 * t.direction));
         ASSERT_TRUE(back);
         worst = std::max(worst, (*back - q).norm());
+        // The unnormalised ray is the same ray.
+        Ray u;
+        ASSERT_TRUE(table.lookup_unnormalized(q.x(), q.y(), u));
+        EXPECT_EQ(u.origin, t.origin);
+        EXPECT_LT((u.direction.normalized() - t.direction).norm(), 1e-15);
       }
     }
     const double bound = kc.kind == ModelKind::cahv ? kTableCahvPx : kTablePx;
