@@ -16,6 +16,10 @@ option(MASTSIM_BUILD_BENCH "Build the benchmarks" ON)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(CLI11 REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
+find_package(apriltag 3 REQUIRED)
+find_package(OpenImageIO REQUIRED)
+find_package(embree 3 REQUIRED)
+find_package(TBB REQUIRED)
 
 # -Wno-restrict: GCC 12 reports false positives on std::string concatenation at -O3 (GCC PR 105329).
 set(MASTSIM_WARNINGS -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor -Wno-restrict)
@@ -47,7 +51,28 @@ mastsim_library(core DEPS)
 target_include_directories(mastsim_core PUBLIC ${PROJECT_BINARY_DIR}/generated)
 mastsim_library(geometry DEPS mastsim_core Eigen3::Eigen)
 mastsim_library(camera DEPS mastsim_geometry)
-mastsim_library(harness DEPS mastsim_camera nlohmann_json::nlohmann_json)
+mastsim_library(rover DEPS mastsim_camera)
+mastsim_library(io DEPS mastsim_rover OpenImageIO::OpenImageIO nlohmann_json::nlohmann_json)
+mastsim_library(scenes DEPS mastsim_rover nlohmann_json::nlohmann_json)
+# glTF I/O: tinygltf (with nlohmann json) and stb_image/stb_image_write, header-only; their
+# implementations are compiled once, in scenes/gltf.cpp. tiny_gltf.h includes <stb_image.h>.
+find_path(MASTSIM_TINYGLTF_INCLUDE_DIR tiny_gltf.h REQUIRED)
+find_path(MASTSIM_STB_INCLUDE_DIR stb_image.h PATH_SUFFIXES stb REQUIRED)
+target_include_directories(mastsim_scenes SYSTEM PRIVATE
+  ${MASTSIM_TINYGLTF_INCLUDE_DIR} ${MASTSIM_STB_INCLUDE_DIR})
+target_link_libraries(mastsim_scenes PRIVATE nlohmann_json::nlohmann_json)
+# The real AprilTag library (Debian libapriltag-dev ships a CMake config, imported target apriltag::apriltag):
+# scenes/apriltag.cpp reads its tag36h11 family tables, and the tests run its detector.
+if(TARGET mastsim_scenes)
+  get_target_property(_scenes_type mastsim_scenes TYPE)
+  if(_scenes_type STREQUAL "INTERFACE_LIBRARY")
+    target_link_libraries(mastsim_scenes INTERFACE apriltag::apriltag)
+  else()
+    target_link_libraries(mastsim_scenes PUBLIC apriltag::apriltag)
+  endif()
+endif()
+mastsim_library(render DEPS mastsim_scenes mastsim_io embree TBB::tbb)
+mastsim_library(harness DEPS mastsim_render mastsim_camera nlohmann_json::nlohmann_json)
 
 file(GLOB cli_sources CONFIGURE_DEPENDS "${PROJECT_SOURCE_DIR}/cli/*.cpp")
 add_executable(mastsim ${cli_sources})

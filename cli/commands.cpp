@@ -2,6 +2,9 @@
 
 namespace mastsim::cli {
 
-void register_commands(CLI::App& app, std::function<int()>& run) { register_cmod(app, run); }
+void register_commands(CLI::App& app, std::function<int()>& run) {
+  register_cmod(app, run);
+  register_render(app, run);
+}
 
 }  // namespace mastsim::cli

@@ -8,5 +8,6 @@ namespace mastsim::cli {
 void register_commands(CLI::App& app, std::function<int()>& run);
 
 void register_cmod(CLI::App& app, std::function<int()>& run);
+void register_render(CLI::App& app, std::function<int()>& run);
 
 }  // namespace mastsim::cli

@@ -37,3 +37,35 @@ TEST(AtomicFile, ReplacesWholeAndLeavesNoTemporary) {
 
 }  // namespace
 }  // namespace mastsim
+
+#include "core/random.hpp"
+
+namespace mastsim {
+namespace {
+
+TEST(CounterRng, StreamsAreOrderedAndIndependent) {
+  // Swapping seed and item, or counters, must give different streams.
+  EXPECT_NE(stream_key(1, 2, "sensor"), stream_key(2, 1, "sensor"));
+  EXPECT_NE(stream_key(1, 2, "sensor"), stream_key(1, 2, "render"));
+  const CounterRng r(stream_key(7, 0, "x"));
+  EXPECT_NE(r.bits(1, 2), r.bits(2, 1));
+  EXPECT_EQ(r.bits(3, 4, 5), CounterRng(stream_key(7, 0, "x")).bits(3, 4, 5));
+  // Uniforms: mean 1/2 and variance 1/12 over many counters (4σ of the estimators).
+  const int n = 200000;
+  double s = 0, s2 = 0, z = 0, z2 = 0;
+  for (int i = 0; i < n; ++i) {
+    const double u = r.uniform(static_cast<uint64_t>(i));
+    s += u;
+    s2 += u * u;
+    const double g = r.normal(static_cast<uint64_t>(i), 1);
+    z += g;
+    z2 += g * g;
+  }
+  EXPECT_NEAR(s / n, 0.5, 4 * std::sqrt(1.0 / 12 / n));
+  EXPECT_NEAR(s2 / n - (s / n) * (s / n), 1.0 / 12, 4 * 0.0745 / std::sqrt(n));
+  EXPECT_NEAR(z / n, 0.0, 4 / std::sqrt(n));
+  EXPECT_NEAR(z2 / n, 1.0, 4 * std::sqrt(2.0 / n));
+}
+
+}  // namespace
+}  // namespace mastsim

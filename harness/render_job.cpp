@@ -1,0 +1,137 @@
+#include "harness/render_job.hpp"
+
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+
+#include "camera/model_file.hpp"
+#include "core/atomic_file.hpp"
+#include "core/version.hpp"
+#include "io/image_io.hpp"
+
+namespace mastsim::harness {
+namespace {
+
+constexpr const char* kPixelConvention = "(0,0) is the centre of the top-left pixel; x right, y down";
+
+double seconds_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// A one-line progress bar on stderr, drawn only when stderr is a terminal.
+std::function<void(double)> progress_bar(const std::string& label) {
+  if (!::isatty(STDERR_FILENO)) return {};
+  return [label](double fraction) {
+    const int width = 30, filled = static_cast<int>(fraction * width + 0.5);
+    std::fprintf(stderr, "\r%s [%s%s] %3d%%", label.c_str(), std::string(static_cast<size_t>(filled), '#').c_str(),
+                 std::string(static_cast<size_t>(width - filled), ' ').c_str(), static_cast<int>(fraction * 100 + 0.5));
+    if (fraction >= 1) std::fprintf(stderr, "\n");
+    std::fflush(stderr);
+  };
+}
+
+// The model as it will be read back from its file: the written text is exact, so this is the
+// same model, but taking it from the text makes the guarantee hold by construction.
+camera::CameraModel as_written(const camera::CameraModel& m, std::string& text) {
+  text = camera::format_model(m, {"mastsim true camera model, site frame (x north, y east, z down); " +
+                                      std::string(kPixelConvention)});
+  return camera::parse_model(text, "camera model");
+}
+
+}  // namespace
+
+scenes::Scene load_scene_or_default(const std::optional<std::filesystem::path>& path) {
+  return path ? scenes::load_scene(*path) : scenes::default_scene();
+}
+
+RenderResult run_render(const RenderRequest& req) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const scenes::Scene scene = load_scene_or_default(req.scene);
+  validate(req.options.sensor);
+  RenderResult r;
+  std::string model_text;
+  r.model = as_written(scene.camera_in_site(req.camera, req.pan, req.tilt), model_text);
+  const render::World world(scene, r.model.c());
+  render::RenderOptions opts = req.options;
+  if (req.progress && !opts.progress) opts.progress = progress_bar("render " + req.camera);
+  r.frame = render::render_frame(world, r.model, opts);
+  r.truth = render::feature_truth(world, r.model, scenes::scene_features(scene));
+
+  std::filesystem::create_directories(req.out);
+  const io::Metadata meta = {{"pixel_convention", kPixelConvention}, {"Software", std::string("mastsim ") + kVersion}};
+  const int w = r.frame.width, h = r.frame.height;
+  io::write_png(req.out / "image.png", w, h, r.frame.image.dn.data(), r.frame.image.bits, meta);
+  io::write_exr_float(req.out / "depth.exr", w, h, r.frame.depth.data(), meta);
+  io::write_ids_png(req.out / "ids.png", w, h, r.frame.ids.data(), meta);
+  const std::string model_file = "camera" + std::string(r.model.kind() == camera::ModelKind::cahvore ? ".cahvore" : ".cahvor");
+  write_file_atomic(req.out / model_file, model_text);
+  r.seconds = seconds_since(t0);
+  write_file_atomic(req.out / "truth.json", truth_json(req, r, model_file).dump(1) + "\n");
+  return r;
+}
+
+nlohmann::json truth_json(const RenderRequest& req, const RenderResult& r, const std::string& model_file) {
+  nlohmann::json features = nlohmann::json::array();
+  for (const render::FeatureTruth& t : r.truth) {
+    nlohmann::json f = {{"id", t.feature.id},
+                        {"kind", t.feature.kind},
+                        {"xyz", {t.feature.xyz.x(), t.feature.xyz.y(), t.feature.xyz.z()}},
+                        {"in_frame", t.in_frame},
+                        {"visible", t.visible}};
+    f["uv"] = t.projects ? nlohmann::json{t.uv.x(), t.uv.y()} : nlohmann::json();
+    features.push_back(std::move(f));
+  }
+  return {{"pixel_convention", kPixelConvention},
+          {"camera", req.camera},
+          {"model", model_file},
+          {"frame", "site"},
+          {"width", r.frame.width},
+          {"height", r.frame.height},
+          {"pan_rad", req.pan},
+          {"tilt_rad", req.tilt},
+          {"seed", req.options.seed},
+          {"spp", req.options.spp},
+          {"software", std::string("mastsim ") + kVersion},
+          {"features", std::move(features)}};
+}
+
+nlohmann::json bench_render(const RenderRequest& req) {
+  const scenes::Scene scene = load_scene_or_default(req.scene);
+  const camera::CameraModel model = scene.camera_in_site(req.camera, req.pan, req.tilt);
+  const render::World world(scene, model.c());
+  render::RenderOptions fixed = req.options;
+  fixed.adaptive = false;
+  fixed.shadows = true;
+  // Warm up (page in the world and the table), then time the renderer and the bare loop on the
+  // same rays.
+  render::trace_bare(world, model, fixed);
+  auto t0 = std::chrono::steady_clock::now();
+  const render::Frame f = render::render_frame(world, model, fixed);
+  const double renderer_s = seconds_since(t0);
+  t0 = std::chrono::steady_clock::now();
+  const uint64_t bare_rays = render::trace_bare(world, model, fixed);
+  const double bare_s = seconds_since(t0);
+  // One full frame at the requested quality (adaptive refinement and shadows on).
+  render::RenderOptions full = req.options;
+  full.shadows = true;
+  t0 = std::chrono::steady_clock::now();
+  const render::Frame full_frame = render::render_frame(world, model, full);
+  const double frame_s = seconds_since(t0);
+  const double renderer_rays = static_cast<double>(f.primary_rays + f.shadow_rays);
+  return {{"renderer_rays_per_s", renderer_rays / renderer_s},
+          {"embree_rays_per_s", static_cast<double>(bare_rays) / bare_s},
+          {"renderer_fraction_of_embree", (renderer_rays / renderer_s) / (static_cast<double>(bare_rays) / bare_s)},
+          {"frame_s", frame_s},
+          {"width", model.width},
+          {"height", model.height},
+          {"spp", full.spp},
+          {"rays_per_frame", full_frame.primary_rays + full_frame.shadow_rays},
+          {"refined_pixels", full_frame.refined_pixels},
+          {"triangles", world.triangle_count()},
+          {"camera", req.camera},
+          {"pan_rad", req.pan},
+          {"tilt_rad", req.tilt}};
+}
+
+}  // namespace mastsim::harness

@@ -1,0 +1,42 @@
+#pragma once
+// `mastsim render` and `mastsim bench render`: scene -> frame -> files, and the speed figures.
+#include <filesystem>
+#include <optional>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "render/renderer.hpp"
+#include "render/truth.hpp"
+
+namespace mastsim::harness {
+
+// The scene file, or the embedded default scene when none is given.
+scenes::Scene load_scene_or_default(const std::optional<std::filesystem::path>& path);
+
+struct RenderRequest {
+  std::optional<std::filesystem::path> scene;
+  std::string camera;
+  double pan = 0, tilt = 0;
+  render::RenderOptions options;
+  std::filesystem::path out;
+  bool progress = false;  // a progress bar on stderr (only shown when stderr is a terminal)
+};
+
+struct RenderResult {
+  camera::CameraModel model;  // in the site frame, as written
+  render::Frame frame;
+  std::vector<render::FeatureTruth> truth;
+  double seconds = 0;
+};
+
+// Validates everything (scene, camera, options) before anything is written, then writes
+// out/image.png, depth.exr, ids.png, camera.cahvor (or .cahvore) and truth.json.
+RenderResult run_render(const RenderRequest& request);
+
+nlohmann::json truth_json(const RenderRequest& request, const RenderResult& result, const std::string& model_file);
+
+// The JSON of `mastsim bench render`.
+nlohmann::json bench_render(const RenderRequest& request);
+
+}  // namespace mastsim::harness

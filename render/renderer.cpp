@@ -1,0 +1,429 @@
+#include "render/renderer.hpp"
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <limits>
+#include <mutex>
+#include <stdexcept>
+
+#include "camera/ray_table.hpp"
+#include "core/random.hpp"
+#include "scenes/apriltag.hpp"
+
+namespace mastsim::render {
+namespace {
+
+using geometry::Mat3d;
+constexpr float kInf = std::numeric_limits<float>::infinity();
+
+struct Sample {
+  double x, y;
+};
+
+// `count` stratified jittered positions in pixel (px, py) on a k × k grid; when count < k², the
+// strata are a per-pixel random subset.
+int stratified(const CounterRng& rng, uint64_t pixel, uint64_t salt, int k, int count, int px, int py, Sample* out) {
+  const int n = k * k;
+  int strata[1024];
+  for (int i = 0; i < n; ++i) strata[i] = i;
+  if (count < n) {
+    // Partial Fisher-Yates with counter-addressed randomness.
+    for (int i = 0; i < count; ++i) {
+      const int j = i + static_cast<int>(rng.uniform(pixel, salt, 1000 + static_cast<uint64_t>(i)) * (n - i));
+      std::swap(strata[i], strata[std::min(j, n - 1)]);
+    }
+  }
+  for (int i = 0; i < count; ++i) {
+    const int s = strata[i];
+    const double jx = rng.uniform(pixel, salt, 2 * static_cast<uint64_t>(i));
+    const double jy = rng.uniform(pixel, salt, 2 * static_cast<uint64_t>(i) + 1);
+    out[i] = {px - 0.5 + (s % k + jx) / k, py - 0.5 + (s / k + jy) / k};
+  }
+  return count;
+}
+
+// World-to-local of a flat object, relative to the camera-centred frame:
+// p_local = rt · p_cc + offset.
+struct FlatFrame {
+  Mat3d rt;
+  Vec3d offset;
+  Vec3d front_normal;  // site frame, out of the front face (-z local)
+};
+
+FlatFrame flat_frame(const geometry::Rigid3& site_from_local, const Vec3d& origin) {
+  const Mat3d rt = site_from_local.rotation.transpose();
+  return {rt, rt * (origin - site_from_local.translation), -site_from_local.rotation.col(2)};
+}
+
+struct Surface {
+  float albedo;
+  bool retro;
+  Vec3d normal;  // unit, facing the incoming ray
+  double t;      // refined range
+};
+
+class Shader {
+ public:
+  Shader(const World& w) : world_(w), scene_(w.scene()) {
+    for (const auto& b : scene_.boards) {
+      boards_.push_back(flat_frame(b.site_from_board, w.origin()));
+      tags_.emplace_back(b.tag_id);
+    }
+    for (const auto& b : scene_.bricks) bricks_.push_back(flat_frame(b.site_from_brick, w.origin()));
+    to_sun_ = scene_.lighting.to_sun;
+  }
+
+  // The surface at an Embree hit of the ray org + t·dir (camera-centred frame, unit dir).
+  Surface surface(unsigned geom, unsigned prim, float u, float v, const Vec3d& ng_in, const Vec3d& org,
+                  const Vec3d& dir, float t_hit) const {
+    const Object& obj = world_.object(geom);
+    Surface s{obj.albedo, false, Vec3d::Zero(), t_hit};
+    Vec3d ng = ng_in.normalized();
+    switch (obj.material) {
+      case Material::terrain:
+        s.albedo = scene_.terrain_mesh()->albedo_at(prim, u, v);
+        break;
+      case Material::rock:
+        s.albedo = scene_.rocks[static_cast<size_t>(obj.index)].mesh->albedo_at(prim, u, v);
+        break;
+      case Material::board: {
+        const FlatFrame& f = boards_[static_cast<size_t>(obj.index)];
+        const Vec3d o = f.rt * org + f.offset, d = f.rt * dir;
+        if (std::abs(d.z()) > 1e-12) s.t = -o.z() / d.z();
+        ng = f.front_normal;
+        if (dir.dot(ng) < 0) {  // the front: the pattern
+          const Vec3d p = o + s.t * d;
+          board_pattern(scene_.boards[static_cast<size_t>(obj.index)], tags_[static_cast<size_t>(obj.index)], p.x(), p.y(), s);
+        }
+        break;
+      }
+      case Material::brick: {
+        const FlatFrame& f = bricks_[static_cast<size_t>(obj.index)];
+        if (prim < 2) {  // the front face (World::add_box puts it first)
+          const Vec3d o = f.rt * org + f.offset, d = f.rt * dir;
+          if (std::abs(d.z()) > 1e-12) s.t = -o.z() / d.z();
+          const Vec3d p = o + s.t * d;
+          const scenes::Brick& b = scene_.bricks[static_cast<size_t>(obj.index)];
+          const double r2 = b.tape_diameter * b.tape_diameter / 4;
+          for (int i = 0; i < 4; ++i) {
+            const Vec3d c = b.tape_in_brick(i);
+            if ((p.x() - c.x()) * (p.x() - c.x()) + (p.y() - c.y()) * (p.y() - c.y()) < r2) {
+              s.albedo = static_cast<float>(b.tape_albedo);
+              s.retro = true;
+            }
+          }
+          ng = f.front_normal;
+        }
+        break;
+      }
+      case Material::prism:
+        s.retro = true;
+        break;
+      case Material::pole:
+      case Material::body:
+        break;
+    }
+    s.normal = dir.dot(ng) > 0 ? Vec3d(-ng) : ng;
+    return s;
+  }
+
+  const Vec3d& to_sun() const { return to_sun_; }
+  const scenes::Lighting& lighting() const { return scene_.lighting; }
+
+ private:
+  static void board_pattern(const scenes::Board& b, const scenes::TagPattern& tag, double x, double y, Surface& s) {
+    // Dots: the nearest grid dot.
+    const double fc = x / b.spacing + (b.cols - 1) / 2.0, fr = y / b.spacing + (b.rows - 1) / 2.0;
+    const double c = std::round(fc), r = std::round(fr);
+    if (c >= 0 && c < b.cols && r >= 0 && r < b.rows) {
+      const double dx = (fc - c) * b.spacing, dy = (fr - r) * b.spacing;
+      if (dx * dx + dy * dy < b.dot_diameter * b.dot_diameter / 4) {
+        s.albedo = static_cast<float>(b.dot_albedo);
+        return;
+      }
+    }
+    for (int i = 0; i < 3; ++i) {
+      const Vec3d t = b.tape_in_board(i);
+      if ((x - t.x()) * (x - t.x()) + (y - t.y()) * (y - t.y()) < b.tape_diameter * b.tape_diameter / 4) {
+        s.albedo = static_cast<float>(b.tape_albedo);
+        s.retro = true;
+        return;
+      }
+    }
+    const Vec3d tc = b.tag_centre_in_board();
+    const double ts = (x - tc.x()) / b.tag_size + 0.5, tt = (y - tc.y()) / b.tag_size + 0.5;
+    if (ts >= 0 && ts <= 1 && tt >= 0 && tt <= 1) {
+      s.albedo = tag.black(ts, tt) ? static_cast<float>(b.dot_albedo) : static_cast<float>(b.albedo);
+    }
+  }
+
+  const World& world_;
+  const scenes::Scene& scene_;
+  std::vector<FlatFrame> boards_, bricks_;
+  std::vector<scenes::TagPattern> tags_;
+  Vec3d to_sun_;
+};
+
+// Shadow-ray origin offset off the surface: float geometry in the camera-centred frame is good to
+// about 1e-7 of the distance.
+double shadow_offset(double t) { return 1e-4 + 2e-6 * t; }
+
+struct PacketResult {
+  float radiance[16];
+  unsigned geom[16];
+};
+
+class Tracer {
+ public:
+  Tracer(const World& w, const camera::RayTable& table, bool shadows)
+      : world_(w), table_(table), shader_(w), shadows_(shadows) {
+    rtcInitIntersectContext(&ctx_);
+  }
+
+  // Traces up to 16 samples; shading == false traces the same rays without any shading (bare).
+  void trace(const Sample* s, int n, PacketResult& out, uint64_t& primary, uint64_t& shadow, bool shading) {
+    alignas(64) int valid[16];
+    alignas(64) RTCRayHit16 rh;
+    Vec3d org[16], dir[16];
+    for (int i = 0; i < 16; ++i) {
+      valid[i] = 0;
+      out.radiance[i] = 0;
+      out.geom[i] = 0;
+      if (i >= n) continue;
+      camera::Ray ray;
+      if (!table_.lookup(s[i].x, s[i].y, ray)) continue;
+      org[i] = ray.origin - world_.origin();
+      dir[i] = ray.direction;
+      valid[i] = -1;
+      rh.ray.org_x[i] = static_cast<float>(org[i].x());
+      rh.ray.org_y[i] = static_cast<float>(org[i].y());
+      rh.ray.org_z[i] = static_cast<float>(org[i].z());
+      rh.ray.dir_x[i] = static_cast<float>(dir[i].x());
+      rh.ray.dir_y[i] = static_cast<float>(dir[i].y());
+      rh.ray.dir_z[i] = static_cast<float>(dir[i].z());
+      rh.ray.tnear[i] = 0;
+      rh.ray.tfar[i] = kInf;
+      rh.ray.time[i] = 0;
+      rh.ray.mask[i] = 0xffffffffu;
+      rh.ray.id[i] = static_cast<unsigned>(i);
+      rh.ray.flags[i] = 0;
+      rh.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
+      ++primary;
+    }
+    rtcIntersect16(valid, world_.handle(), &ctx_, &rh);
+
+    alignas(64) int svalid[16];
+    alignas(64) RTCRay16 sr;
+    float lit[16], base[16];
+    for (int i = 0; i < 16; ++i) {
+      svalid[i] = 0;
+      if (!valid[i]) continue;
+      const unsigned g = rh.hit.geomID[i];
+      if (g == RTC_INVALID_GEOMETRY_ID) {
+        out.radiance[i] = static_cast<float>(shader_.lighting().sky_radiance);
+        continue;
+      }
+      out.geom[i] = g + 1;
+      Vec3d p, nrm;
+      double cos_sun;
+      if (shading) {
+        const Surface su = shader_.surface(g, rh.hit.primID[i], rh.hit.u[i], rh.hit.v[i],
+                                           Vec3d(rh.hit.Ng_x[i], rh.hit.Ng_y[i], rh.hit.Ng_z[i]), org[i], dir[i],
+                                           rh.ray.tfar[i]);
+        const float gain = su.retro ? kRetroGain : 1.0f;
+        cos_sun = su.normal.dot(shader_.to_sun());
+        base[i] = su.albedo * gain * static_cast<float>(shader_.lighting().sky_ambient);
+        lit[i] = cos_sun > 0 ? su.albedo * gain * static_cast<float>(shader_.lighting().sun_irradiance * cos_sun) : 0.0f;
+        out.radiance[i] = base[i] + (shadows_ ? 0.0f : lit[i]);
+        p = org[i] + su.t * dir[i];
+        nrm = su.normal;
+      } else {
+        nrm = Vec3d(rh.hit.Ng_x[i], rh.hit.Ng_y[i], rh.hit.Ng_z[i]).normalized();
+        if (nrm.dot(dir[i]) > 0) nrm = -nrm;
+        cos_sun = nrm.dot(shader_.to_sun());
+        p = org[i] + static_cast<double>(rh.ray.tfar[i]) * dir[i];
+        lit[i] = base[i] = 0;
+      }
+      if (!shadows_ || cos_sun <= 0) continue;
+      const Vec3d so = p + shadow_offset(rh.ray.tfar[i]) * nrm;
+      svalid[i] = -1;
+      sr.org_x[i] = static_cast<float>(so.x());
+      sr.org_y[i] = static_cast<float>(so.y());
+      sr.org_z[i] = static_cast<float>(so.z());
+      sr.dir_x[i] = static_cast<float>(shader_.to_sun().x());
+      sr.dir_y[i] = static_cast<float>(shader_.to_sun().y());
+      sr.dir_z[i] = static_cast<float>(shader_.to_sun().z());
+      sr.tnear[i] = 0;
+      sr.tfar[i] = kInf;
+      sr.time[i] = 0;
+      sr.mask[i] = 0xffffffffu;
+      sr.id[i] = static_cast<unsigned>(i);
+      sr.flags[i] = 0;
+      ++shadow;
+    }
+    bool any = false;
+    for (int i = 0; i < 16; ++i) any = any || svalid[i];
+    if (!any) return;
+    rtcOccluded16(svalid, world_.handle(), &ctx_, &sr);
+    if (!shading) return;
+    for (int i = 0; i < 16; ++i) {
+      if (svalid[i] && sr.tfar[i] >= 0) out.radiance[i] += lit[i];  // occluded rays get tfar = -inf
+    }
+  }
+
+  // The pixel-centre ray: object id and exact range.
+  void centre(double x, double y, float& depth, uint16_t& id) {
+    depth = kInf;
+    id = 0;
+    camera::Ray ray;
+    if (!table_.lookup(x, y, ray)) return;
+    const Vec3d o = ray.origin - world_.origin();
+    RTCRayHit rh;
+    rh.ray.org_x = static_cast<float>(o.x());
+    rh.ray.org_y = static_cast<float>(o.y());
+    rh.ray.org_z = static_cast<float>(o.z());
+    rh.ray.dir_x = static_cast<float>(ray.direction.x());
+    rh.ray.dir_y = static_cast<float>(ray.direction.y());
+    rh.ray.dir_z = static_cast<float>(ray.direction.z());
+    rh.ray.tnear = 0;
+    rh.ray.tfar = kInf;
+    rh.ray.time = 0;
+    rh.ray.mask = 0xffffffffu;
+    rh.ray.id = 0;
+    rh.ray.flags = 0;
+    rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+    rtcIntersect1(world_.handle(), &ctx_, &rh);
+    if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) return;
+    const Surface su = shader_.surface(rh.hit.geomID, rh.hit.primID, rh.hit.u, rh.hit.v,
+                                       Vec3d(rh.hit.Ng_x, rh.hit.Ng_y, rh.hit.Ng_z), o, ray.direction, rh.ray.tfar);
+    depth = static_cast<float>(su.t);
+    id = world_.object(rh.hit.geomID).id;
+  }
+
+ private:
+  const World& world_;
+  const camera::RayTable& table_;
+  Shader shader_;
+  bool shadows_;
+  RTCIntersectContext ctx_;
+};
+
+int grid_size(int spp) { return static_cast<int>(std::ceil(std::sqrt(static_cast<double>(spp)) - 1e-9)); }
+
+void check_options(const camera::CameraModel& m, const RenderOptions& o) {
+  if (!m.has_size()) throw std::invalid_argument("the camera model has no image size");
+  if (o.spp < 1 || o.spp > 1024) throw std::invalid_argument("spp must be from 1 to 1024");
+  if (o.threads < 0) throw std::invalid_argument("threads must be 0 (all cores) or more");
+}
+
+template <class RowFn>
+void for_rows(int height, int threads, RowFn&& fn) {
+  tbb::task_arena arena(threads > 0 ? threads : tbb::task_arena::automatic);
+  arena.execute([&] {
+    tbb::parallel_for(tbb::blocked_range<int>(0, height, 2), [&](const tbb::blocked_range<int>& r) {
+      for (int y = r.begin(); y < r.end(); ++y) fn(y);
+    });
+  });
+}
+
+}  // namespace
+
+Frame render_frame(const World& world, const camera::CameraModel& model, const RenderOptions& o) {
+  check_options(model, o);
+  const camera::RayTable table(model);
+  const int w = model.width, h = model.height;
+  Frame f;
+  f.width = w;
+  f.height = h;
+  f.radiance.assign(static_cast<size_t>(w) * h, 0);
+  f.depth.assign(static_cast<size_t>(w) * h, kInf);
+  f.ids.assign(static_cast<size_t>(w) * h, 0);
+  const CounterRng rng(stream_key(o.seed, o.item, "render/samples"));
+  const int k = grid_size(o.spp);
+  const int k2 = 2 * k;
+  std::atomic<uint64_t> primary{0}, shadow{0}, refined{0};
+  std::atomic<int> rows_done{0};
+  std::mutex progress_mutex;
+
+  for_rows(h, o.threads, [&](int y) {
+    Tracer tracer(world, table, o.shadows);
+    std::vector<Sample> samples(static_cast<size_t>(std::max(o.spp, k2 * k2)));
+    uint64_t np = 0, ns = 0, nr = 0;
+    PacketResult res;
+    for (int x = 0; x < w; ++x) {
+      const size_t pix = static_cast<size_t>(y) * w + x;
+      double sum = 0;
+      float lo = kInf, hi = -kInf;
+      unsigned first_geom = 0;
+      bool mixed = false;
+      const int n = stratified(rng, pix, 0, k, o.spp, x, y, samples.data());
+      for (int b = 0; b < n; b += 16) {
+        const int m = std::min(16, n - b);
+        tracer.trace(&samples[static_cast<size_t>(b)], m, res, np, ns, true);
+        for (int i = 0; i < m; ++i) {
+          sum += res.radiance[i];
+          lo = std::min(lo, res.radiance[i]);
+          hi = std::max(hi, res.radiance[i]);
+          if (b + i == 0) first_geom = res.geom[i];
+          mixed = mixed || res.geom[i] != first_geom;
+        }
+      }
+      int total = n;
+      // An edge: different objects, or a spread beyond texture-level variation.
+      if (o.adaptive && (mixed || hi - lo > 0.02f + 0.15f * hi)) {
+        const int extra = stratified(rng, pix, 1, k2, k2 * k2, x, y, samples.data());
+        for (int b = 0; b < extra; b += 16) {
+          const int m = std::min(16, extra - b);
+          tracer.trace(&samples[static_cast<size_t>(b)], m, res, np, ns, true);
+          for (int i = 0; i < m; ++i) sum += res.radiance[i];
+        }
+        total += extra;
+        ++nr;
+      }
+      f.radiance[pix] = static_cast<float>(sum / total);
+      tracer.centre(x, y, f.depth[pix], f.ids[pix]);
+    }
+    primary += np;
+    shadow += ns;
+    refined += nr;
+    const int done = ++rows_done;
+    if (o.progress && (done % 16 == 0 || done == h)) {
+      std::lock_guard<std::mutex> lock(progress_mutex);
+      o.progress(static_cast<double>(done) / h);
+    }
+  });
+  f.primary_rays = primary;
+  f.shadow_rays = shadow;
+  f.refined_pixels = refined;
+  f.image = expose(f.radiance, w, h, o.sensor, stream_key(o.seed, o.item, "sensor"));
+  return f;
+}
+
+uint64_t trace_bare(const World& world, const camera::CameraModel& model, const RenderOptions& o) {
+  check_options(model, o);
+  const camera::RayTable table(model);
+  const int w = model.width, h = model.height;
+  const CounterRng rng(stream_key(o.seed, o.item, "render/samples"));
+  const int k = grid_size(o.spp);
+  std::atomic<uint64_t> rays{0};
+  for_rows(h, o.threads, [&](int y) {
+    Tracer tracer(world, table, o.shadows);
+    std::vector<Sample> samples(static_cast<size_t>(o.spp));
+    uint64_t np = 0, ns = 0;
+    PacketResult res;
+    for (int x = 0; x < w; ++x) {
+      const size_t pix = static_cast<size_t>(y) * w + x;
+      const int n = stratified(rng, pix, 0, k, o.spp, x, y, samples.data());
+      for (int b = 0; b < n; b += 16) tracer.trace(&samples[static_cast<size_t>(b)], std::min(16, n - b), res, np, ns, false);
+    }
+    rays += np + ns;
+  });
+  return rays;
+}
+
+}  // namespace mastsim::render

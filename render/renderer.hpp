@@ -1,0 +1,58 @@
+#pragma once
+// Renders one frame of a World through an exact camera model.
+//
+// Every sample's primary ray comes from the camera model itself (through its RayTable, exact to
+// 1e-11 px). Each pixel takes `spp` stratified, jittered samples, traced by Embree as coherent
+// 16-wide packets; where they disagree (an edge: different objects, or a radiance spread), the
+// pixel gets (2k)² more samples on a finer grid (k = ceil(√spp)). Shading: a sun with shadow
+// rays, sky ambient, Lambertian albedo; reflective tape (on boards and bricks) and prisms are
+// retro-reflective, brighter than white. Flat objects (boards, brick faces) are intersected again
+// in double precision, so dot edges and their depth are exact. Samples are addressed by counters
+// (seed, item, pixel, sample): the output does not depend on thread count or tile order.
+#include <functional>
+
+#include "camera/camera_model.hpp"
+#include "render/sensor.hpp"
+#include "render/world.hpp"
+
+namespace mastsim::render {
+
+struct RenderOptions {
+  int spp = 16;
+  bool adaptive = true;
+  bool shadows = true;
+  uint64_t seed = 1;
+  uint64_t item = 0;   // frame id within a dataset: its own random streams
+  int threads = 0;     // 0: all cores
+  // A white board facing the sun reads about 0.65 of full well, reflective tape saturates.
+  SensorSpec sensor = [] {
+    SensorSpec s;
+    s.exposure = 0.6;
+    return s;
+  }();
+  // Called with the fraction of rows done, from one thread at a time.
+  std::function<void(double)> progress;
+};
+
+struct Frame {
+  int width = 0, height = 0;
+  std::vector<float> radiance;  // mean sample radiance per pixel (linear)
+  std::vector<float> depth;     // range along the pixel-centre ray, metres; +inf where it hits nothing
+  std::vector<uint16_t> ids;    // object id (World object id) at the pixel centre, 0 = sky
+  SensorImage image;            // radiance through the sensor model
+  uint64_t primary_rays = 0, shadow_rays = 0;
+  uint64_t refined_pixels = 0;
+};
+
+// Throws std::invalid_argument for bad options (spp < 1, a model without image size).
+Frame render_frame(const World& world, const camera::CameraModel& model_in_site, const RenderOptions& options);
+
+// The traversal limit for the same rays: regenerates exactly the primary rays of
+// render_frame(…, adaptive = false) and their shadow rays, and traces them with bare Embree calls,
+// no shading. Returns the number of rays traced.
+uint64_t trace_bare(const World& world, const camera::CameraModel& model_in_site, const RenderOptions& options);
+
+// A retro-reflector's radiance gain over a white Lambertian surface lit the same way.
+inline constexpr float kRetroGain = 2.0f;
+
+}  // namespace mastsim::render

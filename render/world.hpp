@@ -1,0 +1,55 @@
+#pragma once
+// The Embree scene of a mastsim Scene, built in a frame centred at a chosen origin (the camera
+// centre) so float geometry loses no accuracy far from the site origin (as pbrt renders in a
+// camera-centred frame). Every Embree geometry is one object with an id (1-based; 0 = sky).
+#include <embree3/rtcore.h>
+
+#include <string>
+#include <vector>
+
+#include "scenes/scene.hpp"
+
+namespace mastsim::render {
+
+using geometry::Vec3d;
+
+enum class Material { terrain, rock, board, brick, prism, pole, body };
+
+struct Object {
+  uint16_t id = 0;  // geomID + 1
+  std::string name;
+  Material material = Material::body;
+  int index = -1;   // into scene.boards / bricks / rocks
+  float albedo = 0.4f;
+};
+
+class World {
+ public:
+  World(const scenes::Scene& scene, const Vec3d& origin);
+  ~World();
+  World(const World&) = delete;
+  World& operator=(const World&) = delete;
+
+  RTCScene handle() const { return scene_; }
+  const Vec3d& origin() const { return origin_; }
+  const scenes::Scene& scene() const { return scene_ref_; }
+  const Object& object(unsigned geom_id) const { return objects_[geom_id]; }
+  size_t object_count() const { return objects_.size(); }
+  size_t triangle_count() const { return triangles_; }
+
+ private:
+  void add_mesh(const std::vector<Vec3d>& vertices_in_site, const std::vector<uint32_t>& indices, Object obj);
+  void add_box(const geometry::Rigid3& site_from_box, const Vec3d& lo, const Vec3d& hi, Object obj);
+  void add_cylinder(const Vec3d& a, const Vec3d& b, double radius, Object obj);
+  void add_sphere(const Vec3d& centre, double radius, Object obj);
+
+  const scenes::Scene& scene_ref_;
+  Vec3d origin_;
+  RTCDevice device_ = nullptr;
+  RTCScene scene_ = nullptr;
+  std::vector<Object> objects_;
+  size_t triangles_ = 0;
+  std::string error_;
+};
+
+}  // namespace mastsim::render
