@@ -103,21 +103,26 @@ nlohmann::json bench_render(const RenderRequest& req) {
   render::RenderOptions fixed = req.options;
   fixed.adaptive = false;
   fixed.shadows = true;
-  // Warm up (page in the world and the table), then time the renderer and the bare loop on the
-  // same rays.
+  // Warm up (page in the world), then time the renderer and the bare loop on the same rays, and
+  // one full frame at the requested quality (adaptive refinement and shadows on). Each is the best
+  // of three runs: this machine is shared, and the minimum is the least disturbed figure.
   render::trace_bare(world, model, fixed);
-  auto t0 = std::chrono::steady_clock::now();
-  const render::Frame f = render::render_frame(world, model, fixed);
-  const double renderer_s = seconds_since(t0);
-  t0 = std::chrono::steady_clock::now();
-  const uint64_t bare_rays = render::trace_bare(world, model, fixed);
-  const double bare_s = seconds_since(t0);
-  // One full frame at the requested quality (adaptive refinement and shadows on).
   render::RenderOptions full = req.options;
   full.shadows = true;
-  t0 = std::chrono::steady_clock::now();
-  const render::Frame full_frame = render::render_frame(world, model, full);
-  const double frame_s = seconds_since(t0);
+  render::Frame f, full_frame;
+  uint64_t bare_rays = 0;
+  double renderer_s = 1e300, bare_s = 1e300, frame_s = 1e300;
+  for (int run = 0; run < 3; ++run) {
+    auto t0 = std::chrono::steady_clock::now();
+    f = render::render_frame(world, model, fixed);
+    renderer_s = std::min(renderer_s, seconds_since(t0));
+    t0 = std::chrono::steady_clock::now();
+    bare_rays = render::trace_bare(world, model, fixed);
+    bare_s = std::min(bare_s, seconds_since(t0));
+    t0 = std::chrono::steady_clock::now();
+    full_frame = render::render_frame(world, model, full);
+    frame_s = std::min(frame_s, seconds_since(t0));
+  }
   const double renderer_rays = static_cast<double>(f.primary_rays + f.shadow_rays);
   return {{"renderer_rays_per_s", renderer_rays / renderer_s},
           {"embree_rays_per_s", static_cast<double>(bare_rays) / bare_s},

@@ -183,6 +183,7 @@ class Tracer {
   Tracer(const World& w, const camera::RayTable& table, bool shadows)
       : world_(w), table_(table), shader_(w), shadows_(shadows) {
     rtcInitIntersectContext(&ctx_);
+    ctx_.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;  // a packet holds the samples of one pixel
   }
 
   // Traces up to 16 samples; shading == false traces the same rays without any shading (bare).
@@ -276,33 +277,48 @@ class Tracer {
     }
   }
 
-  // The pixel-centre ray: object id and exact range.
-  void centre(double x, double y, float& depth, uint16_t& id) {
-    depth = kInf;
-    id = 0;
-    camera::Ray ray;
-    if (!table_.lookup(x, y, ray)) return;
-    const Vec3d o = ray.origin - world_.origin();
-    RTCRayHit rh;
-    rh.ray.org_x = static_cast<float>(o.x());
-    rh.ray.org_y = static_cast<float>(o.y());
-    rh.ray.org_z = static_cast<float>(o.z());
-    rh.ray.dir_x = static_cast<float>(ray.direction.x());
-    rh.ray.dir_y = static_cast<float>(ray.direction.y());
-    rh.ray.dir_z = static_cast<float>(ray.direction.z());
-    rh.ray.tnear = 0;
-    rh.ray.tfar = kInf;
-    rh.ray.time = 0;
-    rh.ray.mask = 0xffffffffu;
-    rh.ray.id = 0;
-    rh.ray.flags = 0;
-    rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
-    rtcIntersect1(world_.handle(), &ctx_, &rh);
-    if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) return;
-    const Surface su = shader_.surface(rh.hit.geomID, rh.hit.primID, rh.hit.u, rh.hit.v,
-                                       Vec3d(rh.hit.Ng_x, rh.hit.Ng_y, rh.hit.Ng_z), o, ray.direction, rh.ray.tfar);
-    depth = static_cast<float>(su.t);
-    id = world_.object(rh.hit.geomID).id;
+  // The pixel-centre rays of up to 16 pixels (x0 .. x0+n-1 of row y), as one coherent packet:
+  // object ids and exact ranges. shading == false: the same rays, bare (no surface evaluation).
+  void centres(int x0, int y, int n, float* depth, uint16_t* id, uint64_t& rays, bool shading) {
+    alignas(64) int valid[16];
+    alignas(64) RTCRayHit16 rh;
+    Vec3d org[16], dir[16];
+    for (int i = 0; i < 16; ++i) {
+      valid[i] = 0;
+      if (i >= n) continue;
+      depth[i] = kInf;
+      id[i] = 0;
+      camera::Ray ray;
+      if (!table_.lookup(x0 + i, y, ray)) continue;
+      org[i] = ray.origin - world_.origin();
+      dir[i] = ray.direction;
+      valid[i] = -1;
+      rh.ray.org_x[i] = static_cast<float>(org[i].x());
+      rh.ray.org_y[i] = static_cast<float>(org[i].y());
+      rh.ray.org_z[i] = static_cast<float>(org[i].z());
+      rh.ray.dir_x[i] = static_cast<float>(dir[i].x());
+      rh.ray.dir_y[i] = static_cast<float>(dir[i].y());
+      rh.ray.dir_z[i] = static_cast<float>(dir[i].z());
+      rh.ray.tnear[i] = 0;
+      rh.ray.tfar[i] = kInf;
+      rh.ray.time[i] = 0;
+      rh.ray.mask[i] = 0xffffffffu;
+      rh.ray.id[i] = static_cast<unsigned>(i);
+      rh.ray.flags[i] = 0;
+      rh.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
+      ++rays;
+    }
+    rtcIntersect16(valid, world_.handle(), &ctx_, &rh);
+    if (!shading) return;
+    for (int i = 0; i < n; ++i) {
+      const unsigned g = rh.hit.geomID[i];
+      if (!valid[i] || g == RTC_INVALID_GEOMETRY_ID) continue;
+      const Surface su = shader_.surface(g, rh.hit.primID[i], rh.hit.u[i], rh.hit.v[i],
+                                         Vec3d(rh.hit.Ng_x[i], rh.hit.Ng_y[i], rh.hit.Ng_z[i]), org[i], dir[i],
+                                         rh.ray.tfar[i]);
+      depth[i] = static_cast<float>(su.t);
+      id[i] = world_.object(g).id;
+    }
   }
 
  private:
@@ -386,7 +402,10 @@ Frame render_frame(const World& world, const camera::CameraModel& model, const R
         ++nr;
       }
       f.radiance[pix] = static_cast<float>(sum / total);
-      tracer.centre(x, y, f.depth[pix], f.ids[pix]);
+    }
+    const size_t row = static_cast<size_t>(y) * w;
+    for (int x = 0; x < w; x += 16) {
+      tracer.centres(x, y, std::min(16, w - x), &f.depth[row + static_cast<size_t>(x)], &f.ids[row + static_cast<size_t>(x)], np, true);
     }
     primary += np;
     shadow += ns;
@@ -421,6 +440,9 @@ uint64_t trace_bare(const World& world, const camera::CameraModel& model, const 
       const int n = stratified(rng, pix, 0, k, o.spp, x, y, samples.data());
       for (int b = 0; b < n; b += 16) tracer.trace(&samples[static_cast<size_t>(b)], std::min(16, n - b), res, np, ns, false);
     }
+    float depth[16];
+    uint16_t id[16];
+    for (int x = 0; x < w; x += 16) tracer.centres(x, y, std::min(16, w - x), depth, id, np, false);
     rays += np + ns;
   });
   return rays;

@@ -40,7 +40,7 @@ struct Frame {
   std::vector<float> depth;     // range along the pixel-centre ray, metres; +inf where it hits nothing
   std::vector<uint16_t> ids;    // object id (World object id) at the pixel centre, 0 = sky
   SensorImage image;            // radiance through the sensor model
-  uint64_t primary_rays = 0, shadow_rays = 0;
+  uint64_t primary_rays = 0, shadow_rays = 0;  // primary includes the pixel-centre rays
   uint64_t refined_pixels = 0;
 };
 
@@ -48,8 +48,8 @@ struct Frame {
 Frame render_frame(const World& world, const camera::CameraModel& model_in_site, const RenderOptions& options);
 
 // The traversal limit for the same rays: regenerates exactly the primary rays of
-// render_frame(…, adaptive = false) and their shadow rays, and traces them with bare Embree calls,
-// no shading. Returns the number of rays traced.
+// render_frame(…, adaptive = false), their shadow rays and the pixel-centre rays, and traces them
+// with bare Embree calls, no shading. Returns the number of rays traced.
 uint64_t trace_bare(const World& world, const camera::CameraModel& model_in_site, const RenderOptions& options);
 
 // A retro-reflector's radiance gain over a white Lambertian surface lit the same way.

@@ -22,12 +22,15 @@ float Texture::sample(float u, float v) const {
   const double y = wrap01(v) * height - 0.5;
   const double fx0 = std::floor(x), fy0 = std::floor(y);
   const double fx = x - fx0, fy = y - fy0;
-  auto wrap = [](int i, int n) { return i < 0 ? i + n : (i >= n ? i - n : i); };
-  const int i0 = wrap(static_cast<int>(fx0), width), i1 = wrap(static_cast<int>(fx0) + 1, width);
-  const int j0 = wrap(static_cast<int>(fy0), height), j1 = wrap(static_cast<int>(fy0) + 1, height);
-  auto at = [&](int i, int j) { return static_cast<double>(albedo[static_cast<size_t>(j) * width + i]); };
-  const double top = at(i0, j0) + fx * (at(i1, j0) - at(i0, j0));
-  const double bottom = at(i0, j1) + fx * (at(i1, j1) - at(i0, j1));
+  // x is in [-0.5, width - 0.5), so one neighbour at most wraps.
+  const int i0 = static_cast<int>(fx0) < 0 ? width - 1 : static_cast<int>(fx0);
+  const int i1 = i0 + 1 == width ? 0 : i0 + 1;
+  const int j0 = static_cast<int>(fy0) < 0 ? height - 1 : static_cast<int>(fy0);
+  const int j1 = j0 + 1 == height ? 0 : j0 + 1;
+  const float* r0 = &albedo[static_cast<size_t>(j0) * width];
+  const float* r1 = &albedo[static_cast<size_t>(j1) * width];
+  const double top = r0[i0] + fx * (r0[i1] - r0[i0]);
+  const double bottom = r1[i0] + fx * (r1[i1] - r1[i0]);
   return static_cast<float>(top + fy * (bottom - top));
 }
 

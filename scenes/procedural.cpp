@@ -20,6 +20,10 @@ namespace mastsim::scenes {
 namespace {
 
 constexpr double kPi = 3.141592653589793;
+// Gradient noise decorrelates within about a third of its lattice spacing: with the coarsest
+// lattice this many correlation lengths wide, the relief's autocorrelation falls to about 1/e at
+// a lag of correlation_m (calibrated over seeds, see tests/scenes/procedural_test.cpp).
+constexpr double kLatticePerCorrelation = 2.8;
 
 double fade(double t) { return t * t * t * (t * (t * 6.0 - 15.0) + 10.0); }
 
@@ -262,9 +266,9 @@ Mesh generate_rock(uint64_t seed, const RockSpec& spec) {
 
   // Radial noise: fBm of 3-D gradient noise on the unit sphere, standardised over the vertices.
   std::vector<double> noise(nv, 0.0);
-  for (int o = 0; o < 5; ++o) {
+  for (int o = 0; o < 4; ++o) {
     const CounterRng rng(stream_key(seed, static_cast<uint64_t>(o), "rock.shape"));
-    const double freq = 1.3 * std::pow(2.0, o), amp = std::pow(0.5, o);
+    const double freq = 1.1 * std::pow(2.0, o), amp = std::pow(0.45, o);
     const double ox = 100.0 * rng.uniform(1u << 20), oy = 100.0 * rng.uniform(1u << 21), oz = 100.0 * rng.uniform(1u << 22);
     for (size_t k = 0; k < nv; ++k) {
       const auto& d = sphere.dirs[k];
@@ -374,7 +378,7 @@ Terrain generate_terrain(uint64_t seed, const TerrainSpec& spec) {
   const double spacing = spec.size_m / n;
   const double gain = std::pow(2.0, -spec.hurst);
   for (int o = 0; o < 12; ++o) {
-    const double cell = spec.correlation_m / std::pow(2.0, o);
+    const double cell = kLatticePerCorrelation * spec.correlation_m / std::pow(2.0, o);
     if (o > 0 && cell < 2.0 * spacing) break;
     const CounterRng rng(stream_key(seed, static_cast<uint64_t>(o), "terrain.relief"));
     const double angle = 0.7 + 1.3 * o, c = std::cos(angle), s = std::sin(angle);
@@ -483,7 +487,7 @@ std::vector<ShippedRock> shipped_rocks() {
   };
   return {{"rock_a.glb", 101, spec(0.25, 1.25, 0.55, 0.10)},
           {"rock_b.glb", 202, spec(0.35, 1.60, 0.45, 0.12)},
-          {"rock_c.glb", 303, spec(0.18, 1.10, 0.70, 0.16)}};
+          {"rock_c.glb", 303, spec(0.18, 1.10, 0.70, 0.13)}};
 }
 
 std::vector<std::filesystem::path> regenerate_assets(const std::filesystem::path& dir) {

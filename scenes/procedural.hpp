@@ -41,7 +41,7 @@ struct TerrainSpec {
   double size_m = 20.0;         // side of the square, centred on the origin in the x-y plane
   double resolution_m = 0.10;   // grid spacing: the side is split into round(size / resolution) cells
   double relief_m = 0.05;       // rms height over the grid vertices (exact, after removing the mean)
-  double correlation_m = 1.0;   // lattice spacing of the coarsest noise octave ~ correlation length
+  double correlation_m = 1.0;   // correlation length: the autocorrelation is ~1/e at this lag
   double hurst = 0.8;           // fractal roughness: octave amplitudes fall by 2^-hurst, in (0, 1.5]
   double texture_tile_m = 4.0;  // the albedo texture repeats every texture_tile_m along x and y
   int texture_size = 512;       // texels per side of the tile, 4..4096
@@ -70,8 +70,8 @@ struct Terrain {
   Eigen::Vector3d normal_at(double x, double y) const;
 };
 
-// Seeded fractal relief (gradient-noise fBm with octaves from correlation_m down to twice the
-// grid spacing), its mean removed and scaled so the rms over the vertices is relief_m, and a tiled
+// Seeded fractal relief (gradient-noise fBm, octaves from a lattice of 2.8 correlation_m down to
+// twice the grid spacing, each rotated and offset to hide the lattice), its mean removed and scaled so the rms over the vertices is relief_m, and a tiled
 // Mars-like albedo texture (linear luminance ~0.2-0.3 with pebbles and speckle).
 // Throws std::invalid_argument for a spec that is not positive or has more than 4096 cells a side.
 Terrain generate_terrain(uint64_t seed, const TerrainSpec& spec);

@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Geometry>
 #include <cmath>
 #include <limits>
 #include <nlohmann/json.hpp>
@@ -224,7 +225,9 @@ std::string error_field(const std::filesystem::path& path, const std::string& me
     EXPECT_EQ(e.source(), path.string());
     EXPECT_EQ(e.line(), 0);
     EXPECT_NE(std::string(e.what()).find(path.string()), std::string::npos) << e.what();
-    if (!message_part.empty()) EXPECT_NE(std::string(e.what()).find(message_part), std::string::npos) << e.what();
+    if (!message_part.empty()) {
+      EXPECT_NE(std::string(e.what()).find(message_part), std::string::npos) << e.what();
+    }
     return e.field();
   } catch (const std::exception& e) {
     ADD_FAILURE() << "not an InputError: " << e.what();

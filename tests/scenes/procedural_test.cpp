@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -313,7 +314,9 @@ TEST(Terrain, RmsReliefMatchesTheSpec) {
   }
   EXPECT_NEAR(std::sqrt(s2 / samples) / spec.relief_m, 1.0, 0.05);
 
-  // Correlated at the grid scale, mostly decorrelated beyond correlation_m.
+  // Correlation: near 1 at the grid scale, ~1/e at correlation_m (0.33-0.41 over eight seeds;
+  // the 20 m patch holds ~400 correlation areas, so the estimate scatters by ~0.05), ~0 at twice
+  // correlation_m.
   auto corr = [&](int lag) {
     double c = 0, v = 0;
     for (int i = 0; i + lag <= t.cells; ++i) {
@@ -327,7 +330,8 @@ TEST(Terrain, RmsReliefMatchesTheSpec) {
     return c / v;
   };
   EXPECT_GT(corr(1), 0.9);
-  EXPECT_LT(corr(20), 0.5);  // 2 correlation lengths
+  EXPECT_NEAR(corr(10), std::exp(-1.0), 0.15);
+  EXPECT_LT(std::abs(corr(20)), 0.2);
 }
 
 TEST(Terrain, DeterministicAndSeedsDiffer) {
