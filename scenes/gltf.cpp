@@ -250,7 +250,10 @@ class Loader {
     const int csize = tinygltf::GetComponentSizeInBytes(static_cast<uint32_t>(a.componentType));
     if (csize <= 0 || v.components <= 0) fail(field, name + " has an unknown component type");
     const size_t element = static_cast<size_t>(csize) * static_cast<size_t>(v.components);
-    if (a.bufferView < 0) return v;  // zeros
+    if (a.bufferView < 0) {  // all zeros: no data bounds the count
+      if (v.count > (size_t{1} << 26)) fail(field, name + " has too many elements for an accessor without data");
+      return v;
+    }
     if (static_cast<size_t>(a.bufferView) >= m_.bufferViews.size()) {
       fail(field, name + ": no bufferView " + std::to_string(a.bufferView));
     }

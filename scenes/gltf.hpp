@@ -31,7 +31,7 @@ Mesh load_gltf(const std::filesystem::path& path);
 // The bytes of a .glb holding `mesh`: POSITION, NORMAL (area-weighted vertex normals), TEXCOORD_0
 // (when the mesh has uvs), indices (16-bit when there are at most 65536 vertices, else 32-bit),
 // one material with baseColorFactor (base_albedo, base_albedo, base_albedo, 1) and, when the mesh
-// has a texture, baseColorTexture as an embedded 8-bit grey PNG of the sRGB-encoded albedo.
+// has a texture and uvs, baseColorTexture as an embedded 8-bit grey PNG of the sRGB-encoded albedo.
 // Deterministic: the same mesh gives the same bytes. Throws std::invalid_argument for a mesh that
 // is not valid (no triangle, indices out of range, uv count mismatch, non-finite positions).
 std::string encode_glb(const Mesh& mesh);

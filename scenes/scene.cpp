@@ -198,7 +198,11 @@ Rock parse_rock(const Node& n, const Scene& scene, const std::filesystem::path& 
     if (!g.raw().is_string()) g.fail("must be a file name");
     std::filesystem::path file = g.raw().get<std::string>();
     if (file.is_relative()) file = base_dir / file;
-    r.mesh = std::make_shared<const Mesh>(load_gltf(file));
+    try {
+      r.mesh = std::make_shared<const Mesh>(load_gltf(file));
+    } catch (const InputError& e) {
+      g.fail(e.what());  // names the scene field and, inside, the asset's own file and field
+    }
   } else {
     const Node g = n.at("generate");
     g.allow_only({"seed", "size_m", "elongation", "flatness", "roughness"});

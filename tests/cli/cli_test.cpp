@@ -4,7 +4,10 @@
 // and stderr redirected to files in a per-test temporary directory.
 #include "tests/cli/cli_util.hpp"
 
+
 namespace {
+
+using namespace clitest;
 
 // ---------------------------------------------------------------------------------------------
 // The bad-input table.
@@ -286,26 +289,6 @@ TEST_F(CliTest, UnprojectGivesOriginAndUnitDirection) {
   for (const auto& t : tokens(out)) EXPECT_TRUE(is_g17(t)) << t;
 }
 
-void CliTest::round_trip(const std::string& model, const std::vector<std::array<double, 2>>& px,
-                         double tol) {
-  std::string input;
-  for (const auto& p : px) input += fmt(p[0]) + " " + fmt(p[1]) + "\n";
-  const auto rays = numbers(ok({"cmod", "unproject", model}, input));
-  ASSERT_EQ(rays.size(), px.size());
-  std::vector<std::array<double, 3>> pts;
-  for (const auto& r : rays) {
-    ASSERT_EQ(r.size(), 6u);
-    EXPECT_NEAR(std::hypot(r[3], r[4], r[5]), 1.0, 1e-12);
-    pts.push_back({r[0] + 20 * r[3], r[1] + 20 * r[4], r[2] + 20 * r[5]});
-  }
-  const auto back = numbers(ok({"cmod", "project", model}, points_text(pts)));
-  ASSERT_EQ(back.size(), px.size());
-  for (size_t i = 0; i < back.size(); ++i) {
-    ASSERT_EQ(back[i].size(), 2u);
-    EXPECT_NEAR(back[i][0], px[i][0], tol) << model << " pixel " << i;
-    EXPECT_NEAR(back[i][1], px[i][1], tol) << model << " pixel " << i;
-  }
-}
 
 TEST_F(CliTest, UnprojectThenProjectRoundTrips) {
   round_trip(kExample.string(), {{0, 0}, {100, 900}, {511.5, 511.5}, {1023, 1023}}, 1e-6);
@@ -589,3 +572,25 @@ TEST_F(CliTest, UsageErrorsExitTwoWithOneLine) {
 }
 
 }  // namespace
+
+// Unprojects `px`, projects the points 20 m along the rays, and expects `px` back within `tol`.
+void clitest::CliTest::round_trip(const std::string& model, const std::vector<std::array<double, 2>>& px,
+                         double tol) {
+  std::string input;
+  for (const auto& p : px) input += clitest::fmt(p[0]) + " " + clitest::fmt(p[1]) + "\n";
+  const auto rays = clitest::numbers(ok({"cmod", "unproject", model}, input));
+  ASSERT_EQ(rays.size(), px.size());
+  std::vector<std::array<double, 3>> pts;
+  for (const auto& r : rays) {
+    ASSERT_EQ(r.size(), 6u);
+    EXPECT_NEAR(std::hypot(r[3], r[4], r[5]), 1.0, 1e-12);
+    pts.push_back({r[0] + 20 * r[3], r[1] + 20 * r[4], r[2] + 20 * r[5]});
+  }
+  const auto back = clitest::numbers(ok({"cmod", "project", model}, points_text(pts)));
+  ASSERT_EQ(back.size(), px.size());
+  for (size_t i = 0; i < back.size(); ++i) {
+    ASSERT_EQ(back[i].size(), 2u);
+    EXPECT_NEAR(back[i][0], px[i][0], tol) << model << " pixel " << i;
+    EXPECT_NEAR(back[i][1], px[i][1], tol) << model << " pixel " << i;
+  }
+}

@@ -19,36 +19,36 @@
 #include <string>
 #include <vector>
 
-namespace {
+namespace clitest {
 
 namespace fs = std::filesystem;
 
-const fs::path kBadDir = fs::path(MASTSIM_SOURCE_DIR) / "tests" / "data" / "bad_models";
-const fs::path kGoodDir = fs::path(MASTSIM_SOURCE_DIR) / "tests" / "data" / "good_models";
-const fs::path kFlightDir = fs::path(MASTSIM_SHARED_DIR) / "ref" / "flight-models";
+inline const fs::path kBadDir = fs::path(MASTSIM_SOURCE_DIR) / "tests" / "data" / "bad_models";
+inline const fs::path kGoodDir = fs::path(MASTSIM_SOURCE_DIR) / "tests" / "data" / "good_models";
+inline const fs::path kFlightDir = fs::path(MASTSIM_SHARED_DIR) / "ref" / "flight-models";
 // The CAHVOR model of cahvor.md section 7.2; every committed bad file is this with one defect.
-const fs::path kExample = kGoodDir / "example.cahvor";
-const fs::path kExampleCahvore = kGoodDir / "example.cahvore";
+inline const fs::path kExample = kGoodDir / "example.cahvor";
+inline const fs::path kExampleCahvore = kGoodDir / "example.cahvore";
 
-std::string read_text(const fs::path& p) {
+inline std::string read_text(const fs::path& p) {
   std::ifstream in(p, std::ios::binary);
   return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
 }
 
-void write_text(const fs::path& p, const std::string& text) {
+inline void write_text(const fs::path& p, const std::string& text) {
   std::ofstream out(p, std::ios::binary);
   out << text;
   ASSERT_TRUE(out.good()) << p;
 }
 
 // Single-quotes a word for /bin/sh.
-std::string sh_quote(const std::string& s) {
+inline std::string sh_quote(const std::string& s) {
   std::string out = "'";
   for (const char c : s) out += c == '\'' ? std::string("'\\''") : std::string(1, c);
   return out + "'";
 }
 
-std::vector<std::string> split_lines(const std::string& s) {
+inline std::vector<std::string> split_lines(const std::string& s) {
   std::vector<std::string> out;
   std::istringstream in(s);
   std::string line;
@@ -56,7 +56,7 @@ std::vector<std::string> split_lines(const std::string& s) {
   return out;
 }
 
-std::vector<std::string> tokens(const std::string& s) {
+inline std::vector<std::string> tokens(const std::string& s) {
   std::vector<std::string> out;
   std::istringstream in(s);
   std::string t;
@@ -64,7 +64,7 @@ std::vector<std::string> tokens(const std::string& s) {
   return out;
 }
 
-double to_double(const std::string& s) {
+inline double to_double(const std::string& s) {
   char* end = nullptr;
   const double x = std::strtod(s.c_str(), &end);
   EXPECT_TRUE(end != s.c_str() && *end == '\0') << "not a number: '" << s << "'";
@@ -72,7 +72,7 @@ double to_double(const std::string& s) {
 }
 
 // Rows of numbers, one vector per output line.
-std::vector<std::vector<double>> numbers(const std::string& out) {
+inline std::vector<std::vector<double>> numbers(const std::string& out) {
   std::vector<std::vector<double>> rows;
   for (const auto& line : split_lines(out)) {
     std::vector<double> row;
@@ -83,14 +83,14 @@ std::vector<std::vector<double>> numbers(const std::string& out) {
 }
 
 // True when `tok` is exactly what printf("%.17g") makes of the number it denotes.
-bool is_g17(const std::string& tok) {
+inline bool is_g17(const std::string& tok) {
   char buf[64];
   std::snprintf(buf, sizeof buf, "%.17g", std::strtod(tok.c_str(), nullptr));
   return tok == buf;
 }
 
 // Significant digits in a decimal token such as "-1.3688244538442431e-07".
-int significant_digits(const std::string& tok) {
+inline int significant_digits(const std::string& tok) {
   std::string m = tok.substr(0, tok.find_first_of("eE"));
   m.erase(std::remove_if(m.begin(), m.end(), [](char c) { return !std::isdigit(static_cast<unsigned char>(c)); }),
           m.end());
@@ -99,10 +99,10 @@ int significant_digits(const std::string& tok) {
 }
 
 // Minimal reads of `cmod info` output (flat JSON object, nlohmann dump(2)).
-bool json_has(const std::string& json, const std::string& key) {
+inline bool json_has(const std::string& json, const std::string& key) {
   return json.find("\"" + key + "\":") != std::string::npos;
 }
-double json_number(const std::string& json, const std::string& key) {
+inline double json_number(const std::string& json, const std::string& key) {
   std::smatch m;
   const std::regex re("\"" + key + "\":\\s*(-?[0-9][0-9.eE+-]*)");
   if (!std::regex_search(json, m, re)) {
@@ -111,7 +111,7 @@ double json_number(const std::string& json, const std::string& key) {
   }
   return to_double(m[1].str());
 }
-std::string json_string(const std::string& json, const std::string& key) {
+inline std::string json_string(const std::string& json, const std::string& key) {
   std::smatch m;
   const std::regex re("\"" + key + "\":\\s*\"([^\"]*)\"");
   if (!std::regex_search(json, m, re)) {
@@ -121,7 +121,7 @@ std::string json_string(const std::string& json, const std::string& key) {
   return m[1].str();
 }
 
-std::string fmt(double x) {
+inline std::string fmt(double x) {
   char buf[64];
   std::snprintf(buf, sizeof buf, "%.17g", x);
   return buf;
@@ -134,7 +134,7 @@ struct Result {
 
 // Checks the one-line error contract: exit 2, empty stdout, stderr exactly one line beginning
 // "mastsim: SOURCE:LINE: FIELD: " (or "mastsim: SOURCE: FIELD: " when line is 0).
-void expect_input_error(const Result& r, const std::string& source, int line, const std::string& field,
+inline void expect_input_error(const Result& r, const std::string& source, int line, const std::string& field,
                         bool stdout_empty = true) {
   EXPECT_EQ(r.status, 2) << r.err;
   if (stdout_empty) {
@@ -205,4 +205,4 @@ class CliTest : public ::testing::Test {
   int runs_ = 0;
 };
 
-}  // namespace
+}  // namespace clitest

@@ -1,0 +1,152 @@
+// `mastsim render`: the output files, byte-identical reruns (also across thread counts), truth
+// that matches the written model, and bad scenes that leave nothing behind.
+#include <nlohmann/json.hpp>
+
+#include "camera/model_file.hpp"
+#include "tests/cli/cli_util.hpp"
+
+namespace {
+
+using namespace clitest;
+
+// A small scene that renders in a fraction of a second: one ideal camera, one board, a patch of
+// terrain, no rover body.
+const char* kSmallScene = R"({"mastsim_scene": 1, "name": "small",
+  "terrain": {"seed": 3, "size_m": 8, "resolution_m": 0.2, "relief_m": 0.02},
+  "rover": {"body": false, "cameras": [{"name": "cam", "mount": "body", "kind": "CAHVOR", "width": 96, "height": 72,
+    "focal_mm": 6, "pixel_um": 30, "position_m": [0, 0, -1], "pitch_deg": -10, "seed": 4}]},
+  "boards": [{"name": "b", "position_m": [3, 0, -0.8], "rows": 3, "cols": 3, "spacing_m": 0.15,
+    "dot_diameter_m": 0.08, "margin_m": 0.15}],
+  "bricks": [{"name": "k", "position_m": [2.2, 0.6, 0], "on_ground": true}]
+})";
+
+class RenderCli : public CliTest {
+ protected:
+  fs::path scene() {
+    const fs::path p = dir_ / "small.json";
+    if (!fs::exists(p)) write_text(p, kSmallScene);
+    return p;
+  }
+  Result render(const fs::path& out, std::vector<std::string> extra = {}) {
+    std::vector<std::string> args = {"render", scene().string(), "--camera", "cam", "--spp", "4", "--out", out.string()};
+    args.insert(args.end(), extra.begin(), extra.end());
+    return run(args);
+  }
+};
+
+TEST_F(RenderCli, WritesTheContractFiles) {
+  const fs::path out = dir_ / "view";
+  const Result r = render(out);
+  ASSERT_EQ(r.status, 0) << r.err;
+  for (const char* f : {"image.png", "depth.exr", "ids.png", "camera.cahvor", "truth.json"}) {
+    EXPECT_TRUE(fs::exists(out / f)) << f;
+  }
+  const auto truth = nlohmann::json::parse(read_text(out / "truth.json"));
+  for (const char* k : {"pixel_convention", "camera", "model", "frame", "width", "height", "pan_rad", "tilt_rad", "seed",
+                        "spp", "features"}) {
+    EXPECT_TRUE(truth.contains(k)) << k;
+  }
+  EXPECT_EQ(truth["model"], "camera.cahvor");
+  EXPECT_EQ(truth["frame"], "site");
+  EXPECT_EQ(truth["width"], 96);
+  std::set<std::string> kinds;
+  for (const auto& f : truth["features"]) kinds.insert(f["kind"].get<std::string>());
+  EXPECT_EQ(kinds, (std::set<std::string>{"dot", "tape", "tag_corner", "brick_corner", "prism"}));
+}
+
+TEST_F(RenderCli, TruthUvIsTheProjectionThroughTheWrittenModel) {
+  const fs::path out = dir_ / "view";
+  ASSERT_EQ(render(out).status, 0);
+  const auto model = mastsim::camera::read_model_file(out / "camera.cahvor");
+  const auto truth = nlohmann::json::parse(read_text(out / "truth.json"));
+  int checked = 0, visible = 0;
+  for (const auto& f : truth["features"]) {
+    if (f["uv"].is_null()) continue;
+    const Eigen::Vector3d xyz(f["xyz"][0], f["xyz"][1], f["xyz"][2]);
+    const auto q = mastsim::camera::project(model, xyz);
+    ASSERT_TRUE(q) << f["id"];
+    EXPECT_LT((*q - Eigen::Vector2d(f["uv"][0], f["uv"][1])).norm(), 1e-9) << f["id"];
+    ++checked;
+    visible += f["visible"].get<bool>();
+  }
+  EXPECT_GT(checked, 10);
+  EXPECT_GT(visible, 5);
+}
+
+TEST_F(RenderCli, SameBytesTwiceAndForOneOrTwoThreads) {
+  const fs::path a = dir_ / "a", b = dir_ / "b", c = dir_ / "c";
+  ASSERT_EQ(render(a, {"--threads", "1"}).status, 0);
+  ASSERT_EQ(render(b, {"--threads", "1"}).status, 0);
+  ASSERT_EQ(render(c, {"--threads", "2"}).status, 0);
+  for (const char* f : {"image.png", "depth.exr", "ids.png", "camera.cahvor", "truth.json"}) {
+    EXPECT_EQ(read_text(a / f), read_text(b / f)) << f << " differs between two runs";
+    EXPECT_EQ(read_text(a / f), read_text(c / f)) << f << " differs between 1 and 2 threads";
+  }
+  // A different seed changes the noise.
+  const fs::path d = dir_ / "d";
+  ASSERT_EQ(render(d, {"--seed", "2"}).status, 0);
+  EXPECT_NE(read_text(a / "image.png"), read_text(d / "image.png"));
+}
+
+struct BadScene {
+  const char* name;
+  std::string text;  // the whole scene file
+  const char* field; // the JSON path named in the error
+};
+
+std::string with(const std::string& from, const std::string& to) {
+  std::string s = kSmallScene;
+  const size_t at = s.find(from);
+  EXPECT_NE(at, std::string::npos) << from;
+  return s.replace(at, from.size(), to);
+}
+
+std::vector<BadScene> bad_scenes() {
+  return {
+      {"not_json", "{\"mastsim_scene\": 1,", "json"},
+      {"no_version", with("\"mastsim_scene\": 1,", ""), "mastsim_scene"},
+      {"future_version", with("\"mastsim_scene\": 1", "\"mastsim_scene\": 7"), "mastsim_scene"},
+      {"unknown_top_field", with("\"name\": \"small\"", "\"nmae\": \"small\""), "nmae"},
+      {"negative_spacing", with("\"spacing_m\": 0.15", "\"spacing_m\": -0.15"), "boards[0].spacing_m"},
+      {"dots_overlap", with("\"dot_diameter_m\": 0.08", "\"dot_diameter_m\": 0.2"), "boards[0].dot_diameter_m"},
+      {"position_not_vector", with("\"position_m\": [3, 0, -0.8]", "\"position_m\": [3, 0]"), "boards[0].position_m"},
+      {"rows_not_integer", with("\"rows\": 3", "\"rows\": 3.5"), "boards[0].rows"},
+      {"string_for_number", with("\"relief_m\": 0.02", "\"relief_m\": \"high\""), "terrain.relief_m"},
+      {"bad_camera_kind", with("\"kind\": \"CAHVOR\"", "\"kind\": \"PINHOLE\""), "rover.cameras[0].kind"},
+      {"bad_mount", with("\"mount\": \"body\"", "\"mount\": \"wheel\""), "rover.cameras[0].mount"},
+      {"missing_camera_position", with("\"position_m\": [0, 0, -1], ", ""), "rover.cameras[0].position_m"},
+      {"brick_tapes_do_not_fit", with("\"on_ground\": true", "\"on_ground\": true, \"tape_inset_m\": 0.2"), "bricks[0]"},
+      {"rock_without_source", with("\"bricks\"", "\"rocks\": [{\"position_m\": [1, 1]}], \"bricks\""), "rocks[0]"},
+      {"rock_missing_gltf", with("\"bricks\"", "\"rocks\": [{\"position_m\": [1, 1], \"gltf\": \"nope.glb\"}], \"bricks\""), "rocks[0].gltf"},
+      {"terrain_too_fine", with("\"resolution_m\": 0.2", "\"resolution_m\": 0.0001"), "terrain"},
+  };
+}
+
+TEST_F(RenderCli, BadScenesExitTwoAndLeaveNothing) {
+  const auto cases = bad_scenes();
+  ASSERT_GE(cases.size(), 10u);
+  for (const BadScene& c : cases) {
+    const fs::path file = dir_ / (std::string(c.name) + ".json");
+    write_text(file, c.text);
+    const fs::path out = dir_ / (std::string("out_") + c.name);
+    const Result r = run({"render", file.string(), "--camera", "cam", "--out", out.string()});
+    EXPECT_EQ(r.status, 2) << c.name << ": " << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << c.name << ": " << r.err;
+    EXPECT_NE(r.err.find(file.filename().string()), std::string::npos) << c.name << ": " << r.err;
+    if (*c.field) {
+      EXPECT_NE(r.err.find(std::string(": ") + c.field + ": "), std::string::npos) << c.name << ": " << r.err;
+    }
+    EXPECT_FALSE(fs::exists(out)) << c.name << " left " << out;
+  }
+}
+
+TEST_F(RenderCli, BadFlagsExitTwo) {
+  const fs::path out = dir_ / "x";
+  EXPECT_EQ(run({"render", scene().string(), "--camera", "nope", "--out", out.string()}).status, 2);
+  EXPECT_EQ(run({"render", scene().string(), "--camera", "cam", "--spp", "0", "--out", out.string()}).status, 2);
+  EXPECT_EQ(run({"render", scene().string(), "--camera", "cam", "--bits", "10", "--out", out.string()}).status, 2);
+  EXPECT_EQ(run({"render", (dir_ / "missing.json").string(), "--camera", "cam", "--out", out.string()}).status, 2);
+  EXPECT_FALSE(fs::exists(out));
+}
+
+}  // namespace
