@@ -28,11 +28,14 @@ mastsim_test(camera DEPS mastsim_camera Ceres::ceres)
 mastsim_test(scenes DEPS mastsim_scenes apriltag::apriltag-utils)
 mastsim_test(harness DEPS mastsim_harness)
 mastsim_test(cli DEPS mastsim_camera)
+mastsim_test(e2e DEPS mastsim_io)
 mastsim_test(io DEPS mastsim_io)
 mastsim_test(render DEPS mastsim_render)
-if(TARGET test_cli)
-  add_dependencies(test_cli mastsim)
-endif()
+foreach(t test_cli test_e2e)
+  if(TARGET ${t})
+    add_dependencies(${t} mastsim)
+  endif()
+endforeach()
 
 # Independent cross-check against mrcal (Debian's python3-mrcal, run by the system python).
 add_test(NAME mrcal_crosscheck

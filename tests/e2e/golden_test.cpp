@@ -1,0 +1,104 @@
+// Image-in-the-loop: re-render the golden views through the CLI and compare with golden/
+// (regenerate with `bash scripts/regenerate-golden.sh`).
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <unistd.h>
+
+#include "io/image_io.hpp"
+
+namespace {
+
+namespace fs = std::filesystem;
+
+// The renderer is deterministic, so on this platform the bytes are identical. The thresholds
+// leave room for another libm rounding a few edge samples differently: a flipped edge sample
+// moves a pixel by at most 1/9 of the contrast (9 spp), about 30 DN.
+constexpr double kMaxChangedFraction = 0.005;  // pixels whose DN differs at all
+constexpr int kMaxDnChange = 40;
+constexpr double kMaxMeanDnChange = 0.1;
+constexpr double kMaxDepthRelative = 1e-5;     // where both hit something
+constexpr double kMaxTruthUvPx = 1e-9;
+
+struct View {
+  const char* name;
+  const char* camera;
+  const char* pan;
+  const char* tilt;
+};
+// Must match scripts/regenerate-golden.sh.
+const View kViews[] = {{"cahv", "mast_cahv", "0.0", "-0.35"},
+                       {"cahvor", "mast_cahvor", "0.25", "-0.45"},
+                       {"cahvore", "body_cahvore", "0", "0"}};
+
+class Golden : public ::testing::TestWithParam<View> {};
+
+TEST_P(Golden, MatchesTheReferenceRender) {
+  const View& v = GetParam();
+  const fs::path golden = fs::path(MASTSIM_SOURCE_DIR) / "golden";
+  const fs::path out = fs::temp_directory_path() / (std::string("mastsim_golden_") + v.name + "_" + std::to_string(::getpid()));
+  fs::remove_all(out);
+  const std::string cmd = std::string(MASTSIM_BINARY) + " render " + (golden / "scene.json").string() + " --camera " +
+                          v.camera + " --pan " + v.pan + " --tilt " + v.tilt + " --spp 9 --seed 3 --out " +
+                          out.string() + " 2>/dev/null";
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+
+  const auto ref = mastsim::io::read_image_u16(golden / v.name / "image.png");
+  const auto img = mastsim::io::read_image_u16(out / "image.png");
+  ASSERT_EQ(ref.width, img.width);
+  ASSERT_EQ(ref.height, img.height);
+  size_t changed = 0;
+  int max_change = 0;
+  double sum = 0;
+  for (size_t i = 0; i < ref.data.size(); ++i) {
+    const int d = std::abs(static_cast<int>(ref.data[i]) - static_cast<int>(img.data[i]));
+    changed += d != 0;
+    max_change = std::max(max_change, d);
+    sum += d;
+  }
+  const double n = static_cast<double>(ref.data.size());
+  EXPECT_LE(changed / n, kMaxChangedFraction) << v.name;
+  EXPECT_LE(max_change, kMaxDnChange) << v.name;
+  EXPECT_LE(sum / n, kMaxMeanDnChange) << v.name;
+
+  const auto dref = mastsim::io::read_exr_float(golden / v.name / "depth.exr");
+  const auto dimg = mastsim::io::read_exr_float(out / "depth.exr");
+  ASSERT_EQ(dref.data.size(), dimg.data.size());
+  size_t hit_mismatch = 0;
+  double worst = 0;
+  for (size_t i = 0; i < dref.data.size(); ++i) {
+    const bool a = std::isfinite(dref.data[i]), b = std::isfinite(dimg.data[i]);
+    if (a != b) {
+      ++hit_mismatch;
+    } else if (a) {
+      worst = std::max(worst, std::abs(static_cast<double>(dref.data[i]) - dimg.data[i]) / dref.data[i]);
+    }
+  }
+  EXPECT_LE(hit_mismatch / n, kMaxChangedFraction) << v.name;
+  EXPECT_LE(worst, kMaxDepthRelative) << v.name;
+
+  std::ifstream fa(golden / v.name / "truth.json"), fb(out / "truth.json");
+  const auto ta = nlohmann::json::parse(fa), tb = nlohmann::json::parse(fb);
+  ASSERT_EQ(ta["features"].size(), tb["features"].size());
+  for (size_t i = 0; i < ta["features"].size(); ++i) {
+    const auto &a = ta["features"][i], &b = tb["features"][i];
+    ASSERT_EQ(a["id"], b["id"]);
+    EXPECT_EQ(a["visible"], b["visible"]) << a["id"];
+    if (a["uv"].is_null()) continue;
+    EXPECT_LT(std::hypot(a["uv"][0].get<double>() - b["uv"][0].get<double>(),
+                         a["uv"][1].get<double>() - b["uv"][1].get<double>()),
+              kMaxTruthUvPx)
+        << a["id"];
+  }
+  fs::remove_all(out);
+}
+
+INSTANTIATE_TEST_SUITE_P(Views, Golden, ::testing::ValuesIn(kViews),
+                         [](const ::testing::TestParamInfo<View>& p) { return std::string(p.param.name); });
+
+}  // namespace
