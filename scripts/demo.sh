@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# `make demo`: the main job. For now a short tour of the camera models on real flight models;
-# later work grows it into the full campaign on the embedded default scene.
+# `make demo`: the main job. Renders the embedded default scene from every camera of the rover
+# (out/demo/<camera>/ and a contact sheet out/demo/views.png), then tours the camera-model tools on
+# real flight models. Later work grows it into the full calibration campaign.
 set -euo pipefail
 BUILD=${1:-build}
 M="$BUILD/mastsim"
@@ -10,29 +11,58 @@ OUT=out/demo
 mkdir -p "$OUT"
 step() { echo "== $*" >&2; }
 
-step "1/5 model summary: K10 left (CAHVOR) and M2020 Navcam (CAHVORE fish-eye)"
+step "1/6 render the default scene from each camera (Pancam and Navcam at the given pan/tilt)"
+# camera pan tilt
+while read -r cam pan tilt; do
+  "$M" render --camera "$cam" --pan "$pan" --tilt "$tilt" --spp 16 --out "$OUT/$cam"
+done <<'VIEWS'
+pancam_left 0.0 -0.10
+pancam_right 0.0 -0.10
+navcam_left 0.0 -0.40
+navcam_right 0.0 -0.40
+hazcam_left 0 0
+hazcam_right 0 0
+VIEWS
+if command -v oiiotool >/dev/null; then
+  oiiotool "$OUT"/pancam_left/image.png "$OUT"/pancam_right/image.png \
+           "$OUT"/navcam_left/image.png "$OUT"/navcam_right/image.png \
+           --mosaic:pad=4 2x2 -o "$OUT/mast_views.png"
+  oiiotool "$OUT"/hazcam_left/image.png "$OUT"/hazcam_right/image.png --mosaic:pad=4 2x1 -o "$OUT/hazcam_views.png"
+  echo "contact sheets: $OUT/mast_views.png $OUT/hazcam_views.png" >&2
+fi
+/usr/bin/python3 - "$OUT" <<'PY'
+import json, sys, os
+out = sys.argv[1]
+print(f"{'camera':14} {'visible dots':>12} {'tapes':>6} {'tag corners':>11} {'prisms':>6}")
+for cam in ["pancam_left", "pancam_right", "navcam_left", "navcam_right", "hazcam_left", "hazcam_right"]:
+    t = json.load(open(os.path.join(out, cam, "truth.json")))
+    count = lambda k: sum(1 for f in t["features"] if f["kind"] == k and f["visible"])
+    print(f"{cam:14} {count('dot'):12d} {count('tape'):6d} {count('tag_corner'):11d} {count('prism'):6d}")
+PY
+
+step "2/6 model summary: K10 left (CAHVOR) and M2020 Navcam (CAHVORE fish-eye)"
 "$M" cmod info "$FLIGHT/k10_black_left.cahvor" | tee "$OUT/k10_left_info.json"
 "$M" cmod info "$FLIGHT/m2020_navcam_left_sol670.cahvore" > "$OUT/m2020_navcam_info.json"
 grep -E '"(kind|hfov_deg|vfov_deg)"' "$OUT/m2020_navcam_info.json"
 
-step "2/5 unproject the image centre and corners, walk 5 m along each ray, project back"
+step "3/6 unproject the image centre and corners, walk 5 m along each ray, project back"
 printf '%s\n' "-0.5 -0.5" "511.5 383.5" "1023.5 767.5" > "$OUT/pixels.txt"
 "$M" cmod unproject "$FLIGHT/k10_black_left.cahvor" < "$OUT/pixels.txt" > "$OUT/rays.txt"
 awk '{printf "%.17g %.17g %.17g\n", $1+5*$4, $2+5*$5, $3+5*$6}' "$OUT/rays.txt" > "$OUT/points.txt"
 "$M" cmod project "$FLIGHT/k10_black_left.cahvor" < "$OUT/points.txt" | paste "$OUT/pixels.txt" - \
   | awk '{printf "pixel (%s, %s) -> 5 m -> (%.12f, %.12f)\n", $1, $2, $3, $4}'
 
-step "3/5 move the model 1 m down and turned 90 degrees about z"
+step "4/6 move the model 1 m down and turned 90 degrees about z"
 "$M" cmod move "$FLIGHT/k10_black_left.cahvor" --rotation 0.7071067811865476 0 0 0.7071067811865476 \
   --translation 0 0 1 --out "$OUT/k10_left_moved.cahvor"
 grep -E '^(C|A) =' "$OUT/k10_left_moved.cahvor"
 
-step "4/5 linearise the fish-eye to CAHV (every output pixel valid)"
+step "5/6 linearise the fish-eye to CAHV (every output pixel valid)"
 "$M" cmod linearize "$FLIGHT/m2020_navcam_left_sol670.cahvore" --width 1280 --height 960 \
   --out "$OUT/m2020_navcam_linear.cahv"
 "$M" cmod info "$OUT/m2020_navcam_linear.cahv" | grep -E '"(kind|hs|hfov_deg)"'
 
-step "5/5 rectify the K10 stereo pair: one A, H, V for both, epipolar lines along rows"
+step "6/6 rectify the K10 stereo pair: one A, H, V for both, epipolar lines along rows"
 "$M" cmod rectify "$FLIGHT/k10_black_left.cahvor" "$FLIGHT/k10_black_right.cahvor" \
   --out-left "$OUT/k10_left_rect.cahv" --out-right "$OUT/k10_right_rect.cahv"
 # The point 5 m along the left camera's central ray: same row in both rectified images.
