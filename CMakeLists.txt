@@ -53,6 +53,16 @@ mastsim_library(geometry DEPS mastsim_core Eigen3::Eigen)
 mastsim_library(camera DEPS mastsim_geometry)
 mastsim_library(rover DEPS mastsim_camera)
 mastsim_library(io DEPS mastsim_rover OpenImageIO::OpenImageIO nlohmann_json::nlohmann_json)
+# The built-in plans (scenes/plans/*.json) are compiled into mastsim_scenes.
+file(GLOB plan_files CONFIGURE_DEPENDS "${PROJECT_SOURCE_DIR}/scenes/plans/*.json")
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${plan_files})
+set(builtin_plans "")
+foreach(f ${plan_files})
+  get_filename_component(plan_name ${f} NAME_WE)
+  file(READ ${f} plan_text)
+  string(APPEND builtin_plans "{\"${plan_name}\", R\"mastsim_plan(${plan_text})mastsim_plan\"},\n")
+endforeach()
+file(CONFIGURE OUTPUT ${PROJECT_BINARY_DIR}/generated/scenes/builtin_plans.inc CONTENT "${builtin_plans}" @ONLY)
 mastsim_library(scenes DEPS mastsim_rover nlohmann_json::nlohmann_json)
 # glTF I/O: tinygltf (with nlohmann json) and stb_image/stb_image_write, header-only; their
 # implementations are compiled once, in scenes/gltf.cpp. tiny_gltf.h includes <stb_image.h>.

@@ -5,6 +5,8 @@ namespace mastsim::cli {
 void register_commands(CLI::App& app, std::function<int()>& run) {
   register_cmod(app, run);
   register_render(app, run);
+  register_rig(app, run);
+  register_dataset(app, run);
 }
 
 }  // namespace mastsim::cli

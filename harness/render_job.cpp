@@ -8,6 +8,7 @@
 #include "camera/model_file.hpp"
 #include "core/atomic_file.hpp"
 #include "core/version.hpp"
+#include "harness/rig_tools.hpp"
 #include "io/image_io.hpp"
 
 namespace mastsim::harness {
@@ -34,8 +35,7 @@ std::function<void(double)> progress_bar(const std::string& label) {
 // The model as it will be read back from its file: the written text is exact, so this is the
 // same model, but taking it from the text makes the guarantee hold by construction.
 camera::CameraModel as_written(const camera::CameraModel& m, std::string& text) {
-  text = camera::format_model(m, {"mastsim true camera model, site frame (x north, y east, z down); " +
-                                      std::string(kPixelConvention)});
+  text = site_model_text(m);  // harness/rig_tools.hpp: the one formatting path `mastsim rig model` shares
   return camera::parse_model(text, "camera model");
 }
 

@@ -5,7 +5,9 @@
 
 namespace mastsim::render {
 
-bool occluded(const World& world, const geometry::Vec3d& from, const geometry::Vec3d& to) {
+double sight_margin(const scenes::Feature& f) { return f.kind == "prism" ? kPrismRadius + 1e-3 : 0.0; }
+
+bool occluded(const World& world, const geometry::Vec3d& from, const geometry::Vec3d& to, double stop_short_m) {
   const geometry::Vec3d o = from - world.origin();
   const geometry::Vec3d d = to - from;
   const double dist = d.norm();
@@ -21,7 +23,7 @@ bool occluded(const World& world, const geometry::Vec3d& from, const geometry::V
   ray.dir_y = static_cast<float>(u.y());
   ray.dir_z = static_cast<float>(u.z());
   ray.tnear = 0;
-  ray.tfar = static_cast<float>(dist - std::max(1e-3, 1e-4 * dist));
+  ray.tfar = static_cast<float>(dist - std::max(1e-3, 1e-4 * dist) - stop_short_m);
   ray.time = 0;
   ray.mask = 0xffffffffu;
   ray.id = 0;
@@ -46,7 +48,7 @@ std::vector<FeatureTruth> feature_truth(const World& world, const camera::Camera
         const auto ray = camera::unproject(model, *q);
         const geometry::Vec3d eye = ray ? ray->origin : model.c();
         const bool facing = f.normal.isZero() || f.normal.dot(eye - f.xyz) > 0;
-        t.visible = facing && !occluded(world, eye, f.xyz);
+        t.visible = facing && !occluded(world, eye, f.xyz, sight_margin(f));
       }
     }
     out.push_back(std::move(t));

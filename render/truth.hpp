@@ -22,7 +22,10 @@ std::vector<FeatureTruth> feature_truth(const World& world, const camera::Camera
                                         const std::vector<scenes::Feature>& features);
 
 // True when something lies on the segment from `from` to `to` (site frame), short of `to` by
-// max(1 mm, 1e-4 of the distance).
-bool occluded(const World& world, const geometry::Vec3d& from, const geometry::Vec3d& to);
+// max(1 mm, 1e-4 of the distance) plus `stop_short_m`.
+bool occluded(const World& world, const geometry::Vec3d& from, const geometry::Vec3d& to, double stop_short_m = 0);
+
+// How far short of a feature a sight line stops: a prism's centre lies inside its sphere.
+double sight_margin(const scenes::Feature& f);
 
 }  // namespace mastsim::render

@@ -49,7 +49,7 @@ World::World(const scenes::Scene& scene, const Vec3d& origin) : scene_ref_(scene
   const auto prisms = scene.prisms_in_site();
   const geometry::Rigid3& site_from_rover = scene.rover.site_from_rover;
   for (size_t i = 0; i < prisms.size(); ++i) {
-    add_sphere(prisms[i], 0.03, {0, "prism/" + std::to_string(i), Material::prism, static_cast<int>(i), 0.9f});
+    add_sphere(prisms[i], kPrismRadius, {0, "prism/" + std::to_string(i), Material::prism, static_cast<int>(i), 0.9f});
   }
   if (scene.rover.body) {
     // A plain body box, the mast pole up to the pan/tilt head, and one pole under each prism.

@@ -15,6 +15,9 @@ using geometry::Vec3d;
 
 enum class Material { terrain, rock, board, brick, prism, pole, body };
 
+// Radius of the prism spheres: a prism's centre is hidden by its own surface.
+inline constexpr double kPrismRadius = 0.03;
+
 struct Object {
   uint16_t id = 0;  // geomID + 1
   std::string name;

@@ -10,105 +10,15 @@
 #include "camera/move.hpp"
 #include "core/error.hpp"
 #include "scenes/gltf.hpp"
+#include "scenes/json_node.hpp"
 #include "scenes/procedural.hpp"
 
 namespace mastsim::scenes {
 namespace {
 
-using json = nlohmann::json;
+using detail::json;
+using detail::Node;
 constexpr double kDeg = camera::kPi / 180;
-
-// A JSON value with its path, for errors that name the field.
-class Node {
- public:
-  Node(const json& j, std::string path, const std::string& source) : j_(j), path_(std::move(path)), source_(source) {}
-
-  [[noreturn]] void fail(const std::string& msg) const { throw InputError(source_, 0, path_, msg); }
-  const std::string& path() const { return path_; }
-  const json& raw() const { return j_; }
-  bool has(const char* key) const { return j_.contains(key); }
-
-  Node at(const char* key) const {
-    if (!j_.contains(key)) Node(j_, join(key), source_).fail("missing");
-    return Node(j_.at(key), join(key), source_);
-  }
-  Node at(size_t i) const { return Node(j_.at(i), path_ + "[" + std::to_string(i) + "]", source_); }
-  size_t size() const { return j_.size(); }
-
-  void require_object() const {
-    if (!j_.is_object()) fail("must be an object");
-  }
-  void require_array() const {
-    if (!j_.is_array()) fail("must be an array");
-  }
-  // Rejects keys other than `allowed`, so that a misspelt field is an error, not a silent default.
-  void allow_only(std::initializer_list<const char*> allowed) const {
-    require_object();
-    for (auto it = j_.begin(); it != j_.end(); ++it) {
-      bool ok = false;
-      for (const char* a : allowed) ok = ok || it.key() == a;
-      if (!ok) Node(it.value(), join(it.key().c_str()), source_).fail("unknown field");
-    }
-  }
-
-  double number() const {
-    if (!j_.is_number()) fail("must be a number");
-    const double x = j_.get<double>();
-    if (!std::isfinite(x)) fail("must be finite");
-    return x;
-  }
-  double number(const char* key, double def, double lo = -std::numeric_limits<double>::infinity(),
-                double hi = std::numeric_limits<double>::infinity(), bool exclusive_lo = false) const {
-    if (!has(key)) return def;
-    const Node n = at(key);
-    const double x = n.number();
-    if (x < lo || x > hi || (exclusive_lo && x == lo)) {
-      std::ostringstream msg;
-      msg << "must be " << (exclusive_lo ? "greater than " : "at least ") << lo;
-      if (std::isfinite(hi)) msg << " and at most " << hi;
-      n.fail(msg.str());
-    }
-    return x;
-  }
-  double positive(const char* key, double def) const { return number(key, def, 0, std::numeric_limits<double>::infinity(), true); }
-  int integer(const char* key, int def, int lo, int hi) const {
-    if (!has(key)) return def;
-    const Node n = at(key);
-    if (!n.j_.is_number_integer()) n.fail("must be an integer");
-    const long long v = n.j_.get<long long>();
-    if (v < lo || v > hi) n.fail("must be from " + std::to_string(lo) + " to " + std::to_string(hi));
-    return static_cast<int>(v);
-  }
-  uint64_t seed(const char* key, uint64_t def) const {
-    if (!has(key)) return def;
-    const Node n = at(key);
-    if (!n.j_.is_number_unsigned()) n.fail("must be a non-negative integer");
-    return n.j_.get<uint64_t>();
-  }
-  std::string string(const char* key, const std::string& def) const {
-    if (!has(key)) return def;
-    const Node n = at(key);
-    if (!n.j_.is_string()) n.fail("must be a string");
-    return n.j_.get<std::string>();
-  }
-  bool boolean(const char* key, bool def) const {
-    if (!has(key)) return def;
-    const Node n = at(key);
-    if (!n.j_.is_boolean()) n.fail("must be true or false");
-    return n.j_.get<bool>();
-  }
-  Vec3d vec3() const {
-    if (!j_.is_array() || j_.size() != 3) fail("must be an array of 3 numbers");
-    return {at(size_t{0}).number(), at(size_t{1}).number(), at(size_t{2}).number()};
-  }
-  Vec3d vec3(const char* key, const Vec3d& def) const { return has(key) ? at(key).vec3() : def; }
-
- private:
-  std::string join(const char* key) const { return path_.empty() ? key : path_ + "." + key; }
-  const json& j_;
-  std::string path_;
-  const std::string& source_;
-};
 
 // A frame at `position` whose +z points away from `toward` (into the object) with x level and
 // to the right as seen from `toward`; then leaned back by `lean` about its x axis.
@@ -141,7 +51,9 @@ Placement placement(const Node& n, const Vec3d& default_toward) {
   return p;
 }
 
-Board parse_board(const Node& n, const Vec3d& toward, int index) {
+}  // namespace
+
+Board detail::parse_board(const Node& n, const Vec3d& toward, int index) {
   n.allow_only({"name", "position_m", "face_toward_m", "lean_deg", "rows", "cols", "spacing_m", "dot_diameter_m",
                 "margin_m", "tape_diameter_m", "tag_id", "tag_size_m", "albedo", "dot_albedo", "tape_albedo"});
   Board b;
@@ -165,6 +77,17 @@ Board parse_board(const Node& n, const Vec3d& toward, int index) {
   }
   return b;
 }
+
+geometry::Rigid3 detail::parse_rover_pose(const Node& n, const geometry::Rigid3& fallback) {
+  if (!n.has("position_m") && !n.has("yaw_deg") && !n.has("pitch_deg") && !n.has("roll_deg")) return fallback;
+  const Vec3d pos = n.vec3("position_m", fallback.translation);
+  const double yaw = n.number("yaw_deg", 0, -360, 360) * kDeg;
+  const double pitch = n.number("pitch_deg", 0, -60, 60) * kDeg;
+  const double roll = n.number("roll_deg", 0, -60, 60) * kDeg;
+  return {geometry::rot_z(yaw) * geometry::rot_y(pitch) * geometry::rot_x(roll), pos};
+}
+
+namespace {
 
 Brick parse_brick(const Node& n, const Scene& scene, const Vec3d& toward, int index) {
   n.allow_only({"name", "position_m", "face_toward_m", "lean_deg", "on_ground", "size_m", "tape_diameter_m",
@@ -263,21 +186,35 @@ rover::CameraSpec parse_camera_spec(const Node& n) {
 }
 
 void parse_rover(const Node& n, Scene& scene) {
-  n.allow_only({"position_m", "yaw_deg", "pitch_deg", "roll_deg", "mast", "cameras", "prisms_m", "body"});
-  const Vec3d pos = n.vec3("position_m", Vec3d::Zero());
-  const double yaw = n.number("yaw_deg", 0, -360, 360) * kDeg;
-  const double pitch = n.number("pitch_deg", 0, -60, 60) * kDeg;
-  const double roll = n.number("roll_deg", 0, -60, 60) * kDeg;
-  scene.rover.site_from_rover = {geometry::rot_z(yaw) * geometry::rot_y(pitch) * geometry::rot_x(roll), pos};
+  n.allow_only({"position_m", "yaw_deg", "pitch_deg", "roll_deg", "mast", "cameras", "prisms_m", "prism_cad_error_m", "body"});
+  scene.rover.site_from_rover = detail::parse_rover_pose(n, Rigid3::identity());
   scene.rover.body = n.boolean("body", true);
+  scene.rover.prism_cad_error_m = n.number("prism_cad_error_m", 0, 0, 1);
   rover::Rig rig = rover::default_rig();
   if (n.has("mast")) {
     const Node m = n.at("mast");
-    m.allow_only({"translation_m", "rotation_rad", "pan_offset_rad", "tilt_offset_rad"});
+    m.allow_only({"translation_m", "rotation_rad", "pan_offset_rad", "tilt_offset_rad", "pan_limits_rad",
+                  "tilt_limits_rad", "encoder_resolution_rad", "encoder_noise_rad"});
     rig.mast.translation = m.vec3("translation_m", rig.mast.translation);
     rig.mast.rotation = m.vec3("rotation_rad", rig.mast.rotation);
     rig.mast.pan_offset = m.number("pan_offset_rad", 0, -camera::kPi, camera::kPi);
     rig.mast.tilt_offset = m.number("tilt_offset_rad", 0, -camera::kPi, camera::kPi);
+    auto limits = [&](const char* key, rover::JointModel& j) {
+      if (!m.has(key)) return;
+      const Node l = m.at(key);
+      if (!l.raw().is_array() || l.size() != 2) l.fail("must be [min, max]");
+      j.min_rad = l.at(size_t{0}).number();
+      j.max_rad = l.at(size_t{1}).number();
+      if (!(j.min_rad < j.max_rad)) l.fail("min must be below max");
+    };
+    limits("pan_limits_rad", scene.rover.joints.pan);
+    limits("tilt_limits_rad", scene.rover.joints.tilt);
+    const double res = m.number("encoder_resolution_rad", scene.rover.joints.pan.resolution_rad, 0, 0.1);
+    const double noise = m.number("encoder_noise_rad", scene.rover.joints.pan.noise_rad, 0, 0.1);
+    for (rover::JointModel* j : {&scene.rover.joints.pan, &scene.rover.joints.tilt}) {
+      j->resolution_rad = res;
+      j->noise_rad = noise;
+    }
   }
   if (n.has("cameras")) {
     const Node cams = n.at("cameras");
@@ -350,7 +287,7 @@ Scene parse_scene(const std::string& text, const std::string& source, const std:
     throw InputError(source, line, "json", pos == std::string::npos ? what : what.substr(pos));
   }
   const Node root(j, "", source);
-  root.allow_only({"mastsim_scene", "name", "seed", "lighting", "terrain", "rover", "boards", "bricks", "rocks"});
+  root.allow_only({"mastsim_scene", "name", "seed", "lighting", "terrain", "rover", "total_station", "boards", "bricks", "rocks"});
   if (!root.has("mastsim_scene")) root.at("mastsim_scene");
   const int version = root.integer("mastsim_scene", 0, 0, 1000);
   if (version != kSceneVersion) {
@@ -359,6 +296,9 @@ Scene parse_scene(const std::string& text, const std::string& source, const std:
   }
   Scene scene;
   scene.source = source;
+  scene.text = text;
+  // The default total station: behind and to the left of the rover, on a 1.6 m tripod.
+  scene.station.site_from_station = {geometry::rot_z(0.6), Vec3d(-2.5, -3.0, -1.6)};
   scene.name = root.string("name", "scene");
   scene.seed = root.seed("seed", 1);
   if (root.has("lighting")) {
@@ -388,12 +328,18 @@ Scene parse_scene(const std::string& text, const std::string& source, const std:
   } else {
     scene.rover.rig = rover::default_rig();
   }
+  if (root.has("total_station")) {
+    const Node t = root.at("total_station");
+    t.allow_only({"position_m", "yaw_deg", "noise_m"});
+    scene.station.site_from_station = {geometry::rot_z(t.number("yaw_deg", 0, -360, 360) * kDeg), t.at("position_m").vec3()};
+    scene.station.noise_m = t.number("noise_m", scene.station.noise_m, 0, 1);
+  }
   // Boards and bricks face the masthead at zero pan and tilt unless told otherwise.
   const Vec3d masthead = scene.rover.site_from_rover * scene.rover.rig.mast.rover_from_masthead(0, 0).translation;
   if (root.has("boards")) {
     const Node b = root.at("boards");
     b.require_array();
-    for (size_t i = 0; i < b.size(); ++i) scene.boards.push_back(parse_board(b.at(i), masthead, static_cast<int>(i)));
+    for (size_t i = 0; i < b.size(); ++i) scene.boards.push_back(detail::parse_board(b.at(i), masthead, static_cast<int>(i)));
   }
   if (root.has("bricks")) {
     const Node b = root.at("bricks");

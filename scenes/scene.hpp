@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "rover/measurement.hpp"
 #include "rover/rig.hpp"
 #include "scenes/mesh.hpp"
 
@@ -75,16 +76,21 @@ struct Terrain;  // scenes/procedural.hpp: the height field and its mesh
 struct RoverPlacement {
   Rigid3 site_from_rover;
   rover::Rig rig;
-  bool body = true;  // render a simple box body, mast pole and prism poles
+  // Limits and encoders of the pan/tilt unit: 1e-4 rad steps, 5e-5 rad noise by default.
+  rover::PanTiltModel joints{{-3.0, 3.0, 1e-4, 5e-5}, {-1.4, 0.7, 1e-4, 5e-5}};
+  double prism_cad_error_m = 0;  // error of the prism positions a calibration is given
+  bool body = true;              // render a simple box body, mast pole and prism poles
 };
 
 struct Scene {
   std::string name = "scene";
   std::string source;  // file path or "<default>"
+  std::string text;    // the scene file as read (its hash identifies datasets made from it)
   uint64_t seed = 1;
   Lighting lighting;
   std::shared_ptr<const Terrain> terrain;  // null: no terrain
   RoverPlacement rover;
+  rover::TotalStation station;
   std::vector<Board> boards;
   std::vector<Brick> bricks;
   std::vector<Rock> rocks;

@@ -1,0 +1,76 @@
+// `mastsim dataset` and `mastsim dataset merge`.
+#include <iostream>
+#include <memory>
+
+#include "cli/commands.hpp"
+#include "core/error.hpp"
+#include "harness/dataset.hpp"
+
+namespace mastsim::cli {
+namespace {
+
+struct DatasetArgs {
+  std::string scene, plan, out, noise = "default", shard = "1/1", merge_dir;
+  uint64_t seed = 1;
+  bool resume = false;
+  int threads = 0;
+};
+
+void report(const harness::DatasetSummary& s, const std::string& what) {
+  std::cerr << what << ": " << s.written << " items rendered (" << s.images << " images), " << s.skipped
+            << " already complete, of " << s.items << (s.finished ? "; manifest written" : "; manifest pending (merge)")
+            << " in " << s.seconds << " s\n";
+}
+
+}  // namespace
+
+void register_dataset(CLI::App& app, std::function<int()>& run) {
+  auto args = std::make_shared<DatasetArgs>();
+  DatasetArgs& a = *args;
+  CLI::App* ds = app.add_subcommand(
+      "dataset",
+      "Generate a calibration dataset (images, joint log, total-station measurements, truth/ apart; docs/dataset.md).\n"
+      "Example:\n  mastsim dataset --plan mast-cal --out out/mast-cal\n"
+      "  mastsim dataset --plan mast-cal --out out/mc --shard 2/3   (then: mastsim dataset merge out/mc)");
+  ds->add_option("SCENE", a.scene, "scene file; default: the embedded default scene");
+  ds->add_option("--plan", a.plan, "camera-cal, mast-cal, pointing, or a plan file");
+  ds->add_option("--out", a.out, "dataset folder");
+  ds->add_option("--seed", a.seed, "master seed");
+  ds->add_option("--noise", a.noise, "default, or off (no total-station, sensor or encoder noise)")
+      ->check(CLI::IsMember({"default", "off"}));
+  ds->add_option("--shard", a.shard, "K/N: write only items i with i mod N = K-1 (merge the shards afterwards)");
+  ds->add_flag("--resume", a.resume, "skip items whose files match their records");
+  ds->add_option("--threads", a.threads, "worker threads (0: all cores)")->check(CLI::NonNegativeNumber);
+  CLI::App* merge = ds->add_subcommand(
+      "merge", "Check that every item is complete and finish the manifest.\nExample:\n  mastsim dataset merge out/mast-cal");
+  merge->add_option("DIR", a.merge_dir, "dataset folder")->required();
+  merge->callback([&run, args] {
+    run = [args] {
+      const harness::DatasetSummary s = harness::merge_dataset(args->merge_dir);
+      std::cerr << "dataset " << args->merge_dir << ": all " << s.items << " items complete; manifest.json written\n";
+      return 0;
+    };
+  });
+  ds->callback([&run, args, ds] {
+    if (ds->got_subcommand("merge")) return;
+    run = [args] {
+      const DatasetArgs& d = *args;
+      if (d.plan.empty()) throw InputError("--plan", 0, "", "required (camera-cal, mast-cal, pointing, or a plan file)");
+      if (d.out.empty()) throw InputError("--out", 0, "", "required");
+      harness::DatasetRequest r;
+      if (!d.scene.empty()) r.scene = d.scene;
+      r.plan = d.plan;
+      r.out = d.out;
+      r.seed = d.seed;
+      r.noise = d.noise == "default";
+      r.shard = harness::parse_shard(d.shard);
+      r.resume = d.resume;
+      r.threads = d.threads;
+      r.progress = true;
+      report(harness::generate_dataset(r), "dataset " + d.out);
+      return 0;
+    };
+  });
+}
+
+}  // namespace mastsim::cli

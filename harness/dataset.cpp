@@ -1,0 +1,362 @@
+#include "harness/dataset.hpp"
+
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "camera/model_file.hpp"
+#include "core/atomic_file.hpp"
+#include "core/error.hpp"
+#include "core/hash.hpp"
+#include "core/version.hpp"
+#include "harness/render_job.hpp"
+#include "harness/rig_tools.hpp"
+#include "io/image_io.hpp"
+#include "scenes/plan.hpp"
+
+namespace mastsim::harness {
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+constexpr int kDatasetVersion = 1;
+constexpr const char* kPixelConvention = "(0,0) is the centre of the top-left pixel; x right, y down";
+
+std::string read_file(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+json vec_json(const geometry::Vec3d& v) { return {v.x(), v.y(), v.z()}; }
+
+json rigid_json(const geometry::Rigid3& t) {
+  json r = json::array();
+  for (int i = 0; i < 3; ++i) r.push_back({t.rotation(i, 0), t.rotation(i, 1), t.rotation(i, 2)});
+  return {{"rotation", r}, {"translation", vec_json(t.translation)}};
+}
+
+std::string dump(const json& j) { return j.dump(1) + "\n"; }
+
+// Writes `text` to dir/rel and records its hash.
+void put(const fs::path& dir, const std::string& rel, const std::string& text, json& files) {
+  fs::create_directories((dir / rel).parent_path());
+  write_file_atomic(dir / rel, text);
+  files[rel] = hash_hex(hash_bytes(text));
+}
+
+// The folder's identity: what makes two runs the same dataset.
+json identity(const scenes::Scene& scene, const scenes::Plan& plan, uint64_t seed, bool noise) {
+  json items = json::array();
+  for (const auto& it : plan.items) items.push_back(it.id);
+  return {{"mastsim_dataset", kDatasetVersion},
+          {"software", std::string("mastsim ") + kVersion},
+          {"scene", {{"name", scene.name}, {"hash", hash_hex(hash_bytes(scene.text))}}},
+          {"plan", {{"name", plan.name}, {"hash", hash_hex(hash_bytes(plan.text))}}},
+          {"seed", seed},
+          {"noise", noise ? "default" : "off"},
+          {"pixel_convention", kPixelConvention},
+          {"items", items}};
+}
+
+// An item is complete when its record exists and every file it lists has the recorded hash.
+bool item_complete(const fs::path& dir, const std::string& id, json* record = nullptr) {
+  const fs::path rec = dir / "items" / (id + ".json");
+  std::error_code ec;
+  if (!fs::is_regular_file(rec, ec)) return false;
+  json j;
+  try {
+    j = json::parse(read_file(rec));
+  } catch (const json::exception&) {
+    return false;
+  }
+  if (!j.contains("files") || !j["files"].is_object()) return false;
+  for (auto it = j["files"].begin(); it != j["files"].end(); ++it) {
+    if (!fs::is_regular_file(dir / it.key(), ec)) return false;
+    if (hash_hex(hash_bytes(read_file(dir / it.key()))) != it.value().get<std::string>()) return false;
+  }
+  if (record) *record = std::move(j);
+  return true;
+}
+
+// Files that do not depend on the items (every shard writes the same bytes).
+void write_static_files(const fs::path& dir, const scenes::Scene& scene, const scenes::Plan& plan, const json& ident,
+                        bool noise, json& files) {
+  put(dir, "dataset.json", dump(ident), files);
+  // What a calibration is given: the cameras, the prisms' CAD positions, the instruments.
+  const rover::Rig& rig = scene.rover.rig;
+  const CounterRng cad_rng(stream_key(scene.seed, 0, "prism-cad"));
+  json cams = json::array();
+  for (const auto& c : rig.cameras) {
+    cams.push_back({{"name", c.name}, {"mount", c.mount == rover::Mount::masthead ? "masthead" : "body"},
+                    {"kind", camera::kind_name(c.model.kind())}, {"width", c.model.width}, {"height", c.model.height}});
+  }
+  json prisms = json::array();
+  for (const auto& p : rover::cad_prisms(rig.prisms_in_rover, scene.rover.prism_cad_error_m, cad_rng)) prisms.push_back(vec_json(p));
+  const auto& j = scene.rover.joints;
+  put(dir, "rig.json",
+      dump({{"frame_conventions", "rover: x forward, y right, z down; total station frame: its own, z down"},
+            {"pixel_convention", kPixelConvention},
+            {"cameras", cams},
+            {"prisms_cad_m", prisms},
+            {"encoders", {{"pan_resolution_rad", j.pan.resolution_rad}, {"tilt_resolution_rad", j.tilt.resolution_rad},
+                          {"pan_limits_rad", {j.pan.min_rad, j.pan.max_rad}}, {"tilt_limits_rad", {j.tilt.min_rad, j.tilt.max_rad}}}},
+            {"total_station", {{"noise_m", noise ? scene.station.noise_m : 0.0}}}}),
+      files);
+  // Truth, kept apart: the mast, the prisms, the station and each camera in its mount frame.
+  json truth_prisms = json::array();
+  for (const auto& p : rig.prisms_in_rover) truth_prisms.push_back(vec_json(p));
+  json models = json::object();
+  for (const auto& c : rig.cameras) {
+    const std::string rel = "truth/models/" + c.name + camera::model_extension(c.model);
+    put(dir, rel,
+        camera::format_model(c.model, {"mastsim true model of " + c.name + " in the " +
+                                           (c.mount == rover::Mount::masthead ? "masthead" : "rover") + " frame"}),
+        files);
+    models[c.name] = rel.substr(6);
+  }
+  put(dir, "truth/rig.json",
+      dump({{"mast", {{"translation_m", vec_json(rig.mast.translation)}, {"rotation_rad", vec_json(rig.mast.rotation)},
+                      {"pan_offset_rad", rig.mast.pan_offset}, {"tilt_offset_rad", rig.mast.tilt_offset}}},
+            {"prisms_in_rover_m", truth_prisms},
+            {"site_from_station", rigid_json(scene.station.site_from_station)},
+            {"station_noise_m", noise ? scene.station.noise_m : 0.0},
+            {"encoder_noise_rad", noise ? j.pan.noise_rad : 0.0},
+            {"models", models}}),
+      files);
+  (void)plan;
+}
+
+// Renders one item and writes its files, then its record (last, so an interrupted item is
+// simply redone).
+int write_item(const fs::path& dir, const scenes::Scene& scene, const scenes::Plan& plan, size_t index, uint64_t seed,
+               bool noise, int threads) {
+  const scenes::PlanItem& item = plan.items[index];
+  const scenes::Scene s = scenes::scene_for_item(scene, item);
+  const camera::CameraModel first = s.camera_in_site(item.cameras.front(), item.pan, item.tilt);
+  const render::World world(s, first.c());
+  json files = json::object();
+  std::vector<scenes::Feature> features = scenes::scene_features(s);
+  for (size_t k = 0; k < item.targets.size(); ++k) {
+    features.push_back({"target/" + std::to_string(k), "target", item.targets[k], geometry::Vec3d::Zero()});
+  }
+  const io::Metadata meta = {{"pixel_convention", kPixelConvention}, {"Software", std::string("mastsim ") + kVersion}};
+  for (size_t c = 0; c < item.cameras.size(); ++c) {
+    const std::string& cam = item.cameras[c];
+    const camera::CameraModel model = s.camera_in_site(cam, item.pan, item.tilt);
+    render::RenderOptions o;
+    o.spp = plan.spp;
+    o.seed = seed;
+    o.item = index * 64 + c;
+    o.threads = threads;
+    o.sensor.noise = noise;
+    const render::Frame f = render::render_frame(world, model, o);
+    const std::string img = "images/" + item.id + "/" + cam + ".png";
+    fs::create_directories((dir / img).parent_path());
+    io::write_png(dir / img, f.width, f.height, f.image.dn.data(), f.image.bits, meta);
+    files[img] = hash_hex(hash_bytes(read_file(dir / img)));
+    const std::string ext = camera::model_extension(model);
+    put(dir, "truth/" + item.id + "/" + cam + ext, site_model_text(model), files);
+    const rover::RigCamera& rc = s.rover.rig.camera(cam);
+    put(dir, "truth/" + item.id + "/" + cam + "_rover" + ext,
+        camera::format_model(s.rover.rig.model_in_rover(rc, item.pan, item.tilt), {"mastsim true model, rover frame"}), files);
+    json feats = json::array();
+    for (const auto& t : render::feature_truth(world, model, features)) {
+      json fj = {{"id", t.feature.id}, {"kind", t.feature.kind}, {"xyz", vec_json(t.feature.xyz)},
+                 {"in_frame", t.in_frame}, {"visible", t.visible}};
+      fj["uv"] = t.projects ? json{t.uv.x(), t.uv.y()} : json();
+      feats.push_back(std::move(fj));
+    }
+    put(dir, "truth/" + item.id + "/" + cam + ".json",
+        dump({{"camera", cam}, {"model", cam + ext}, {"frame", "site"}, {"pixel_convention", kPixelConvention},
+              {"width", model.width}, {"height", model.height}, {"features", feats}}),
+        files);
+  }
+  // The joints as the encoders read them, and what the total station sees.
+  const CounterRng enc(stream_key(seed, index, "encoders"));
+  const auto& jm = s.rover.joints;
+  const double pan = noise ? jm.pan.read(item.pan, enc.normal(0)) : jm.pan.read(item.pan, 0);
+  const double tilt = noise ? jm.tilt.read(item.tilt, enc.normal(1)) : jm.tilt.read(item.tilt, 0);
+  rover::TotalStation station = s.station;
+  if (!noise) station.noise_m = 0;
+  const CounterRng ts(stream_key(seed, index, "total-station"));
+  const geometry::Vec3d eye = station.site_from_station.translation;
+  json shots = json::array();
+  uint64_t counter = 0;
+  for (const auto& f : features) {
+    if (f.kind != "tape" && f.kind != "prism") continue;
+    ++counter;
+    const bool facing = f.normal.isZero() || f.normal.dot(eye - f.xyz) > 0;
+    if (!facing || render::occluded(world, eye, f.xyz, render::sight_margin(f))) continue;
+    shots.push_back({{"target", f.id}, {"kind", f.kind}, {"xyz_m", vec_json(station.measure(f.xyz, ts, counter))}});
+  }
+  put(dir, "truth/" + item.id + "/item.json",
+      dump({{"site_from_rover", rigid_json(s.rover.site_from_rover)}, {"pan_rad", item.pan}, {"tilt_rad", item.tilt}}), files);
+  json record = {{"id", item.id},       {"index", index},  {"cameras", item.cameras},
+                 {"pan_rad", pan},      {"tilt_rad", tilt}, {"total_station", shots},
+                 {"files", files}};
+  fs::create_directories(dir / "items");
+  write_file_atomic(dir / "items" / (item.id + ".json"), dump(record));
+  return static_cast<int>(item.cameras.size());
+}
+
+std::string csv_number(double x) {
+  char buf[40];
+  std::snprintf(buf, sizeof buf, "%.17g", x);
+  return buf;
+}
+
+// Joint log, total-station measurements and the manifest, from the item records.
+void finish(const fs::path& dir, const json& ident) {
+  std::string joints = "item,camera,pan_rad,tilt_rad\n";
+  std::string ts = "item,target,kind,x_m,y_m,z_m\n";
+  json items = json::array();
+  std::vector<std::string> missing;
+  for (const auto& id_json : ident["items"]) {
+    const std::string id = id_json.get<std::string>();
+    json rec;
+    if (!item_complete(dir, id, &rec)) {
+      missing.push_back(id);
+      continue;
+    }
+    for (const auto& cam : rec["cameras"]) {
+      joints += id + "," + cam.get<std::string>() + "," + csv_number(rec["pan_rad"]) + "," + csv_number(rec["tilt_rad"]) + "\n";
+    }
+    for (const auto& s : rec["total_station"]) {
+      ts += id + "," + s["target"].get<std::string>() + "," + s["kind"].get<std::string>() + "," + csv_number(s["xyz_m"][0]) +
+            "," + csv_number(s["xyz_m"][1]) + "," + csv_number(s["xyz_m"][2]) + "\n";
+    }
+    items.push_back({{"id", id}, {"index", rec["index"]}, {"record", "items/" + id + ".json"},
+                     {"record_hash", hash_hex(hash_bytes(read_file(dir / "items" / (id + ".json"))))},
+                     {"files", rec["files"]}});
+  }
+  if (!missing.empty()) {
+    std::string list;
+    for (size_t i = 0; i < missing.size() && i < 8; ++i) list += (i ? ", " : "") + missing[i];
+    if (missing.size() > 8) list += ", ...";
+    throw InputError(dir.string(), 0, "items", std::to_string(missing.size()) + " of " + std::to_string(ident["items"].size()) +
+                                                   " items are missing or damaged (" + list + "): run the missing shards, or --resume");
+  }
+  json files = json::object();
+  put(dir, "joints.csv", joints, files);
+  put(dir, "total_station.csv", ts, files);
+  for (const char* f : {"dataset.json", "rig.json", "truth/rig.json"}) files[f] = hash_hex(hash_bytes(read_file(dir / f)));
+  for (const auto& e : fs::directory_iterator(dir / "truth" / "models")) {
+    files["truth/models/" + e.path().filename().string()] = hash_hex(hash_bytes(read_file(e.path())));
+  }
+  json manifest = ident;
+  manifest["files"] = files;
+  manifest["item_files"] = items;
+  write_file_atomic(dir / "manifest.json", dump(manifest));
+}
+
+}  // namespace
+
+Shard parse_shard(const std::string& spec) {
+  const auto slash = spec.find('/');
+  Shard s;
+  try {
+    if (slash == std::string::npos) throw std::invalid_argument("");
+    size_t a = 0, b = 0;
+    s.k = std::stoi(spec.substr(0, slash), &a);
+    s.n = std::stoi(spec.substr(slash + 1), &b);
+    if (a != slash || b != spec.size() - slash - 1) throw std::invalid_argument("");
+  } catch (const std::exception&) {
+    throw InputError("--shard", 0, spec, "expected K/N, as in --shard 2/3");
+  }
+  if (s.n < 1 || s.n > 100000 || s.k < 1 || s.k > s.n) throw InputError("--shard", 0, spec, "needs 1 <= K <= N");
+  return s;
+}
+
+DatasetSummary generate_dataset(const DatasetRequest& req) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const scenes::Scene scene = load_scene_or_default(req.scene);
+  const scenes::Plan plan = scenes::load_plan(req.plan, scene);
+  const json ident = identity(scene, plan, req.seed, req.noise);
+  const std::string ident_text = dump(ident);
+  // The folder: new, empty, or holding this very dataset.
+  std::error_code ec;
+  if (fs::exists(req.out, ec)) {
+    if (!fs::is_directory(req.out, ec)) throw InputError(req.out.string(), 0, "--out", "is not a folder");
+    if (!fs::is_empty(req.out, ec)) {
+      const fs::path id_file = req.out / "dataset.json";
+      if (!fs::is_regular_file(id_file, ec)) {
+        throw InputError(req.out.string(), 0, "--out", "is not empty and holds no mastsim dataset: choose another folder");
+      }
+      if (read_file(id_file) != ident_text) {
+        throw InputError(id_file.string(), 0, "dataset.json",
+                         "the folder holds another dataset (scene, plan, seed, noise or software version differ): nothing "
+                         "was changed; choose another folder");
+      }
+    }
+  }
+  DatasetSummary sum;
+  sum.items = static_cast<int>(plan.items.size());
+  std::vector<size_t> todo;
+  for (size_t i = 0; i < plan.items.size(); ++i) {
+    if (static_cast<int>(i % static_cast<size_t>(req.shard.n)) + 1 != req.shard.k) continue;
+    if (item_complete(req.out, plan.items[i].id)) {
+      if (!req.resume) {
+        throw InputError(req.out.string(), 0, "--out",
+                         "item '" + plan.items[i].id + "' is already written: use --resume to finish this dataset");
+      }
+      ++sum.skipped;
+      continue;
+    }
+    todo.push_back(i);
+  }
+  fs::create_directories(req.out);
+  json static_files = json::object();
+  write_static_files(req.out, scene, plan, ident, req.noise, static_files);
+  const bool tty = req.progress && ::isatty(STDERR_FILENO);
+  for (size_t k = 0; k < todo.size(); ++k) {
+    if (tty) {
+      const int width = 30, filled = static_cast<int>(width * k / std::max<size_t>(1, todo.size()));
+      std::fprintf(stderr, "\rdataset %s [%s%s] %zu/%zu %-24s", plan.name.c_str(), std::string(static_cast<size_t>(filled), '#').c_str(),
+                   std::string(static_cast<size_t>(width - filled), ' ').c_str(), k, todo.size(), plan.items[todo[k]].id.c_str());
+      std::fflush(stderr);
+    }
+    sum.images += write_item(req.out, scene, plan, todo[k], req.seed, req.noise, req.threads);
+    ++sum.written;
+  }
+  if (tty) std::fprintf(stderr, "\rdataset %s [%s] %zu/%zu %-24s\n", plan.name.c_str(), std::string(30, '#').c_str(), todo.size(), todo.size(), "done");
+  if (req.shard.n == 1) {
+    finish(req.out, ident);
+    sum.finished = true;
+  }
+  sum.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return sum;
+}
+
+DatasetSummary merge_dataset(const fs::path& dir) {
+  const fs::path id_file = dir / "dataset.json";
+  std::error_code ec;
+  if (!fs::is_regular_file(id_file, ec)) throw InputError(dir.string(), 0, "dataset.json", "missing: not a mastsim dataset folder");
+  json ident;
+  try {
+    ident = json::parse(read_file(id_file));
+  } catch (const json::exception& e) {
+    throw InputError(id_file.string(), 0, "json", e.what());
+  }
+  if (ident.value("mastsim_dataset", 0) != kDatasetVersion || !ident.contains("items")) {
+    throw InputError(id_file.string(), 0, "mastsim_dataset", "not a dataset of this format version");
+  }
+  DatasetSummary sum;
+  sum.items = static_cast<int>(ident["items"].size());
+  const std::string before = fs::exists(dir / "manifest.json", ec) ? read_file(dir / "manifest.json") : "";
+  finish(dir, ident);
+  if (!before.empty() && before != read_file(dir / "manifest.json")) {
+    throw InputError((dir / "manifest.json").string(), 0, "manifest.json", "did not match the dataset's files; it was rewritten");
+  }
+  sum.finished = true;
+  return sum;
+}
+
+}  // namespace mastsim::harness

@@ -1,0 +1,48 @@
+#pragma once
+// `mastsim dataset`: what a lab records with a real rover, a total station and a calibration
+// board, generated from the simulated world (layout in docs/dataset.md).
+#include <filesystem>
+#include <optional>
+#include <string>
+
+namespace mastsim::harness {
+
+struct Shard {
+  int k = 1, n = 1;  // this is shard k of n (1-based); item i belongs to shard (i mod n) + 1
+};
+// "K/N" with 1 <= K <= N; InputError naming --shard otherwise.
+Shard parse_shard(const std::string& spec);
+
+struct DatasetRequest {
+  std::optional<std::filesystem::path> scene;
+  std::string plan;  // a built-in plan name or a plan file
+  std::filesystem::path out;
+  uint64_t seed = 1;
+  bool noise = true;  // false: no total-station, sensor or encoder noise
+  Shard shard;
+  bool resume = false;
+  int threads = 0;
+  bool progress = false;
+};
+
+struct DatasetSummary {
+  int items = 0;     // in the plan
+  int written = 0;   // rendered by this run
+  int skipped = 0;   // already complete (--resume)
+  int images = 0;    // written by this run
+  bool finished = false;  // manifest.json written
+  double seconds = 0;
+};
+
+// Validates the scene, plan, shard and folder before writing anything; a folder that holds
+// another dataset (other scene, plan, seed, noise or software version) is refused. An unsharded
+// run finishes the dataset (joints.csv, total_station.csv, rig.json, truth/, manifest.json).
+DatasetSummary generate_dataset(const DatasetRequest& request);
+
+// Checks that every item of the dataset in `dir` is complete and its files match their hashes,
+// then finishes the manifest; on a finished dataset it only checks. The result is byte-identical
+// to an unsharded run. Throws InputError (exit 2) for a folder that is not a dataset or is
+// incomplete.
+DatasetSummary merge_dataset(const std::filesystem::path& dir);
+
+}  // namespace mastsim::harness

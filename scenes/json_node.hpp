@@ -1,0 +1,120 @@
+#pragma once
+// Internal to scenes/: a JSON value with its path, so that every error names the field.
+#include <cmath>
+#include <limits>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+
+#include "core/error.hpp"
+#include "geometry/rotation.hpp"
+
+namespace mastsim::scenes::detail {
+
+using json = nlohmann::json;
+using geometry::Vec3d;
+
+// A JSON value with its path, for errors that name the field.
+class Node {
+ public:
+  Node(const json& j, std::string path, const std::string& source) : j_(j), path_(std::move(path)), source_(source) {}
+
+  [[noreturn]] void fail(const std::string& msg) const { throw InputError(source_, 0, path_, msg); }
+  const std::string& path() const { return path_; }
+  const json& raw() const { return j_; }
+  bool has(const char* key) const { return j_.contains(key); }
+
+  Node at(const char* key) const {
+    if (!j_.contains(key)) Node(j_, join(key), source_).fail("missing");
+    return Node(j_.at(key), join(key), source_);
+  }
+  Node at(size_t i) const { return Node(j_.at(i), path_ + "[" + std::to_string(i) + "]", source_); }
+  size_t size() const { return j_.size(); }
+
+  void require_object() const {
+    if (!j_.is_object()) fail("must be an object");
+  }
+  void require_array() const {
+    if (!j_.is_array()) fail("must be an array");
+  }
+  // Rejects keys other than `allowed`, so that a misspelt field is an error, not a silent default.
+  void allow_only(std::initializer_list<const char*> allowed) const {
+    require_object();
+    for (auto it = j_.begin(); it != j_.end(); ++it) {
+      bool ok = false;
+      for (const char* a : allowed) ok = ok || it.key() == a;
+      if (!ok) Node(it.value(), join(it.key().c_str()), source_).fail("unknown field");
+    }
+  }
+
+  double number() const {
+    if (!j_.is_number()) fail("must be a number");
+    const double x = j_.get<double>();
+    if (!std::isfinite(x)) fail("must be finite");
+    return x;
+  }
+  double number(const char* key, double def, double lo = -std::numeric_limits<double>::infinity(),
+                double hi = std::numeric_limits<double>::infinity(), bool exclusive_lo = false) const {
+    if (!has(key)) return def;
+    const Node n = at(key);
+    const double x = n.number();
+    if (x < lo || x > hi || (exclusive_lo && x == lo)) {
+      std::ostringstream msg;
+      msg << "must be " << (exclusive_lo ? "greater than " : "at least ") << lo;
+      if (std::isfinite(hi)) msg << " and at most " << hi;
+      n.fail(msg.str());
+    }
+    return x;
+  }
+  double positive(const char* key, double def) const { return number(key, def, 0, std::numeric_limits<double>::infinity(), true); }
+  int integer(const char* key, int def, int lo, int hi) const {
+    if (!has(key)) return def;
+    const Node n = at(key);
+    if (!n.j_.is_number_integer()) n.fail("must be an integer");
+    const long long v = n.j_.get<long long>();
+    if (v < lo || v > hi) n.fail("must be from " + std::to_string(lo) + " to " + std::to_string(hi));
+    return static_cast<int>(v);
+  }
+  uint64_t seed(const char* key, uint64_t def) const {
+    if (!has(key)) return def;
+    const Node n = at(key);
+    if (!n.j_.is_number_unsigned()) n.fail("must be a non-negative integer");
+    return n.j_.get<uint64_t>();
+  }
+  std::string string(const char* key, const std::string& def) const {
+    if (!has(key)) return def;
+    const Node n = at(key);
+    if (!n.j_.is_string()) n.fail("must be a string");
+    return n.j_.get<std::string>();
+  }
+  bool boolean(const char* key, bool def) const {
+    if (!has(key)) return def;
+    const Node n = at(key);
+    if (!n.j_.is_boolean()) n.fail("must be true or false");
+    return n.j_.get<bool>();
+  }
+  Vec3d vec3() const {
+    if (!j_.is_array() || j_.size() != 3) fail("must be an array of 3 numbers");
+    return {at(size_t{0}).number(), at(size_t{1}).number(), at(size_t{2}).number()};
+  }
+  Vec3d vec3(const char* key, const Vec3d& def) const { return has(key) ? at(key).vec3() : def; }
+
+ private:
+  std::string join(const char* key) const { return path_.empty() ? key : path_ + "." + key; }
+  const json& j_;
+  std::string path_;
+  const std::string& source_;
+};
+
+}  // namespace mastsim::scenes::detail
+
+namespace mastsim::scenes {
+struct Board;
+struct Scene;
+namespace detail {
+// A board object of a scene or plan; `toward` is the default point it faces.
+Board parse_board(const Node& n, const Vec3d& toward, int index);
+// The rover's pose fields (position_m, yaw_deg, pitch_deg, roll_deg) into site_from_rover.
+geometry::Rigid3 parse_rover_pose(const Node& n, const geometry::Rigid3& fallback);
+}  // namespace detail
+}  // namespace mastsim::scenes

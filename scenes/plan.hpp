@@ -1,0 +1,41 @@
+#pragma once
+// Plans: what a dataset records, item by item (docs/dataset.md). The built-in plans are the data
+// files in scenes/plans/ (embedded at build time); users copy and edit them.
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "scenes/scene.hpp"
+
+namespace mastsim::scenes {
+
+inline constexpr int kPlanVersion = 1;
+
+struct PlanItem {
+  std::string id;
+  std::vector<std::string> cameras;
+  double pan = 0, tilt = 0;               // true joint angles
+  Rigid3 site_from_rover;                 // the rover's pose for this item
+  std::optional<std::vector<Board>> boards;  // replaces the scene's boards when given
+  std::vector<Vec3d> targets;             // pointing targets, site frame (on the ground)
+};
+
+struct Plan {
+  std::string name;
+  std::string source;  // file path or "<built-in NAME>"
+  std::string text;    // the plan file as read (its hash identifies the dataset)
+  std::string description;
+  int spp = 16;
+  std::vector<PlanItem> items;
+};
+
+// A built-in plan name (camera-cal, mast-cal, pointing) or a plan file. Throws InputError naming
+// the file and the JSON path of a bad field, or listing the built-in names.
+Plan load_plan(const std::string& name_or_path, const Scene& scene);
+Plan parse_plan(const std::string& text, const std::string& source, const Scene& scene);
+std::vector<std::string> builtin_plan_names();
+
+// The scene as one item sees it: the item's rover pose and boards.
+Scene scene_for_item(const Scene& scene, const PlanItem& item);
+
+}  // namespace mastsim::scenes
