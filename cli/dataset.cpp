@@ -14,6 +14,7 @@ struct DatasetArgs {
   uint64_t seed = 1;
   bool resume = false;
   int threads = 0;
+  int spp = 0;
 };
 
 void report(const harness::DatasetSummary& s, const std::string& what) {
@@ -39,6 +40,7 @@ void register_dataset(CLI::App& app, std::function<int()>& run) {
   ds->add_option("--noise", a.noise, "default, or off (no total-station, sensor or encoder noise)")
       ->check(CLI::IsMember({"default", "off"}));
   ds->add_option("--shard", a.shard, "K/N: write only items i with i mod N = K-1 (merge the shards afterwards)");
+  ds->add_option("--spp", a.spp, "samples per pixel (default: the plan's)")->check(CLI::Range(1, 1024));
   ds->add_flag("--resume", a.resume, "skip items whose files match their records");
   ds->add_option("--threads", a.threads, "worker threads (0: all cores)")->check(CLI::NonNegativeNumber);
   CLI::App* merge = ds->add_subcommand(
@@ -66,6 +68,7 @@ void register_dataset(CLI::App& app, std::function<int()>& run) {
       r.shard = harness::parse_shard(d.shard);
       r.resume = d.resume;
       r.threads = d.threads;
+      r.spp = d.spp;
       r.progress = true;
       report(harness::generate_dataset(r), "dataset " + d.out);
       return 0;

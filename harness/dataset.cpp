@@ -62,6 +62,7 @@ json identity(const scenes::Scene& scene, const scenes::Plan& plan, uint64_t see
           {"plan", {{"name", plan.name}, {"hash", hash_hex(hash_bytes(plan.text))}}},
           {"seed", seed},
           {"noise", noise ? "default" : "off"},
+          {"spp", plan.spp},
           {"pixel_convention", kPixelConvention},
           {"items", items}};
 }
@@ -278,7 +279,8 @@ Shard parse_shard(const std::string& spec) {
 DatasetSummary generate_dataset(const DatasetRequest& req) {
   const auto t0 = std::chrono::steady_clock::now();
   const scenes::Scene scene = load_scene_or_default(req.scene);
-  const scenes::Plan plan = scenes::load_plan(req.plan, scene);
+  scenes::Plan plan = scenes::load_plan(req.plan, scene);
+  if (req.spp > 0) plan.spp = req.spp;
   const json ident = identity(scene, plan, req.seed, req.noise);
   const std::string ident_text = dump(ident);
   // The folder: new, empty, or holding this very dataset.

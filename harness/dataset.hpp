@@ -19,6 +19,7 @@ struct DatasetRequest {
   std::filesystem::path out;
   uint64_t seed = 1;
   bool noise = true;  // false: no total-station, sensor or encoder noise
+  int spp = 0;        // samples per pixel; 0: the plan's
   Shard shard;
   bool resume = false;
   int threads = 0;

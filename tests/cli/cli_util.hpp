@@ -14,6 +14,7 @@
 #include <fstream>
 #include <iterator>
 #include <regex>
+#include <map>
 #include <set>
 #include <sstream>
 #include <string>

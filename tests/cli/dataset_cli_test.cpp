@@ -1,0 +1,127 @@
+// `mastsim dataset`: shards merged and a killed-then-resumed run are byte-identical to one full
+// run; bad plans, shard specs and folders are refused with exit 2 and nothing changed.
+#include "tests/cli/cli_util.hpp"
+
+namespace {
+
+using namespace clitest;
+
+// Every file under `dir` (relative path -> contents).
+std::map<std::string, std::string> snapshot(const fs::path& dir) {
+  std::map<std::string, std::string> out;
+  if (!fs::exists(dir)) return out;
+  for (const auto& e : fs::recursive_directory_iterator(dir)) {
+    if (e.is_regular_file()) out[fs::relative(e.path(), dir).string()] = read_text(e.path());
+  }
+  return out;
+}
+
+void expect_same(const std::map<std::string, std::string>& a, const std::map<std::string, std::string>& b,
+                 const std::string& what) {
+  EXPECT_EQ(a.size(), b.size()) << what;
+  for (const auto& [name, bytes] : a) {
+    const auto it = b.find(name);
+    if (it == b.end()) {
+      ADD_FAILURE() << what << ": " << name << " missing";
+    } else if (it->second != bytes) {
+      ADD_FAILURE() << what << ": " << name << " differs";
+    }
+  }
+}
+
+class DatasetCli : public CliTest {
+ protected:
+  // The default scene's mast-cal plan, fast: one sample per pixel (noise stays on).
+  std::vector<std::string> args(const fs::path& out, std::vector<std::string> extra = {}) {
+    std::vector<std::string> a = {"dataset", "--plan", "mast-cal", "--spp", "1", "--seed", "9", "--out", out.string()};
+    a.insert(a.end(), extra.begin(), extra.end());
+    return a;
+  }
+};
+
+TEST_F(DatasetCli, ShardsMergedAndResumedRunsEqualOneFullRun) {
+  const fs::path full = dir_ / "full", sharded = dir_ / "sharded", resumed = dir_ / "resumed";
+  ASSERT_EQ(run(args(full)).status, 0);
+  const auto reference = snapshot(full);
+  ASSERT_TRUE(reference.count("manifest.json"));
+  ASSERT_TRUE(reference.count("joints.csv"));
+  ASSERT_TRUE(reference.count("total_station.csv"));
+  ASSERT_TRUE(reference.count("truth/rig.json"));
+  EXPECT_EQ(reference.count("images/outer_0_0/pancam_left.png"), 1u);
+
+  for (const char* s : {"2/3", "1/3", "3/3"}) ASSERT_EQ(run(args(sharded, {"--shard", s})).status, 0) << s;
+  EXPECT_FALSE(fs::exists(sharded / "manifest.json"));  // shards leave the manifest to merge
+  const Result m = run({"dataset", "merge", sharded.string()});
+  ASSERT_EQ(m.status, 0) << m.err;
+  expect_same(reference, snapshot(sharded), "3 shards merged");
+  // Merging a finished dataset only checks it.
+  EXPECT_EQ(run({"dataset", "merge", sharded.string()}).status, 0);
+  expect_same(reference, snapshot(sharded), "merged twice");
+
+  // Killed midway (SIGKILL after a few items), then resumed.
+  std::string cmd = "timeout -s KILL 6 " + sh_quote(MASTSIM_BINARY);
+  for (const auto& a : args(resumed)) cmd += " " + sh_quote(a);
+  cmd += " >/dev/null 2>&1";
+  (void)std::system(cmd.c_str());
+  ASSERT_EQ(run(args(resumed, {"--resume"})).status, 0);
+  expect_same(reference, snapshot(resumed), "killed and resumed");
+}
+
+TEST_F(DatasetCli, BadInputsChangeNothing) {
+  const fs::path out = dir_ / "bad";
+  // Bad plans: an unknown name, a plan file with an unknown camera, a malformed file.
+  EXPECT_EQ(run({"dataset", "--plan", "no-such-plan", "--out", out.string()}).status, 2);
+  write_text(dir_ / "plan.json", R"({"mastsim_plan": 1, "items": [{"id": "a", "cameras": ["nocam"]}]})");
+  Result r = run({"dataset", "--plan", (dir_ / "plan.json").string(), "--out", out.string()});
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("items[0].cameras[0]"), std::string::npos) << r.err;
+  write_text(dir_ / "plan2.json", R"({"mastsim_plan": 1, "items": [{"id": "a", "cameras": ["navcam_left"], "tilt_rad": -3}]})");
+  r = run({"dataset", "--plan", (dir_ / "plan2.json").string(), "--out", out.string()});
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("items[0].tilt_rad"), std::string::npos) << r.err;
+  write_text(dir_ / "plan3.json", "{\"mastsim_plan\": 1, \"items\": [");
+  EXPECT_EQ(run({"dataset", "--plan", (dir_ / "plan3.json").string(), "--out", out.string()}).status, 2);
+  // Bad shard specs.
+  for (const char* s : {"0/3", "4/3", "a/b", "3", "1/0", "-1/2"}) {
+    r = run(args(out, {"--shard", s}));
+    EXPECT_EQ(r.status, 2) << s << ": " << r.err;
+    EXPECT_NE(r.err.find("--shard"), std::string::npos) << r.err;
+  }
+  EXPECT_FALSE(fs::exists(out));
+
+  // A folder holding something else, or another dataset.
+  const fs::path other = dir_ / "other";
+  fs::create_directories(other);
+  write_text(other / "notes.txt", "mine");
+  EXPECT_EQ(run(args(other)).status, 2);
+  EXPECT_EQ(snapshot(other).size(), 1u);
+
+  const fs::path one = dir_ / "one";
+  write_text(dir_ / "tiny.json", R"({"mastsim_plan": 1, "name": "tiny", "spp": 1,
+    "items": [{"id": "a", "cameras": ["hazcam_left"]}, {"id": "b", "cameras": ["hazcam_right"]}]})");
+  const std::vector<std::string> tiny = {"dataset", "--plan", (dir_ / "tiny.json").string(), "--out", one.string()};
+  ASSERT_EQ(run(tiny).status, 0);
+  const auto before = snapshot(one);
+  std::vector<std::string> reseeded = tiny;
+  reseeded.insert(reseeded.end(), {"--seed", "2"});
+  r = run(reseeded);
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("another dataset"), std::string::npos) << r.err;
+  std::vector<std::string> quiet = tiny;
+  quiet.insert(quiet.end(), {"--noise", "off"});
+  EXPECT_EQ(run(quiet).status, 2);
+  EXPECT_EQ(run(tiny).status, 2);  // already written: --resume is needed
+  expect_same(before, snapshot(one), "refused runs");
+  // Incomplete datasets do not merge; a damaged file is found.
+  const fs::path half = dir_ / "half";
+  std::vector<std::string> shard = {"dataset", "--plan", (dir_ / "tiny.json").string(), "--out", half.string(), "--shard", "1/2"};
+  ASSERT_EQ(run(shard).status, 0);
+  r = run({"dataset", "merge", half.string()});
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("missing"), std::string::npos) << r.err;
+  write_text(one / "images" / "a" / "hazcam_left.png", "damaged");
+  EXPECT_EQ(run({"dataset", "merge", one.string()}).status, 2);
+  EXPECT_EQ(run({"dataset", "merge", (dir_ / "nothing").string()}).status, 2);
+}
+
+}  // namespace
