@@ -15,7 +15,7 @@ void embree_error(void* message, RTCError code, const char* str) {
 }  // namespace
 
 World::World(const scenes::Scene& scene, const Vec3d& origin) : scene_ref_(scene), origin_(origin) {
-  device_ = rtcNewDevice("threads=1");  // building is cheap; rendering threads are ours (TBB)
+  device_ = rtcNewDevice(nullptr);  // Embree builds on TBB, which is also what renders
   if (!device_) throw std::runtime_error("Embree: cannot create a device");
   rtcSetDeviceErrorFunction(device_, embree_error, &error_);
   scene_ = rtcNewScene(device_);
