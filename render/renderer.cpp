@@ -76,6 +76,7 @@ class Shader {
     }
     for (const auto& b : scene_.bricks) bricks_.push_back(flat_frame(b.site_from_brick, w.origin()));
     to_sun_ = scene_.lighting.to_sun;
+    terrain_ = scene_.terrain_mesh();
   }
 
   // The surface at an Embree hit of the ray org + t·dir (camera-centred frame, unit dir).
@@ -86,7 +87,7 @@ class Shader {
     Vec3d ng = ng_in.normalized();
     switch (obj.material) {
       case Material::terrain:
-        s.albedo = scene_.terrain_mesh()->albedo_at(prim, u, v);
+        s.albedo = terrain_->albedo_at(prim, u, v);
         break;
       case Material::rock:
         s.albedo = scene_.rocks[static_cast<size_t>(obj.index)].mesh->albedo_at(prim, u, v);
@@ -167,6 +168,7 @@ class Shader {
   std::vector<FlatFrame> boards_, bricks_;
   std::vector<scenes::TagPattern> tags_;
   Vec3d to_sun_;
+  const scenes::Mesh* terrain_ = nullptr;
 };
 
 // Shadow-ray origin offset off the surface: float geometry in the camera-centred frame is good to
