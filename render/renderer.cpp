@@ -175,6 +175,22 @@ class Shader {
 // about 1e-7 of the distance.
 double shadow_offset(double t) { return 1e-4 + 2e-6 * t; }
 
+// Lane i of a 16-wide packet: a ray from `org` (camera-centred frame) along `dir`, unbounded.
+void set_lane(RTCRay16& r, int i, const Vec3d& org, const Vec3d& dir) {
+  r.org_x[i] = static_cast<float>(org.x());
+  r.org_y[i] = static_cast<float>(org.y());
+  r.org_z[i] = static_cast<float>(org.z());
+  r.dir_x[i] = static_cast<float>(dir.x());
+  r.dir_y[i] = static_cast<float>(dir.y());
+  r.dir_z[i] = static_cast<float>(dir.z());
+  r.tnear[i] = 0;
+  r.tfar[i] = kInf;
+  r.time[i] = 0;
+  r.mask[i] = 0xffffffffu;
+  r.id[i] = static_cast<unsigned>(i);
+  r.flags[i] = 0;
+}
+
 struct PacketResult {
   float radiance[16];
   unsigned geom[16];
@@ -203,18 +219,7 @@ class Tracer {
       org[i] = ray.origin - world_.origin();
       dir[i] = ray.direction;
       valid[i] = -1;
-      rh.ray.org_x[i] = static_cast<float>(org[i].x());
-      rh.ray.org_y[i] = static_cast<float>(org[i].y());
-      rh.ray.org_z[i] = static_cast<float>(org[i].z());
-      rh.ray.dir_x[i] = static_cast<float>(dir[i].x());
-      rh.ray.dir_y[i] = static_cast<float>(dir[i].y());
-      rh.ray.dir_z[i] = static_cast<float>(dir[i].z());
-      rh.ray.tnear[i] = 0;
-      rh.ray.tfar[i] = kInf;
-      rh.ray.time[i] = 0;
-      rh.ray.mask[i] = 0xffffffffu;
-      rh.ray.id[i] = static_cast<unsigned>(i);
-      rh.ray.flags[i] = 0;
+      set_lane(rh.ray, i, org[i], dir[i]);
       rh.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
       ++primary;
     }
@@ -255,18 +260,7 @@ class Tracer {
       if (!shadows_ || cos_sun <= 0) continue;
       const Vec3d so = p + shadow_offset(rh.ray.tfar[i]) * nrm;
       svalid[i] = -1;
-      sr.org_x[i] = static_cast<float>(so.x());
-      sr.org_y[i] = static_cast<float>(so.y());
-      sr.org_z[i] = static_cast<float>(so.z());
-      sr.dir_x[i] = static_cast<float>(shader_.to_sun().x());
-      sr.dir_y[i] = static_cast<float>(shader_.to_sun().y());
-      sr.dir_z[i] = static_cast<float>(shader_.to_sun().z());
-      sr.tnear[i] = 0;
-      sr.tfar[i] = kInf;
-      sr.time[i] = 0;
-      sr.mask[i] = 0xffffffffu;
-      sr.id[i] = static_cast<unsigned>(i);
-      sr.flags[i] = 0;
+      set_lane(sr, i, so, shader_.to_sun());
       ++shadow;
     }
     bool any = false;
@@ -295,18 +289,7 @@ class Tracer {
       org[i] = ray.origin - world_.origin();
       dir[i] = ray.direction;
       valid[i] = -1;
-      rh.ray.org_x[i] = static_cast<float>(org[i].x());
-      rh.ray.org_y[i] = static_cast<float>(org[i].y());
-      rh.ray.org_z[i] = static_cast<float>(org[i].z());
-      rh.ray.dir_x[i] = static_cast<float>(dir[i].x());
-      rh.ray.dir_y[i] = static_cast<float>(dir[i].y());
-      rh.ray.dir_z[i] = static_cast<float>(dir[i].z());
-      rh.ray.tnear[i] = 0;
-      rh.ray.tfar[i] = kInf;
-      rh.ray.time[i] = 0;
-      rh.ray.mask[i] = 0xffffffffu;
-      rh.ray.id[i] = static_cast<unsigned>(i);
-      rh.ray.flags[i] = 0;
+      set_lane(rh.ray, i, org[i], dir[i]);
       rh.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
       ++rays;
     }

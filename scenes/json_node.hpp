@@ -1,5 +1,6 @@
 #pragma once
 // Internal to scenes/: a JSON value with its path, so that every error names the field.
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <nlohmann/json.hpp>
@@ -106,6 +107,21 @@ class Node {
   const std::string& source_;
 };
 
+}  // namespace mastsim::scenes::detail
+
+namespace mastsim::scenes::detail {
+// Parses JSON text; a syntax error becomes InputError(source, line, "json", ...).
+inline json parse_json(const std::string& text, const std::string& source) {
+  try {
+    return json::parse(text);
+  } catch (const json::parse_error& e) {
+    const size_t byte = std::min<size_t>(e.byte, text.size());
+    const int line = 1 + static_cast<int>(std::count(text.begin(), text.begin() + static_cast<long>(byte > 0 ? byte - 1 : 0), '\n'));
+    const std::string what = e.what();
+    const auto pos = what.find("syntax error");
+    throw InputError(source, line, "json", pos == std::string::npos ? what : what.substr(pos));
+  }
+}
 }  // namespace mastsim::scenes::detail
 
 namespace mastsim::scenes {

@@ -30,16 +30,7 @@ std::vector<std::string> builtin_plan_names() {
 Plan parse_plan(const std::string& text, const std::string& source, const Scene& scene) {
   using detail::json;
   using detail::Node;
-  json j;
-  try {
-    j = json::parse(text);
-  } catch (const json::parse_error& e) {
-    const size_t byte = std::min<size_t>(e.byte, text.size());
-    const int line = 1 + static_cast<int>(std::count(text.begin(), text.begin() + static_cast<long>(byte > 0 ? byte - 1 : 0), '\n'));
-    const std::string what = e.what();
-    const auto pos = what.find("syntax error");
-    throw InputError(source, line, "json", pos == std::string::npos ? what : what.substr(pos));
-  }
+  const json j = detail::parse_json(text, source);
   const Node root(j, "", source);
   root.allow_only({"mastsim_plan", "name", "description", "spp", "items"});
   if (!root.has("mastsim_plan")) root.at("mastsim_plan");

@@ -275,17 +275,7 @@ const Mesh* Scene::terrain_mesh() const { return terrain ? &terrain->mesh : null
 double Scene::ground_z(double x, double y) const { return terrain ? terrain->height_at(x, y) : 0.0; }
 
 Scene parse_scene(const std::string& text, const std::string& source, const std::filesystem::path& base_dir) {
-  json j;
-  try {
-    j = json::parse(text);
-  } catch (const json::parse_error& e) {
-    // Line of the byte where parsing stopped.
-    const size_t byte = std::min<size_t>(e.byte, text.size());
-    const int line = 1 + static_cast<int>(std::count(text.begin(), text.begin() + static_cast<long>(byte > 0 ? byte - 1 : 0), '\n'));
-    std::string what = e.what();
-    const auto pos = what.find("syntax error");
-    throw InputError(source, line, "json", pos == std::string::npos ? what : what.substr(pos));
-  }
+  const json j = detail::parse_json(text, source);
   const Node root(j, "", source);
   root.allow_only({"mastsim_scene", "name", "seed", "lighting", "terrain", "rover", "total_station", "boards", "bricks", "rocks"});
   if (!root.has("mastsim_scene")) root.at("mastsim_scene");
