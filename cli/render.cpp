@@ -46,6 +46,7 @@ void register_render(CLI::App& app, std::function<int()>& run) {
   render->add_option("--exposure", a.req.options.sensor.exposure, "radiance scale (1: irradiance 1 fills the well)");
   render->add_option("--psf", a.req.options.sensor.psf_sigma_px, "Gaussian PSF sigma, pixels (0: none)");
   render->add_flag("!--no-noise", a.noise, "no shot or read noise");
+  render->add_flag("--tiff", a.req.tiff, "also write the image as a 16-bit TIFF, OUT/image.tif");
   render->callback([&run, args] {
     run = [args] {
       RenderArgs& r = *args;

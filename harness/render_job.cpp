@@ -62,6 +62,7 @@ RenderResult run_render(const RenderRequest& req) {
   const io::Metadata meta = {{"pixel_convention", kPixelConvention}, {"Software", std::string("mastsim ") + kVersion}};
   const int w = r.frame.width, h = r.frame.height;
   io::write_png(req.out / "image.png", w, h, r.frame.image.dn.data(), r.frame.image.bits, meta);
+  if (req.tiff) io::write_tiff(req.out / "image.tif", w, h, r.frame.image.dn.data(), r.frame.image.bits, meta);
   io::write_exr_float(req.out / "depth.exr", w, h, r.frame.depth.data(), meta);
   io::write_ids_png(req.out / "ids.png", w, h, r.frame.ids.data(), meta);
   const std::string model_file = "camera" + std::string(r.model.kind() == camera::ModelKind::cahvore ? ".cahvore" : ".cahvor");

@@ -21,6 +21,7 @@ struct RenderRequest {
   render::RenderOptions options;
   std::filesystem::path out;
   bool progress = false;  // a progress bar on stderr (only shown when stderr is a terminal)
+  bool tiff = false;      // also write the image as a 16-bit TIFF (image.tif)
 };
 
 struct RenderResult {

@@ -3,6 +3,7 @@
 #include <nlohmann/json.hpp>
 
 #include "camera/model_file.hpp"
+#include "io/image_io.hpp"
 #include "tests/cli/cli_util.hpp"
 
 namespace {
@@ -52,6 +53,16 @@ TEST_F(RenderCli, WritesTheContractFiles) {
   std::set<std::string> kinds;
   for (const auto& f : truth["features"]) kinds.insert(f["kind"].get<std::string>());
   EXPECT_EQ(kinds, (std::set<std::string>{"dot", "tape", "tag_corner", "brick_corner", "prism"}));
+}
+
+TEST_F(RenderCli, TiffHoldsTheSameDigitalNumbers) {
+  const fs::path out = dir_ / "tiff";
+  ASSERT_EQ(render(out, {"--tiff", "--bits", "12"}).status, 0);
+  const auto png = mastsim::io::read_image_u16(out / "image.png");
+  const auto tif = mastsim::io::read_image_u16(out / "image.tif");
+  EXPECT_EQ(png.bits, 12);
+  EXPECT_EQ(tif.bits, 12);
+  EXPECT_EQ(png.data, tif.data);
 }
 
 TEST_F(RenderCli, TruthUvIsTheProjectionThroughTheWrittenModel) {
