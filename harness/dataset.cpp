@@ -88,8 +88,7 @@ bool item_complete(const fs::path& dir, const std::string& id, json* record = nu
 }
 
 // Files that do not depend on the items (every shard writes the same bytes).
-void write_static_files(const fs::path& dir, const scenes::Scene& scene, const scenes::Plan& plan, const json& ident,
-                        bool noise, json& files) {
+void write_static_files(const fs::path& dir, const scenes::Scene& scene, const json& ident, bool noise, json& files) {
   put(dir, "dataset.json", dump(ident), files);
   // What a calibration is given: the cameras, the prisms' CAD positions, the instruments.
   const rover::Rig& rig = scene.rover.rig;
@@ -132,7 +131,6 @@ void write_static_files(const fs::path& dir, const scenes::Scene& scene, const s
             {"encoder_noise_rad", noise ? j.pan.noise_rad : 0.0},
             {"models", models}}),
       files);
-  (void)plan;
 }
 
 // Renders one item and writes its files, then its record (last, so an interrupted item is
@@ -316,7 +314,7 @@ DatasetSummary generate_dataset(const DatasetRequest& req) {
   }
   fs::create_directories(req.out);
   json static_files = json::object();
-  write_static_files(req.out, scene, plan, ident, req.noise, static_files);
+  write_static_files(req.out, scene, ident, req.noise, static_files);
   const bool tty = req.progress && ::isatty(STDERR_FILENO);
   for (size_t k = 0; k < todo.size(); ++k) {
     if (tty) {
