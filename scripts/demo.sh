@@ -6,7 +6,7 @@ set -euo pipefail
 BUILD=${1:-build}
 M="$BUILD/mastsim"
 FLIGHT="$(cd "$(dirname "$0")/.." && pwd)/../shared/ref/flight-models"
-[[ -d "$FLIGHT" ]] || FLIGHT="$(cd "$(dirname "$0")/.." && pwd)/tests/data/good_models"
+[[ -d "$FLIGHT" ]] || FLIGHT="$(cd "$(dirname "$0")/.." && pwd)/tests/data/flight"
 OUT=out/demo
 mkdir -p "$OUT"
 step() { echo "== $*" >&2; }
