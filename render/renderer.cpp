@@ -27,9 +27,12 @@ struct Sample {
 
 // `count` stratified jittered positions in pixel (px, py) on a k × k grid; when count < k², the
 // strata are a per-pixel random subset.
+constexpr int kMaxGrid = 32;  // strata per side: spp up to 1024
+
 int stratified(const CounterRng& rng, uint64_t pixel, uint64_t salt, int k, int count, int px, int py, Sample* out) {
   const int n = k * k;
-  int strata[1024];
+  int strata[kMaxGrid * kMaxGrid];
+  if (k > kMaxGrid || count > n) throw std::logic_error("stratified: more samples than strata");
   for (int i = 0; i < n; ++i) strata[i] = i;
   if (count < n) {
     // Partial Fisher-Yates with counter-addressed randomness.
@@ -346,7 +349,8 @@ Frame render_frame(const World& world, const camera::CameraModel& model, const R
   f.ids.assign(static_cast<size_t>(w) * h, 0);
   const CounterRng rng(stream_key(o.seed, o.item, "render/samples"));
   const int k = grid_size(o.spp);
-  const int k2 = 2 * k;
+  // Edge pixels: a grid twice as fine, at most 32 × 32 (the stratifier's limit).
+  const int k2 = std::min(2 * k, kMaxGrid);
   std::atomic<uint64_t> primary{0}, shadow{0}, refined{0};
   std::atomic<int> rows_done{0};
   std::mutex progress_mutex;

@@ -4,7 +4,7 @@
 // Every sample's primary ray comes from the camera model itself (through its RayTable, exact to
 // 1e-11 px). Each pixel takes `spp` stratified, jittered samples, traced by Embree as coherent
 // 16-wide packets; where they disagree (an edge: different objects, or a radiance spread), the
-// pixel gets (2k)² more samples on a finer grid (k = ceil(√spp)). Shading: a sun with shadow
+// pixel gets (2k)² more samples on a finer grid (k = ceil(√spp); at most 32 × 32). Shading: a sun with shadow
 // rays, sky ambient, Lambertian albedo; reflective tape (on boards and bricks) and prisms are
 // retro-reflective, brighter than white. Flat objects (boards, brick faces) are intersected again
 // in double precision, so dot edges and their depth are exact. Samples are addressed by counters

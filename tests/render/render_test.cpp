@@ -127,6 +127,20 @@ TEST(Render, DotCentroidIsTheProjectedEllipseCentre) {
   std::printf("dot centroid error %.4f px (perspective bias %.3f px)\n", worst, bias);
 }
 
+TEST(Render, HighSampleCountsStayWithinTheStratifier) {
+  // spp 1024 uses a 32 × 32 grid, and edge refinement may not go finer.
+  const scenes::Scene scene = parse(scene_json("CAHV",
+      R"({"name": "b", "position_m": [3, 0, -1], "rows": 2, "cols": 2, "spacing_m": 0.3, "dot_diameter_m": 0.2,
+          "margin_m": 0.5})", 24, 18));
+  const camera::CameraModel m = scene.camera_in_site("cam", 0, 0);
+  const World world(scene, m.c());
+  for (const int spp : {300, 1024}) {
+    const Frame f = render_frame(world, m, noise_free(spp));
+    EXPECT_GT(f.refined_pixels, 0u);
+    EXPECT_EQ(f.primary_rays, static_cast<uint64_t>(24 * 18 * (spp + 1) + f.refined_pixels * 32 * 32));
+  }
+}
+
 TEST(Render, OutputDoesNotDependOnThreadCount) {
   const scenes::Scene scene = scenes::default_scene();
   camera::CameraModel m = scene.camera_in_site("hazcam_left", 0, 0);
