@@ -92,6 +92,12 @@ if(TARGET mastsim_scenes)
   endif()
 endif()
 mastsim_library(render DEPS mastsim_scenes mastsim_io embree TBB::tbb)
+find_package(Ceres REQUIRED)
+mastsim_library(calib DEPS mastsim_camera mastsim_io Ceres::ceres)
+# calib/detect.cpp: OpenCV (homographies) and the real AprilTag detector.
+find_package(OpenCV REQUIRED COMPONENTS core imgproc calib3d)
+target_link_libraries(mastsim_calib PUBLIC ${OpenCV_LIBS} apriltag::apriltag)
+target_include_directories(mastsim_calib SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 mastsim_library(harness DEPS mastsim_render mastsim_camera nlohmann_json::nlohmann_json)
 
 file(GLOB cli_sources CONFIGURE_DEPENDS "${PROJECT_SOURCE_DIR}/cli/*.cpp")

@@ -1,0 +1,441 @@
+#include "calib/cahvor_fit.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+
+#include <Eigen/Dense>
+
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wshadow"
+#pragma GCC diagnostic ignored "-Wpedantic"
+#include <ceres/autodiff_cost_function.h>
+#include <ceres/covariance.h>
+#include <ceres/loss_function.h>
+#include <ceres/manifold.h>
+#include <ceres/problem.h>
+#include <ceres/solver.h>
+#include <ceres/sphere_manifold.h>
+#pragma GCC diagnostic pop
+
+namespace mastsim::calib {
+
+using camera::Mat3d;
+using camera::ModelKind;
+using camera::Vec2;
+using camera::Vec3;
+
+namespace {
+
+bool all_finite(const std::vector<Vec3d>& p, const std::vector<Vec2d>& q) {
+  for (const auto& x : p) {
+    if (!x.allFinite()) return false;
+  }
+  for (const auto& x : q) {
+    if (!x.allFinite()) return false;
+  }
+  return true;
+}
+
+void set_error(std::string* error, const std::string& why) {
+  if (error) *error = why;
+}
+
+// Residual of one point: project(model, p) - q through the templated model, so Jets flow through.
+struct CahvorCost {
+  Vec3d p;
+  Vec2d q;
+  template <class T>
+  bool operator()(const T* c, const T* a, const T* h, const T* v, const T* o, const T* r,
+                  T* res) const {
+    camera::Cahvor<T> m;
+    m.c = Eigen::Map<const Vec3<T>>(c);
+    m.a = Eigen::Map<const Vec3<T>>(a);
+    m.h = Eigen::Map<const Vec3<T>>(h);
+    m.v = Eigen::Map<const Vec3<T>>(v);
+    m.o = Eigen::Map<const Vec3<T>>(o);
+    m.r = Eigen::Map<const Vec3<T>>(r);
+    const std::optional<Vec2<T>> x = camera::project(m, Vec3<T>(p.cast<T>()));
+    if (!x) return false;
+    res[0] = (*x)[0] - T(q[0]);
+    res[1] = (*x)[1] - T(q[1]);
+    return true;
+  }
+  static ceres::CostFunction* Create(const Vec3d& p, const Vec2d& q) {
+    return new ceres::AutoDiffCostFunction<CahvorCost, 2, 3, 3, 3, 3, 3, 3>(new CahvorCost{p, q});
+  }
+};
+
+struct CahvoreCost {
+  Vec3d p;
+  Vec2d q;
+  int type;
+  double parameter;
+  template <class T>
+  bool operator()(const T* c, const T* a, const T* h, const T* v, const T* o, const T* r,
+                  const T* e, T* res) const {
+    camera::Cahvore<T> m;
+    m.c = Eigen::Map<const Vec3<T>>(c);
+    m.a = Eigen::Map<const Vec3<T>>(a);
+    m.h = Eigen::Map<const Vec3<T>>(h);
+    m.v = Eigen::Map<const Vec3<T>>(v);
+    m.o = Eigen::Map<const Vec3<T>>(o);
+    m.r = Eigen::Map<const Vec3<T>>(r);
+    m.e = Eigen::Map<const Vec3<T>>(e);
+    m.type = type;
+    m.parameter = parameter;
+    const std::optional<Vec2<T>> x = camera::project(m, Vec3<T>(p.cast<T>()));
+    if (!x) return false;
+    res[0] = (*x)[0] - T(q[0]);
+    res[1] = (*x)[1] - T(q[1]);
+    return true;
+  }
+  static ceres::CostFunction* Create(const Vec3d& p, const Vec2d& q, int type, double parameter) {
+    return new ceres::AutoDiffCostFunction<CahvoreCost, 2, 3, 3, 3, 3, 3, 3, 3>(
+        new CahvoreCost{p, q, type, parameter});
+  }
+};
+
+enum Block { kC, kA, kH, kV, kO, kR, kE, kNumBlocks };
+
+// The parameters of the model being fitted, in file order, and how to turn them into a model.
+struct State {
+  std::array<double, 21> x{};
+  ModelKind kind = ModelKind::cahvor;
+  int type = 2;
+  double parameter = 0;
+
+  double* block(int b) { return x.data() + 3 * b; }
+  int num_blocks() const { return kind == ModelKind::cahvore ? 7 : 6; }
+  camera::ModelParams params() const {
+    switch (kind) {
+      case ModelKind::cahv:
+        return camera::Cahv<double>::from_params(x.data());
+      case ModelKind::cahvor:
+        return camera::Cahvor<double>::from_params(x.data());
+      default:
+        return camera::Cahvore<double>::from_params(x.data(), type, parameter);
+    }
+  }
+  // The model used by the cost functions (CAHV is fitted as CAHVOR with R = 0).
+  std::optional<Vec2d> project(const Vec3d& p) const {
+    if (kind == ModelKind::cahvore) {
+      return camera::project(camera::Cahvore<double>::from_params(x.data(), type, parameter), p);
+    }
+    return camera::project(camera::Cahvor<double>::from_params(x.data()), p);
+  }
+};
+
+struct StageOutcome {
+  bool usable = false;
+  bool converged = false;
+  int iterations = 0;
+  std::string message;
+};
+
+// One Levenberg-Marquardt solve over the points in `use` with the blocks in `free` varied.
+StageOutcome solve_stage(State& s, const std::vector<Vec3d>& p, const std::vector<Vec2d>& q,
+                         const std::vector<int>& use, const std::array<bool, kNumBlocks>& free,
+                         const FitOptions& opt, Eigen::MatrixXd* covariance) {
+  ceres::Problem problem;
+  ceres::LossFunction* loss = new ceres::HuberLoss(opt.huber_px);  // shared; owned by problem
+  std::vector<double*> blocks;
+  for (int b = 0; b < s.num_blocks(); ++b) blocks.push_back(s.block(b));
+  for (const int i : use) {
+    if (s.kind == ModelKind::cahvore) {
+      problem.AddResidualBlock(CahvoreCost::Create(p[i], q[i], s.type, s.parameter), loss, blocks);
+    } else {
+      problem.AddResidualBlock(CahvorCost::Create(p[i], q[i]), loss, blocks);
+    }
+  }
+  // Components held by the caller, per block.
+  std::array<std::vector<int>, kNumBlocks> held;
+  for (const int k : opt.fixed) {
+    if (k >= 0 && k < 3 * s.num_blocks()) held[k / 3].push_back(k % 3);
+  }
+  if (opt.fix_rho0) held[kR].push_back(0);
+  for (int b = 0; b < s.num_blocks(); ++b) {
+    std::sort(held[b].begin(), held[b].end());
+    held[b].erase(std::unique(held[b].begin(), held[b].end()), held[b].end());
+    const bool unit = b == kA || b == kO;
+    if (!free[b] || held[b].size() == 3 || (unit && !held[b].empty())) {
+      problem.SetParameterBlockConstant(s.block(b));
+      continue;
+    }
+    if (unit) {
+      problem.SetManifold(s.block(b), new ceres::SphereManifold<3>());
+    } else if (!held[b].empty()) {
+      problem.SetManifold(s.block(b), new ceres::SubsetManifold(3, held[b]));
+    }
+  }
+
+  ceres::Solver::Options so;
+  so.linear_solver_type = ceres::DENSE_QR;
+  so.max_num_iterations = opt.max_iterations;
+  so.function_tolerance = 1e-16;
+  so.gradient_tolerance = 1e-16;
+  so.parameter_tolerance = 1e-15;
+  so.logging_type = ceres::SILENT;
+  so.minimizer_progress_to_stdout = false;
+  so.num_threads = 1;
+  ceres::Solver::Summary summary;
+  ceres::Solve(so, &problem, &summary);
+
+  StageOutcome out;
+  out.usable = summary.IsSolutionUsable() && std::all_of(s.x.begin(), s.x.end(), [](double v) {
+    return std::isfinite(v);
+  });
+  out.converged = summary.termination_type == ceres::CONVERGENCE;
+  out.iterations = static_cast<int>(summary.iterations.size());
+  out.message = summary.message;
+  if (!out.usable || !covariance) return out;
+
+  ceres::Covariance::Options co;
+  co.algorithm_type = ceres::DENSE_SVD;
+  co.null_space_rank = -1;
+  co.min_reciprocal_condition_number = 1e-14;
+  co.num_threads = 1;
+  ceres::Covariance cov(co);
+  std::vector<std::pair<const double*, const double*>> pairs;
+  for (int i = 0; i < s.num_blocks(); ++i) {
+    for (int j = i; j < s.num_blocks(); ++j) pairs.emplace_back(s.block(i), s.block(j));
+  }
+  const int n = 3 * s.num_blocks();
+  covariance->setZero(n, n);
+  if (!cov.Compute(pairs, &problem)) {
+    out.message = "covariance computation failed";
+    covariance->setConstant(std::numeric_limits<double>::quiet_NaN());
+    return out;
+  }
+  for (int i = 0; i < s.num_blocks(); ++i) {
+    for (int j = i; j < s.num_blocks(); ++j) {
+      Eigen::Matrix<double, 3, 3, Eigen::RowMajor> blk;
+      cov.GetCovarianceBlock(s.block(i), s.block(j), blk.data());
+      covariance->block<3, 3>(3 * i, 3 * j) = blk;
+      covariance->block<3, 3>(3 * j, 3 * i) = blk.transpose();
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+std::optional<camera::Cahv<double>> linear_cahv(const std::vector<Vec3d>& p,
+                                                const std::vector<Vec2d>& q) {
+  const size_t n = p.size();
+  if (n < 6 || q.size() != n || !all_finite(p, q)) return std::nullopt;
+
+  // Hartley normalisation: centroid at the origin, mean distance sqrt(3) (3D) and sqrt(2) (2D).
+  Vec3d m3 = Vec3d::Zero();
+  Vec2d m2 = Vec2d::Zero();
+  for (size_t i = 0; i < n; ++i) {
+    m3 += p[i];
+    m2 += q[i];
+  }
+  m3 /= static_cast<double>(n);
+  m2 /= static_cast<double>(n);
+  double d3 = 0, d2 = 0;
+  Mat3d scatter = Mat3d::Zero();
+  for (size_t i = 0; i < n; ++i) {
+    d3 += (p[i] - m3).norm();
+    d2 += (q[i] - m2).norm();
+    scatter += (p[i] - m3) * (p[i] - m3).transpose();
+  }
+  d3 /= static_cast<double>(n);
+  d2 /= static_cast<double>(n);
+  if (!(d3 > 0) || !(d2 > 0)) return std::nullopt;
+  // Coplanar (and collinear) points leave the DLT undetermined.
+  const Eigen::SelfAdjointEigenSolver<Mat3d> eig(scatter);
+  const Vec3d ev = eig.eigenvalues();  // ascending
+  if (!(ev[0] > 1e-8 * ev[2])) return std::nullopt;
+
+  const double s3 = std::sqrt(3.0) / d3, s2 = std::sqrt(2.0) / d2;
+  Eigen::Matrix4d t3 = Eigen::Matrix4d::Identity();
+  t3.topLeftCorner<3, 3>() *= s3;
+  t3.topRightCorner<3, 1>() = -s3 * m3;
+  Eigen::Matrix3d t2inv = Eigen::Matrix3d::Identity();
+  t2inv.topLeftCorner<2, 2>() /= s2;
+  t2inv.topRightCorner<2, 1>() = m2;
+
+  Eigen::MatrixXd design = Eigen::MatrixXd::Zero(2 * static_cast<Eigen::Index>(n), 12);
+  for (size_t i = 0; i < n; ++i) {
+    const Eigen::Vector4d x(s3 * (p[i] - m3)[0], s3 * (p[i] - m3)[1], s3 * (p[i] - m3)[2], 1.0);
+    const Vec2d u = s2 * (q[i] - m2);
+    const auto r = static_cast<Eigen::Index>(2 * i);
+    design.block<1, 4>(r, 0) = x.transpose();
+    design.block<1, 4>(r, 8) = -u[0] * x.transpose();
+    design.block<1, 4>(r + 1, 4) = x.transpose();
+    design.block<1, 4>(r + 1, 8) = -u[1] * x.transpose();
+  }
+  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(design, Eigen::ComputeFullV);
+  const Eigen::VectorXd sv = svd.singularValues();
+  // A second (near) null vector means the points do not fix the projection.
+  if (!(sv[10] > 1e-9 * sv[0])) return std::nullopt;
+  const Eigen::VectorXd pv = svd.matrixV().col(11);
+  Eigen::Matrix<double, 3, 4> pn;
+  pn << pv.segment<4>(0).transpose(), pv.segment<4>(4).transpose(), pv.segment<4>(8).transpose();
+  const Eigen::Matrix<double, 3, 4> pm = t2inv * pn * t3;
+
+  const Mat3d mm = pm.leftCols<3>();
+  const Eigen::FullPivLU<Mat3d> lu(mm);
+  if (!lu.isInvertible() || !(mm.row(2).norm() > 0)) return std::nullopt;
+  const Vec3d c = -lu.solve(pm.col(3));
+  double scale = 1.0 / mm.row(2).norm();
+  // Sign: points in front, (P - C)·A > 0 for the majority.
+  double front = 0;
+  for (size_t i = 0; i < n; ++i) front += ((p[i] - c).dot(mm.row(2).transpose()) > 0) ? 1 : -1;
+  if (front < 0) scale = -scale;
+  camera::Cahv<double> out{c, scale * mm.row(2).transpose(), scale * mm.row(0).transpose(),
+                           scale * mm.row(1).transpose()};
+  if (!out.c.allFinite() || !out.h.allFinite() || !out.v.allFinite()) return std::nullopt;
+  return out;
+}
+
+namespace {
+template <class M>
+void apply_rho0(M& m, double rho0) {
+  const double k = (1 + m.r[0]) / (1 + rho0);
+  const Mat3d nm = k * Mat3d::Identity() + (1 - k) * m.o * m.o.transpose();
+  const double sc = 1.0 / (nm * m.a).norm();
+  m.a = sc * nm * m.a;
+  m.h = sc * nm * m.h;
+  m.v = sc * nm * m.v;
+  m.r = Vec3d(rho0, m.r[1] / k, m.r[2] / k);
+}
+}  // namespace
+
+camera::CameraModel with_rho0(const camera::CameraModel& m, double rho0) {
+  camera::CameraModel out = m;
+  if (auto* x = std::get_if<camera::Cahvor<double>>(&out.params)) apply_rho0(*x, rho0);
+  if (auto* x = std::get_if<camera::Cahvore<double>>(&out.params)) apply_rho0(*x, rho0);
+  return out;
+}
+
+std::optional<FitResult> fit_model(const std::vector<Vec3d>& p, const std::vector<Vec2d>& q,
+                                   int width, int height, const FitOptions& options,
+                                   std::string* error) {
+  if (p.size() != q.size()) {
+    set_error(error, "point counts differ");
+    return std::nullopt;
+  }
+  const int dof = options.kind == ModelKind::cahv      ? 10
+                  : options.kind == ModelKind::cahvor ? 16
+                                                      : 19;
+  if (2 * static_cast<int>(p.size()) <= dof + 2 || p.size() < 6) {
+    set_error(error, "too few points: " + std::to_string(p.size()));
+    return std::nullopt;
+  }
+  if (!all_finite(p, q)) {
+    set_error(error, "non-finite input point");
+    return std::nullopt;
+  }
+  if (!(options.huber_px > 0)) {
+    set_error(error, "huber_px must be positive");
+    return std::nullopt;
+  }
+  const std::optional<camera::Cahv<double>> lin = linear_cahv(p, q);
+  if (!lin) {
+    set_error(error, "linear CAHV estimate failed (degenerate or coplanar points)");
+    return std::nullopt;
+  }
+
+  State s;
+  s.kind = options.kind;
+  s.type = options.cahvore_type;
+  s.parameter = options.cahvore_parameter;
+  lin->to_params(s.x.data());
+  for (int i = 0; i < 3; ++i) s.x[12 + i] = lin->a[i];  // O = A, R = 0, E = 0
+  const int n = static_cast<int>(p.size());
+  std::vector<int> use(static_cast<size_t>(n));
+  for (int i = 0; i < n; ++i) use[static_cast<size_t>(i)] = i;
+  for (int i = 0; i < n; ++i) {
+    if (!s.project(p[i])) {
+      set_error(error, "a point does not project through the linear start model");
+      return std::nullopt;
+    }
+  }
+
+  std::array<bool, kNumBlocks> free{true, true, true, true, false, false, false};
+  std::vector<std::array<bool, kNumBlocks>> stages{free};
+  if (s.kind != ModelKind::cahv) {
+    free[kO] = free[kR] = true;
+    stages.push_back(free);
+  }
+  if (s.kind == ModelKind::cahvore) {
+    free[kE] = true;
+    stages.push_back(free);
+  }
+
+  FitResult res;
+  res.iterations = 0;
+  StageOutcome last;
+  for (const auto& st : stages) {
+    last = solve_stage(s, p, q, use, st, options, nullptr);
+    res.iterations += last.iterations;
+    if (!last.usable) {
+      set_error(error, "solve failed: " + last.message);
+      return std::nullopt;
+    }
+  }
+  // Outliers of the robust fit; drop them and solve the last stage again.
+  for (int i = 0; i < n; ++i) {
+    const std::optional<Vec2d> x = s.project(p[i]);
+    if (!x || (*x - q[i]).norm() > 3 * options.huber_px) res.outliers.push_back(i);
+  }
+  use.clear();
+  for (int i = 0, k = 0; i < n; ++i) {
+    if (k < static_cast<int>(res.outliers.size()) && res.outliers[k] == i) {
+      ++k;
+    } else {
+      use.push_back(i);
+    }
+  }
+  if (2 * static_cast<int>(use.size()) <= dof + 2) {
+    set_error(error, "too few inliers: " + std::to_string(use.size()));
+    return std::nullopt;
+  }
+  Eigen::MatrixXd cov;
+  last = solve_stage(s, p, q, use, stages.back(), options, &cov);
+  res.iterations += last.iterations;
+  if (!last.usable) {
+    set_error(error, "solve failed: " + last.message);
+    return std::nullopt;
+  }
+  res.converged = last.converged;
+  // Keep the unit vectors exactly unit.
+  for (const int b : {1, 4}) {
+    Eigen::Map<Vec3d> u(s.block(b));
+    u.normalize();
+  }
+
+  Eigen::Vector2d sum2 = Eigen::Vector2d::Zero();
+  for (const int i : use) {
+    const std::optional<Vec2d> x = s.project(p[i]);
+    if (!x) {
+      set_error(error, "an inlier does not project through the fitted model");
+      return std::nullopt;
+    }
+    const Vec2d r = *x - q[i];
+    sum2 += r.cwiseProduct(r);
+    res.max_residual_px = std::max(res.max_residual_px, r.norm());
+  }
+  const double m = static_cast<double>(use.size());
+  res.residual_rms_px = (sum2 / m).cwiseSqrt();
+  int free_dof = dof;
+  for (const int k : options.fixed) {
+    if (k >= 0 && k < 3 * s.num_blocks()) --free_dof;  // approximate for A/O components
+  }
+  if (options.fix_rho0 && s.kind != ModelKind::cahv) --free_dof;
+  const double variance = (sum2[0] + sum2[1]) / std::max(1.0, 2 * m - std::max(0, free_dof));
+  const int np = s.kind == ModelKind::cahv ? 12 : s.kind == ModelKind::cahvor ? 18 : 21;
+  res.covariance = variance * cov.topLeftCorner(np, np);
+
+  res.model.params = s.params();
+  res.model.width = width;
+  res.model.height = height;
+  res.model.covariance = res.covariance;
+  return res;
+}
+
+}  // namespace mastsim::calib
