@@ -109,6 +109,8 @@ const BadCase kBadCases[] = {
     {"directory", 0, "file", "is a directory", gen_directory},
 };
 
+void PrintTo(const BadCase& c, std::ostream* os) { *os << c.file; }
+
 class BadModelTest : public CliTest, public ::testing::WithParamInterface<BadCase> {
  protected:
   fs::path model_path() { return GetParam().generate ? GetParam().generate(dir_) : kBadDir / GetParam().file; }
@@ -247,6 +249,9 @@ struct BadStdin {
   const char* command;
   const char* line;
 };
+
+// How gtest (and so ctest's test list) shows a case.
+void PrintTo(const BadStdin& c, std::ostream* os) { *os << c.command << " '" << c.line << "'"; }
 
 class BadStdinTest : public CliTest, public ::testing::WithParamInterface<BadStdin> {};
 

@@ -36,6 +36,8 @@ const View kViews[] = {{"cahv", "mast_cahv", "0.0", "-0.35"},
                        {"cahvor", "mast_cahvor", "0.25", "-0.45"},
                        {"cahvore", "body_cahvore", "0", "0"}};
 
+void PrintTo(const View& v, std::ostream* os) { *os << v.name; }
+
 class Golden : public ::testing::TestWithParam<View> {};
 
 TEST_P(Golden, MatchesTheReferenceRender) {
