@@ -174,6 +174,8 @@ TEST(Truth, VisibilityFollowsOcclusionAndFacing) {
     }
   }
   EXPECT_GT(visible_dots, 100);
+  // And some in-frame features are hidden: brick back corners, tapes facing away.
+  EXPECT_GT(hidden, 0);
 }
 
 }  // namespace
