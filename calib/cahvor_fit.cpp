@@ -42,7 +42,18 @@ void set_error(std::string* error, const std::string& why) {
   if (error) *error = why;
 }
 
-// Residual of one point: project(model, p) - q through the templated model, so Jets flow through.
+// project(model, p) - q through the templated model, so Jets flow through; false when the point
+// has no image.
+template <class Model, class T>
+bool image_residual(const Model& m, const Vec3d& p, const Vec2d& q, T* res) {
+  const std::optional<Vec2<T>> x = camera::project(m, Vec3<T>(p.cast<T>()));
+  if (!x) return false;
+  res[0] = (*x)[0] - T(q[0]);
+  res[1] = (*x)[1] - T(q[1]);
+  return true;
+}
+
+// Residual of one point for CAHVOR parameter blocks C, A, H, V, O, R.
 struct CahvorCost {
   Vec3d p;
   Vec2d q;
@@ -56,11 +67,7 @@ struct CahvorCost {
     m.v = Eigen::Map<const Vec3<T>>(v);
     m.o = Eigen::Map<const Vec3<T>>(o);
     m.r = Eigen::Map<const Vec3<T>>(r);
-    const std::optional<Vec2<T>> x = camera::project(m, Vec3<T>(p.cast<T>()));
-    if (!x) return false;
-    res[0] = (*x)[0] - T(q[0]);
-    res[1] = (*x)[1] - T(q[1]);
-    return true;
+    return image_residual(m, p, q, res);
   }
   static ceres::CostFunction* Create(const Vec3d& p, const Vec2d& q) {
     return new ceres::AutoDiffCostFunction<CahvorCost, 2, 3, 3, 3, 3, 3, 3>(new CahvorCost{p, q});
@@ -85,11 +92,7 @@ struct CahvoreCost {
     m.e = Eigen::Map<const Vec3<T>>(e);
     m.type = type;
     m.parameter = parameter;
-    const std::optional<Vec2<T>> x = camera::project(m, Vec3<T>(p.cast<T>()));
-    if (!x) return false;
-    res[0] = (*x)[0] - T(q[0]);
-    res[1] = (*x)[1] - T(q[1]);
-    return true;
+    return image_residual(m, p, q, res);
   }
   static ceres::CostFunction* Create(const Vec3d& p, const Vec2d& q, int type, double parameter) {
     return new ceres::AutoDiffCostFunction<CahvoreCost, 2, 3, 3, 3, 3, 3, 3, 3>(
