@@ -9,6 +9,9 @@
 
 namespace mastsim::camera {
 
+// The pixel convention every metadata file states (docs/conventions.md).
+inline constexpr const char* kPixelConvention = "(0,0) is the centre of the top-left pixel; x right, y down";
+
 enum class ModelKind { cahv, cahvor, cahvore };
 
 using ModelParams = std::variant<Cahv<double>, Cahvor<double>, Cahvore<double>>;

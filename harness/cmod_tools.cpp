@@ -133,7 +133,7 @@ nlohmann::json cmod_info(const camera::CameraModel& m) {
       {"vfov", finite_or_null(vfov)},
       {"hfov_deg", finite_or_null(hfov * 180 / camera::kPi)},
       {"vfov_deg", finite_or_null(vfov * 180 / camera::kPi)},
-      {"pixel_convention", "(0,0) is the centre of the top-left pixel; x right, y down"},
+      {"pixel_convention", camera::kPixelConvention},
   };
   if (m.kind() == camera::ModelKind::cahvore) {
     const auto& e = std::get<camera::Cahvore<double>>(m.params);

@@ -26,7 +26,7 @@ using nlohmann::json;
 namespace {
 
 constexpr int kDatasetVersion = 1;
-constexpr const char* kPixelConvention = "(0,0) is the centre of the top-left pixel; x right, y down";
+using camera::kPixelConvention;
 
 std::string read_file(const fs::path& p) {
   std::ifstream in(p, std::ios::binary);

@@ -14,7 +14,7 @@
 namespace mastsim::harness {
 namespace {
 
-constexpr const char* kPixelConvention = "(0,0) is the centre of the top-left pixel; x right, y down";
+using camera::kPixelConvention;
 
 double seconds_since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

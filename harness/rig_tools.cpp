@@ -9,7 +9,7 @@ namespace mastsim::harness {
 namespace {
 
 // The same words as the pixel_convention metadata of `mastsim render` (harness/render_job.cpp).
-constexpr const char* kPixelConvention = "(0,0) is the centre of the top-left pixel; x right, y down";
+using camera::kPixelConvention;
 
 // The shortest text that reads back to the same double.
 std::string shortest(double x) {

@@ -217,13 +217,8 @@ class Tracer {
       out.radiance[i] = 0;
       out.geom[i] = 0;
       if (i >= n) continue;
-      camera::Ray ray;
-      if (!table_.lookup(s[i].x, s[i].y, ray)) continue;
-      org[i] = ray.origin - world_.origin();
-      dir[i] = ray.direction;
+      if (!load(s[i].x, s[i].y, rh, i, org[i], dir[i])) continue;
       valid[i] = -1;
-      set_lane(rh.ray, i, org[i], dir[i]);
-      rh.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
       ++primary;
     }
     rtcIntersect16(valid, world_.handle(), &ctx_, &rh);
@@ -287,13 +282,8 @@ class Tracer {
       if (i >= n) continue;
       depth[i] = kInf;
       id[i] = 0;
-      camera::Ray ray;
-      if (!table_.lookup(x0 + i, y, ray)) continue;
-      org[i] = ray.origin - world_.origin();
-      dir[i] = ray.direction;
+      if (!load(x0 + i, y, rh, i, org[i], dir[i])) continue;
       valid[i] = -1;
-      set_lane(rh.ray, i, org[i], dir[i]);
-      rh.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
       ++rays;
     }
     rtcIntersect16(valid, world_.handle(), &ctx_, &rh);
@@ -310,6 +300,17 @@ class Tracer {
   }
 
  private:
+  // The exact ray of pixel (x, y) into lane i, camera-centred; false where the model has none.
+  bool load(double x, double y, RTCRayHit16& rh, int i, Vec3d& org, Vec3d& dir) const {
+    camera::Ray ray;
+    if (!table_.lookup(x, y, ray)) return false;
+    org = ray.origin - world_.origin();
+    dir = ray.direction;
+    set_lane(rh.ray, i, org, dir);
+    rh.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
+    return true;
+  }
+
   const World& world_;
   const camera::RayTable& table_;
   Shader shader_;
