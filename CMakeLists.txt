@@ -98,7 +98,9 @@ mastsim_library(calib DEPS mastsim_camera mastsim_io Ceres::ceres)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc calib3d)
 target_link_libraries(mastsim_calib PUBLIC ${OpenCV_LIBS} apriltag::apriltag)
 target_include_directories(mastsim_calib SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
-mastsim_library(harness DEPS mastsim_render mastsim_camera nlohmann_json::nlohmann_json)
+mastsim_library(pointing DEPS mastsim_rover)
+mastsim_library(harness DEPS mastsim_render mastsim_calib mastsim_pointing mastsim_camera
+  nlohmann_json::nlohmann_json)
 
 file(GLOB cli_sources CONFIGURE_DEPENDS "${PROJECT_SOURCE_DIR}/cli/*.cpp")
 add_executable(mastsim ${cli_sources})
