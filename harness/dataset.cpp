@@ -95,8 +95,14 @@ void write_static_files(const fs::path& dir, const scenes::Scene& scene, const j
   const CounterRng cad_rng(stream_key(scene.seed, 0, "prism-cad"));
   json cams = json::array();
   for (const auto& c : rig.cameras) {
-    cams.push_back({{"name", c.name}, {"mount", c.mount == rover::Mount::masthead ? "masthead" : "body"},
-                    {"kind", camera::kind_name(c.model.kind())}, {"width", c.model.width}, {"height", c.model.height}});
+    json cj = {{"name", c.name}, {"mount", c.mount == rover::Mount::masthead ? "masthead" : "body"},
+               {"kind", camera::kind_name(c.model.kind())}, {"width", c.model.width}, {"height", c.model.height}};
+    // The lens design a calibration assumes: CAHVORE's type (and linearity for the general type).
+    if (const auto* e = std::get_if<camera::Cahvore<double>>(&c.model.params)) {
+      cj["cahvore_type"] = e->type;
+      cj["cahvore_parameter"] = e->parameter;
+    }
+    cams.push_back(std::move(cj));
   }
   json prisms = json::array();
   for (const auto& p : rover::cad_prisms(rig.prisms_in_rover, scene.rover.prism_cad_error_m, cad_rng)) prisms.push_back(vec_json(p));
@@ -198,9 +204,18 @@ int write_item(const fs::path& dir, const scenes::Scene& scene, const scenes::Pl
   }
   put(dir, "truth/" + item.id + "/item.json",
       dump({{"site_from_rover", rigid_json(s.rover.site_from_rover)}, {"pan_rad", item.pan}, {"tilt_rad", item.tilt}}), files);
+  // The boards' drawings, as a lab knows them (not their poses): dot grid, tag and tape positions.
+  json boards = json::array();
+  for (const scenes::Board& b : s.boards) {
+    json tapes = json::object();
+    for (int i = 0; i < 3; ++i) tapes[b.name + "/tape/" + std::to_string(i)] = vec_json(b.tape_in_board(i));
+    boards.push_back({{"name", b.name}, {"tag_id", b.tag_id}, {"rows", b.rows}, {"cols", b.cols},
+                      {"spacing_m", b.spacing}, {"dot_diameter_m", b.dot_diameter}, {"margin_m", b.margin},
+                      {"tag_size_m", b.tag_size}, {"tapes_in_board_m", tapes}});
+  }
   json record = {{"id", item.id},       {"index", index},  {"cameras", item.cameras},
                  {"pan_rad", pan},      {"tilt_rad", tilt}, {"total_station", shots},
-                 {"files", files}};
+                 {"boards", boards},    {"files", files}};
   fs::create_directories(dir / "items");
   write_file_atomic(dir / "items" / (item.id + ".json"), dump(record));
   return static_cast<int>(item.cameras.size());

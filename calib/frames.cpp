@@ -1,0 +1,114 @@
+#include "calib/frames.hpp"
+
+#include <algorithm>
+#include <map>
+
+#include "core/error.hpp"
+#include "geometry/triangulate.hpp"
+
+namespace mastsim::calib {
+
+using geometry::Vec3d;
+
+namespace {
+
+// Prism shots of an item: prism index -> station position.
+std::map<int, Vec3d> prism_shots(const io::Dataset& ds, const io::DatasetItem& it) {
+  std::map<int, Vec3d> out;
+  const std::string file = (ds.dir / "total_station.csv").string();
+  for (const auto& s : it.shots) {
+    if (s.kind != "prism") continue;
+    int k = -1;
+    if (s.target.rfind("prism/", 0) == 0) {
+      try {
+        size_t used = 0;
+        k = std::stoi(s.target.substr(6), &used);
+        if (used != s.target.size() - 6) k = -1;
+      } catch (const std::exception&) {
+        k = -1;
+      }
+    }
+    if (k < 0 || k >= static_cast<int>(ds.prisms_cad.size())) {
+      throw InputError(file, 0, "target", "item '" + it.id + "': '" + s.target + "' is not one of rig.json's " +
+                                              std::to_string(ds.prisms_cad.size()) + " prisms");
+    }
+    out[k] = s.xyz_in_station;
+  }
+  return out;
+}
+
+}  // namespace
+
+RoverFrames rover_frames(const io::Dataset& ds) {
+  const std::string file = (ds.dir / "total_station.csv").string();
+  const double tol = std::max(kSameStationFactor * ds.station_noise_m, 1e-3);
+  struct Group {
+    std::map<int, std::vector<Vec3d>> shots;  // per prism
+    std::vector<std::string> items;
+  };
+  std::vector<Group> groups;
+  RoverFrames out;
+  for (const auto& it : ds.items) {
+    const auto shots = prism_shots(ds, it);
+    if (shots.size() < 3) {
+      throw InputError(file, 0, "prism", "item '" + it.id + "' has " + std::to_string(shots.size()) +
+                                             " prism shots: the rover frame needs at least three");
+    }
+    int found = -1;
+    for (size_t g = 0; g < groups.size() && found < 0; ++g) {
+      bool same = true, common = false;
+      for (const auto& [k, p] : shots) {
+        const auto e = groups[g].shots.find(k);
+        if (e == groups[g].shots.end()) continue;
+        common = true;
+        if ((e->second.front() - p).norm() > tol) same = false;
+      }
+      if (same && common) found = static_cast<int>(g);
+    }
+    if (found < 0) {
+      found = static_cast<int>(groups.size());
+      groups.emplace_back();
+    }
+    for (const auto& [k, p] : shots) groups[static_cast<size_t>(found)].shots[k].push_back(p);
+    groups[static_cast<size_t>(found)].items.push_back(it.id);
+    out.item_frame.push_back(found);
+  }
+  for (const Group& g : groups) {
+    std::vector<Vec3d> cad, station;
+    for (const auto& [k, list] : g.shots) {
+      for (const Vec3d& p : list) {
+        cad.push_back(ds.prisms_cad[static_cast<size_t>(k)]);
+        station.push_back(p);
+      }
+    }
+    const auto fit = geometry::absolute_orientation(cad, station);
+    if (!fit) {
+      throw InputError(file, 0, "prism", "items " + g.items.front() + "…: the measured prisms are (nearly) collinear");
+    }
+    out.frames.push_back({fit->to_from_from.inverse(), fit->rms_residual, static_cast<int>(cad.size()), g.items});
+  }
+  return out;
+}
+
+std::optional<BoardPose> board_pose(const io::BoardDrawing& board, const std::vector<io::StationShot>& shots,
+                                    const Rigid3& rover_from_station, std::string* why) {
+  std::vector<Vec3d> in_board, in_rover;
+  for (const auto& s : shots) {
+    const auto t = board.tapes_in_board.find(s.target);
+    if (t == board.tapes_in_board.end()) continue;
+    in_board.push_back(t->second);
+    in_rover.push_back(rover_from_station * s.xyz_in_station);
+  }
+  if (in_board.size() < 3) {
+    if (why) *why = "board " + board.name + ": " + std::to_string(in_board.size()) + " of its tapes measured, needs 3";
+    return std::nullopt;
+  }
+  const auto fit = geometry::absolute_orientation(in_board, in_rover);
+  if (!fit) {
+    if (why) *why = "board " + board.name + ": its measured tapes are collinear";
+    return std::nullopt;
+  }
+  return BoardPose{fit->to_from_from, fit->rms_residual, static_cast<int>(in_board.size())};
+}
+
+}  // namespace mastsim::calib

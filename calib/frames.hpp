@@ -1,0 +1,53 @@
+#pragma once
+// Everything in the rover frame (paper §III.B): the total station measures the four prisms on the
+// rover and the three tapes on each board in its own frame; the prisms' CAD positions give
+// rover_from_station by absolute orientation, and the tapes' drawing positions give each board's
+// pose, so every dot is a known point in the rover frame.
+//
+// Items whose prism shots agree (the rover and the station did not move between them) share one
+// rover frame fitted to all their prism shots, as the paper recommends ("use the same prism
+// measurements"): two shots of the same prism agree when they differ by less than
+// kSameStationFactor · σ_station (σ per axis, so the difference of two shots has a per-axis σ of
+// √2·σ and a 3-D norm beyond 5·√2·σ ≈ 7σ essentially never happens by chance) or 1 mm, whichever
+// is larger. A tilted rover (the Hazcam items) moves its prisms by decimetres and gets its own frame.
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "geometry/rigid.hpp"
+#include "io/dataset_reader.hpp"
+
+namespace mastsim::calib {
+
+using geometry::Rigid3;
+
+inline constexpr double kSameStationFactor = 7.0;
+
+struct RoverFrame {
+  Rigid3 rover_from_station;
+  double rms_residual_m = 0;  // prism fit residual (rms over all pooled shots)
+  int shots = 0;              // prism shots used
+  std::vector<std::string> items;
+};
+
+struct RoverFrames {
+  std::vector<RoverFrame> frames;
+  std::vector<int> item_frame;  // per dataset item: index into frames
+};
+
+// Throws InputError naming total_station.csv when an item has fewer than three prism shots or
+// its prisms are (nearly) collinear, or a prism id is not one of rig.json's prisms.
+RoverFrames rover_frames(const io::Dataset& ds);
+
+struct BoardPose {
+  Rigid3 rover_from_board;
+  double rms_residual_m = 0;  // tape fit residual
+  int tapes = 0;
+};
+
+// The board's pose from its measured tapes. No value (reason in *why) with fewer than three tapes
+// measured (the others were out of the station's sight) or collinear ones.
+std::optional<BoardPose> board_pose(const io::BoardDrawing& board, const std::vector<io::StationShot>& shots,
+                                    const Rigid3& rover_from_station, std::string* why = nullptr);
+
+}  // namespace mastsim::calib
