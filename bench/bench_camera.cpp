@@ -38,7 +38,7 @@ void run(benchmark::State& state, size_t n, Fn&& fn) {
   size_t i = 0;
   for (auto _ : state) {
     fn(i);
-    i = (i + 1) % n;
+    if (++i == n) i = 0;
   }
   state.SetItemsProcessed(static_cast<int64_t>(state.iterations()));
 }

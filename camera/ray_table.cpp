@@ -1,19 +1,54 @@
 #include "camera/ray_table.hpp"
 
-#include <algorithm>
-#include <cmath>
+#include <array>
+#include <limits>
 
 namespace mastsim::camera {
 namespace {
 
-// d/dθ (θ/sinθ - 1), with its series near 0.
-double pupil_factor_derivative(double theta) {
-  if (std::abs(theta) < 1e-3) {
-    const double t2 = theta * theta;
-    return theta * (1.0 / 3 + t2 * (7.0 / 90 + t2 * 31.0 / 2520));
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+// P, Q, S at τ (see the header): CAHVOR from its Newton root u(τ), CAHVORE from θ(χ' = √τ). NaN
+// where the model has no ray.
+std::array<double, 3> channels(const CameraModel& m, const Vec3d& o, const Vec3d& r, double tau) {
+  const double oo = o.squaredNorm();
+  if (m.kind() == ModelKind::cahvor) {
+    const auto u = detail::cahvor_solve_u(tau, r);
+    if (!u) return {kNaN, kNaN, kNaN};
+    // The exact direction is ωO + uλ = ω(O + u·λ/ω), and λ·O/ω = 1 - |O|², |λ/ω|² = τ.
+    const double d = oo + 2 * *u * (1 - oo) + *u * *u * tau;
+    if (!(d > 0)) return {kNaN, kNaN, kNaN};
+    const double g = 1 / std::sqrt(d);
+    return {g, g * *u, 0};
   }
-  const double s = std::sin(theta);
-  return (s - theta * std::cos(theta)) / (s * s);
+  const auto& p = std::get<Cahvore<double>>(m.params);
+  // The exact direction is sinθ·λ/|λ| + cosθ·O = (sinθ/χ')·λ/ω + cosθ·O, with χ' = |λ|/ω.
+  double sin_over_chip, cos_theta, shift;
+  if (tau == 0) {
+    // θ ≈ χ ≈ χ'/(1 + ρ0) near the axis, for every linearity.
+    sin_over_chip = 1 / (1 + r[0]);
+    cos_theta = 1;
+    shift = 0;
+  } else {
+    const double chip = std::sqrt(tau);
+    const auto theta = detail::cahvore_theta_from_chi(chip, r, p.linearity());
+    if (!theta) return {kNaN, kNaN, kNaN};
+    sin_over_chip = std::sin(*theta) / chip;
+    cos_theta = std::cos(*theta);
+    shift = cahvore_pupil_shift(*theta, p.e);
+  }
+  const double d = cos_theta * cos_theta * oo + 2 * sin_over_chip * cos_theta * (1 - oo) +
+                   sin_over_chip * sin_over_chip * tau;
+  if (!(d > 0)) return {kNaN, kNaN, kNaN};
+  const double g = 1 / std::sqrt(d);
+  return {g * cos_theta, g * sin_over_chip, shift};
+}
+
+// Monomial coefficients in f ∈ [0, 1] of the cubic through y0..y3 at f = 0, 1/3, 2/3, 1 (from
+// the forward differences of the Newton form in k = 3f).
+std::array<double, 4> cubic_through(double y0, double y1, double y2, double y3) {
+  const double d1 = y1 - y0, d2 = y2 - 2 * y1 + y0, d3 = y3 - 3 * y2 + 3 * y1 - y0;
+  return {y0, 3 * (d1 - d2 / 2 + d3 / 3), 4.5 * (d2 - d3), 4.5 * d3};
 }
 
 }  // namespace
@@ -27,158 +62,80 @@ RayTable::RayTable(const CameraModel& m, double pad, int intervals)
   n1_ = sign * v.cross(a);
   n2_ = sign * a.cross(h);
   if (kind_ == ModelKind::cahv) return;
+  o_ = kind_ == ModelKind::cahvor ? std::get<Cahvor<double>>(m.params).o
+                                  : std::get<Cahvore<double>>(m.params).o;
+  o_unit_ = o_.normalized();
+  w0_ = n0_.dot(o_);
+  w1_ = n1_.dot(o_);
+  w2_ = n2_.dot(o_);
+  l0_ = n0_ - w0_ * o_;
+  l1_ = n1_ - w1_ * o_;
+  l2_ = n2_ - w2_ * o_;
+  lines_ = kind_ == ModelKind::cahvor ? 1 : 2;
 
-  Vec3d r;
-  std::visit(
-      [&](const auto& p) {
-        if constexpr (requires { p.o; }) {
-          o_ = p.o;
-          r = p.r;
-        }
-        if constexpr (requires { p.e; }) linearity_ = p.linearity();
-      },
-      m.params);
-  // The radial argument of a pixel: τ for CAHVOR, χ' for CAHVORE.
-  auto argument = [&](double x, double y) {
-    const Vec3d w = n0_ - x * n1_ - y * n2_;
-    const double zeta = w.dot(o_);
-    const double l2 = (w - zeta * o_).squaredNorm();
-    return kind_ == ModelKind::cahvor ? l2 / (zeta * zeta) : std::sqrt(l2) / zeta;
-  };
-  // Its largest value over the padded image lies on the boundary (it grows with the distance from
+  // The largest τ over the padded image lies on its boundary (τ grows with the distance from
   // where O pierces the image plane): sample the boundary densely.
+  auto tau_at = [&](double x, double y) {
+    const Vec3d w = n0_ - x * n1_ - y * n2_;
+    const double omega = w.dot(o_);
+    return omega > 0 ? (w - omega * o_).squaredNorm() / (omega * omega) : 0.0;  // ω <= 0: no ray
+  };
   const double x0 = -0.5 - pad, x1 = m.width - 0.5 + pad, y0 = -0.5 - pad, y1 = m.height - 0.5 + pad;
   double t_max = 0;
   const int steps = 256;
   for (int i = 0; i <= steps; ++i) {
     const double fx = x0 + (x1 - x0) * i / steps, fy = y0 + (y1 - y0) * i / steps;
-    for (const double t : {argument(fx, y0), argument(fx, y1), argument(x0, fy), argument(x1, fy)}) {
-      if (t > 0 && std::isfinite(t)) t_max = std::max(t_max, t);  // t <= 0: behind O, no ray
+    for (const double t : {tau_at(fx, y0), tau_at(fx, y1), tau_at(x0, fy), tau_at(x1, fy)}) {
+      if (std::isfinite(t)) t_max = std::max(t_max, t);
     }
   }
-  t_max_ = 1.02 * t_max + 1e-12;
-  inv_step_ = intervals_ / t_max_;
-  const double step = t_max_ / intervals_;
-  channels_ = kind_ == ModelKind::cahvor ? 1 : 3;
-  nodes_.assign(static_cast<size_t>(intervals_ + 1) * channels_ * 2,
-                std::numeric_limits<double>::quiet_NaN());
-  for (int i = 0; i <= intervals_; ++i) {
-    const double t = i * step;
-    double* node = &nodes_[static_cast<size_t>(i) * channels_ * 2];
-    if (kind_ == ModelKind::cahvor) {
-      const auto u = detail::cahvor_solve_u(t, r);
-      if (!u) continue;
-      // Implicit derivative of F(u, τ) = ρ2τ²u⁵ + ρ1τu³ + (1+ρ0)u - 1.
-      const double u2 = *u * *u;
-      const double dfdu = (5 * r[2] * t * t * u2 + 3 * r[1] * t) * u2 + 1 + r[0];
-      const double dfdt = (2 * r[2] * t * u2 + r[1]) * u2 * *u;
-      node[0] = *u;
-      node[1] = step * (-dfdt / dfdu);
-    } else {
-      const auto& e = std::get<Cahvore<double>>(m.params).e;
-      const auto theta = detail::cahvore_theta_from_chi(t, r, linearity_);
-      if (!theta) continue;
-      // χ from θ, then dθ/dχ' = (dθ/dχ)(dχ/dχ').
-      const double chi = detail::cahvore_chi(*theta, linearity_);
-      const double c2 = chi * chi;
-      const double dchi_dchip = 1 / ((5 * r[2] * c2 + 3 * r[1]) * c2 + 1 + r[0]);
-      const double L = linearity_;
-      const double dth_dchi = L > kEpsilon    ? 1 / (1 + L * L * c2)
-                              : L < -kEpsilon ? 1 / std::sqrt(1 - L * L * c2)
-                                              : 1.0;
-      const double dth = dth_dchi * dchi_dchip;
-      const double st = std::sin(*theta), ct = std::cos(*theta);
-      const double t2 = *theta * *theta;
-      const double poly = e[0] + (e[1] + e[2] * t2) * t2;
-      const double dpoly = (2 * e[1] + 4 * e[2] * t2) * *theta;
-      const double k = cahvore_pupil_shift(*theta, Vec3d(1, 0, 0));  // θ/sinθ - 1
-      node[0] = st;
-      node[1] = step * ct * dth;
-      node[2] = ct;
-      node[3] = step * -st * dth;
-      node[4] = k * poly;
-      node[5] = step * (pupil_factor_derivative(*theta) * poly + k * dpoly) * dth;
-    }
-  }
-}
+  const double span = 1.02 * t_max + 1e-12;
+  const double step = span / intervals_;
+  inv_step_ = intervals_ / span;
+  s_axis_ = 1e-16 * inv_step_;
 
-// Cubic Hermite basis at argument t: the first node of the interval and the four weights.
-inline const double* RayTable::basis(double t, double w[4]) const {
-  const double s = t * inv_step_;
-  int i = static_cast<int>(s);
-  if (i >= intervals_) i = intervals_ - 1;
-  const double u = s - i, u2 = u * u, u3 = u2 * u;
-  w[0] = 2 * u3 - 3 * u2 + 1;
-  w[1] = u3 - 2 * u2 + u;
-  w[2] = 3 * u2 - 2 * u3;
-  w[3] = u3 - u2;
-  return &nodes_[static_cast<size_t>(i) * channels_ * 2];
-}
-
-template <bool kUnit>
-bool RayTable::lookup_impl(double x, double y, Ray& out) const {
-  const Vec3d w = n0_ - x * n1_ - y * n2_;
-  switch (kind_) {
-    case ModelKind::cahv: {
-      const double n2 = w.squaredNorm();
-      if (!(n2 > 0)) return false;
-      out.origin = c_;
-      out.direction = kUnit ? Vec3d(w * (1 / std::sqrt(n2))) : w;
-      return true;
-    }
-    case ModelKind::cahvor: {
-      const double omega = w.dot(o_);
-      const Vec3d lambda = w - omega * o_;
-      const double tau = lambda.squaredNorm() / (omega * omega);
-      if (!(omega > 0) || !(tau <= t_max_)) break;
-      double b[4];
-      const double* p = basis(tau, b);
-      const double u = b[0] * p[0] + b[1] * p[1] + b[2] * p[2] + b[3] * p[3];
-      if (!std::isfinite(u)) break;
-      const Vec3d d = w - (1 - u) * lambda;
-      out.origin = c_;
-      out.direction = kUnit ? Vec3d(d * (1 / std::sqrt(d.squaredNorm()))) : d;
-      return true;
-    }
-    case ModelKind::cahvore: {
-      const double zeta = w.dot(o_);
-      const Vec3d l3 = w - zeta * o_;
-      const double lam = l3.norm();
-      const double chip = lam / zeta;
-      if (!(zeta > 0) || !(chip <= t_max_)) break;
-      if (chip < 1e-8) {
-        out.origin = c_;
-        out.direction = o_.normalized();
-        return true;
+  // Exact values at 3·intervals + 1 equally spaced points; the table ends before the first
+  // interval with a point where the model has no ray.
+  coeffs_.assign(static_cast<size_t>(intervals_) * lines_, Line{});
+  const Vec3d r = kind_ == ModelKind::cahvor ? std::get<Cahvor<double>>(m.params).r
+                                             : std::get<Cahvore<double>>(m.params).r;
+  std::array<double, 3> prev = channels(m, o_, r, 0);
+  int usable = 0;
+  for (int i = 0; i < intervals_; ++i) {
+    std::array<std::array<double, 3>, 4> y;
+    y[0] = prev;
+    for (int k = 1; k <= 3; ++k) y[k] = channels(m, o_, r, (i + k / 3.0) * step);
+    bool finite = true;
+    for (const auto& yk : y) finite = finite && std::isfinite(yk[0]) && std::isfinite(yk[1]) && std::isfinite(yk[2]);
+    if (!finite) break;
+    Line* line = &coeffs_[static_cast<size_t>(i) * lines_];
+    for (int ch = 0; ch < 3; ++ch) {
+      if (ch == 2 && lines_ == 1) break;
+      const auto c = cubic_through(y[0][ch], y[1][ch], y[2][ch], y[3][ch]);
+      for (int pw = 0; pw < 4; ++pw) {
+        line[ch / 2].v[2 * pw + ch % 2] = c[pw];
       }
-      double b[4];
-      const double* p = basis(chip, b);
-      const double* q = p + 6;  // the next node: channels sinθ, cosθ, s as (value, step·slope)
-      const double st = b[0] * p[0] + b[1] * p[1] + b[2] * q[0] + b[3] * q[1];
-      const double ct = b[0] * p[2] + b[1] * p[3] + b[2] * q[2] + b[3] * q[3];
-      const double s = b[0] * p[4] + b[1] * p[5] + b[2] * q[4] + b[3] * q[5];
-      if (!std::isfinite(st)) break;
-      const Vec3d d = st * l3 + (ct * lam) * o_;  // λ' times the ray direction
-      out.origin = c_ + s * o_;
-      out.direction = kUnit ? Vec3d(d * (1 / std::sqrt(d.squaredNorm()))) : d;
-      return true;
     }
+    prev = y[3];
+    usable = i + 1;
   }
-  // Outside the table: the exact (slow) path.
+  last_ = std::max(usable - 1, 0);
+  s_max_ = usable > 0 ? usable : -1.0;
+}
+
+bool RayTable::lookup_exact(double x, double y, Ray& out) const {
   const auto r = unproject(model_, Vec2d(x, y));
   if (!r) return false;
   out = *r;
   return true;
 }
 
-bool RayTable::lookup(double x, double y, Ray& out) const { return lookup_impl<true>(x, y, out); }
-
-bool RayTable::lookup_unnormalized(double x, double y, Ray& out) const {
-  return lookup_impl<false>(x, y, out);
-}
-
 RayTable::Error RayTable::measure_error(int stride) const {
   Error e;
+  // Camera-centred copy of the model: the images of both rays' points without the rounding of a
+  // far C (flight models sit up to 3.4e6 m from their frame's origin).
+  CameraModel centred = model_;
+  std::visit([](auto& p) { p.c.setZero(); }, centred.params);
   auto check = [&](double x, double y) {
     Ray t;
     const auto exact = unproject(model_, Vec2d(x, y));
@@ -187,9 +144,11 @@ RayTable::Error RayTable::measure_error(int stride) const {
                                     t.direction.dot(exact->direction));
     e.max_direction_rad = std::max(e.max_direction_rad, angle);
     e.max_origin_m = std::max(e.max_origin_m, (t.origin - exact->origin).norm());
+    e.max_unit_error = std::max(e.max_unit_error, std::abs(t.direction.norm() - 1));
     for (const double range : {1.0, 1000.0}) {
-      const auto q = project(model_, t.origin + range * t.direction);
-      if (q) e.max_pixel = std::max(e.max_pixel, (*q - Vec2d(x, y)).norm());
+      const auto qt = project(centred, Vec3d(t.origin - c_ + range * t.direction));
+      const auto qe = project(centred, Vec3d(exact->origin - c_ + range * exact->direction));
+      if (qt && qe) e.max_pixel = std::max(e.max_pixel, (*qt - *qe).norm());
     }
     ++e.samples;
   };

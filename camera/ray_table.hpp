@@ -1,14 +1,27 @@
 #pragma once
-// Pixel -> ray without a Newton solve per ray.
+// Pixel -> ray without a Newton solve, a square root or a branch on the model kind's details per
+// ray.
 //
 // Every model's ray starts from the CAHV ray field w(x, y) = n0 - x·n1 - y·n2 (the cross product
-// (V - yA) × (H - xA), expanded once per camera), which is exact and costs six multiply-adds.
-// CAHVOR's Newton root u depends on the pixel only through τ = |λ|²/ω², and CAHVORE's angle θ (and
-// so sinθ, cosθ and the pupil shift s) only through χ' = |λ'|/ζ'. RayTable tabulates those 1-D
-// functions once per camera on a uniform grid (4096 intervals by default), with exact values and
-// exact derivatives at the nodes, and evaluates them by cubic Hermite interpolation. Its error
-// against exact unprojection is below 1e-9 px for realistic models (docs/camera.md, tested in
-// tests/camera/ray_table_test.cpp); measure_error() reports it for any model.
+// (V - yA) × (H - xA), expanded once per camera), which is exact and costs six multiply-adds. With
+// ω = w·O, λ = w - ωO and τ = |λ|²/ω² (CAHVOR's τ; for CAHVORE τ = χ'²), the exact unit ray of
+// both CAHVOR and CAHVORE is
+//     direction = P(τ)·O + Q(τ)·λ/ω,   origin = C + S(τ)·O
+// with 1-D functions P, Q, S of τ alone: CAHVOR's Newton root u(τ) gives P = g, Q = g·u; CAHVORE's
+// θ(χ') gives P = g·cosθ, Q = g·sinθ/χ', S = the pupil shift s(θ); g(τ) makes the direction unit
+// length (it depends on τ only, even for a non-unit O as flight models have). All three are even
+// in χ' and so smooth in τ: no square root is needed, one division (1/ω) is. RayTable tabulates
+// them once per camera as a cubic polynomial per interval of τ (the interpolant through exact
+// values at four equally spaced points of each interval; 1024 intervals by default) and evaluates
+// them by Horner's rule inline, here in the header, so ray casters can inline the whole lookup.
+//
+// Stated accuracy: the table ray and the exact unprojection (unproject()) agree to 1e-6 px of
+// reprojection and 1e-9 rad of direction over the whole image for CAHV, CAHVOR and CAHVORE
+// (perspective, fish-eye and general), for realistic random models (camera/random_model.hpp) and
+// the flight models in ../shared/ref/flight-models (tests/camera/ray_table_test.cpp; measured
+// error about 1e-11 px, docs/camera.md). measure_error() reports it for any model.
+#include <algorithm>
+#include <cmath>
 #include <vector>
 
 #include "camera/camera_model.hpp"
@@ -18,18 +31,24 @@ namespace mastsim::camera {
 class RayTable {
  public:
   // Covers the image plus `pad` pixels on each side; pixels beyond fall back to exact unprojection.
-  explicit RayTable(const CameraModel& m, double pad = 2.0, int intervals = 4096);
+  explicit RayTable(const CameraModel& m, double pad = 2.0, int intervals = 1024);
 
-  // The ray of pixel (x, y). False where the model has no ray.
-  bool lookup(double x, double y, Ray& out) const;
+  // The ray of pixel (x, y), unit direction. False where the model has no ray.
+  [[gnu::always_inline]] bool lookup(double x, double y, Ray& out) const { return lookup_impl<true>(x, y, out); }
   // The same ray with a direction of some positive length, for ray casters that do not need unit
-  // directions (Embree): saves the square root and division of normalisation.
-  bool lookup_unnormalized(double x, double y, Ray& out) const;
+  // directions (Embree). Only CAHV saves anything (the normalisation); CAHVOR and CAHVORE get
+  // their unit direction at no extra cost and return it.
+  [[gnu::always_inline]] bool lookup_unnormalized(double x, double y, Ray& out) const {
+    return lookup_impl<false>(x, y, out);
+  }
 
   struct Error {
     double max_direction_rad = 0;  // largest angle between table and exact ray
     double max_origin_m = 0;       // largest origin distance (CAHVORE)
-    double max_pixel = 0;          // largest |project(table ray point at 1 m and 1 km) - q|
+    double max_pixel = 0;          // largest distance between the images of the table and the exact
+                                   // ray's points at 1 m and 1 km (camera-centred, so a far C does
+                                   // not add rounding)
+    double max_unit_error = 0;     // largest | |lookup() direction| - 1 |
     int samples = 0;
   };
   // Compares lookup() with exact unprojection on a grid of every `stride`-th pixel, offset by
@@ -37,22 +56,82 @@ class RayTable {
   Error measure_error(int stride = 1) const;
 
   const CameraModel& model() const { return model_; }
+  int intervals() const { return intervals_; }
 
  private:
+  struct alignas(64) Line {
+    double v[8];
+  };
+
   template <bool kUnit>
-  bool lookup_impl(double x, double y, Ray& out) const;
-  const double* basis(double t, double w[4]) const;
+  [[gnu::always_inline]] bool lookup_impl(double x, double y, Ray& out) const;
+  // Outside the table: exact unprojection.
+  bool lookup_exact(double x, double y, Ray& out) const;
 
   CameraModel model_;
   ModelKind kind_;
-  Vec3d n0_, n1_, n2_;  // the CAHV ray field, sign-corrected to point out of the camera
-  Vec3d c_, o_;
-  double linearity_ = 1;
-  double t_max_ = 0;        // the table covers t in [0, t_max]
-  double inv_step_ = 0;     // intervals / t_max
+  Vec3d n0_, n1_, n2_;  // the CAHV ray field w, sign-corrected to point out of the camera
+  Vec3d l0_, l1_, l2_;  // λ = w - (w·O)O = l0 - x·l1 - y·l2
+  double w0_ = 0, w1_ = 0, w2_ = 0;  // ω = w·O = w0 - x·w1 - y·w2
+  Vec3d c_, o_, o_unit_;
+  double inv_step_ = 0;   // intervals / (the τ span of the table)
+  double s_max_ = -1;     // the table covers s = τ·inv_step in [0, s_max]; -1: every ray is exact
+  double s_axis_ = 0;     // CAHVORE: s of χ' = 1e-8, below which JPL returns the axis O
   int intervals_ = 0;
-  int channels_ = 0;        // CAHVOR: u; CAHVORE: sinθ, cosθ, s
-  std::vector<double> nodes_;  // per node, per channel: value, step·derivative
+  int last_ = 0;          // the last usable interval
+  int lines_ = 1;         // cache lines per interval: CAHVOR 1 (P, Q), CAHVORE 2 (P, Q; S)
+  // Per interval, coefficients of powers 0..3 of the position f ∈ [0, 1) in the interval: line 0
+  // holds P and Q interleaved (P0 Q0 P1 Q1 P2 Q2 P3 Q3), line 1 (CAHVORE) S the same way
+  // (S0 0 S1 0 S2 0 S3 0).
+  std::vector<Line> coeffs_;
 };
+
+template <bool kUnit>
+inline bool RayTable::lookup_impl(double x, double y, Ray& out) const {
+  if (kind_ == ModelKind::cahv) {
+    const Vec3d w = n0_ - x * n1_ - y * n2_;
+    const double n2 = w.squaredNorm();
+    if (!(n2 > 0)) return false;
+    if constexpr (kUnit) {
+      out.direction = w * (1 / std::sqrt(n2));
+    } else {
+      out.direction = w;
+    }
+    out.origin = c_;
+    return true;
+  }
+  // ω and λ straight from the pixel (both are linear in x and y), then the table index s = τ·N/span.
+  const double omega = w0_ - x * w1_ - y * w2_;
+  const Vec3d lambda = l0_ - x * l1_ - y * l2_;
+  const double r = 1 / omega;
+  const double s = lambda.squaredNorm() * (r * r * inv_step_);
+  if (!(omega > 0) || !(s <= s_max_)) [[unlikely]] {
+    return lookup_exact(x, y, out);
+  }
+  const Vec3d lambda_r = r * lambda;
+  const int i = std::min(static_cast<int>(s), last_);
+  const double f = s - i, f2 = f * f;
+  const Line* line = &coeffs_[static_cast<size_t>(i) * lines_];
+  // P and Q together, by Estrin's scheme: (c0 + c1 f) + f²(c2 + c3 f).
+  using Pair = Eigen::Array2d;
+  const auto pair = [&](const Line& l) {
+    const Pair c0 = Pair::Map(l.v), c1 = Pair::Map(l.v + 2), c2 = Pair::Map(l.v + 4), c3 = Pair::Map(l.v + 6);
+    return Pair((c0 + f * c1) + f2 * (c2 + f * c3));
+  };
+  const Pair pq = pair(line[0]);
+  if (kind_ == ModelKind::cahvor) {
+    out.origin = c_;
+  } else {
+    // JPL's on-axis ray (cmod_cahvore_2d_to_3d: χ' < 1e-8).
+    if (s < s_axis_) [[unlikely]] {
+      out.origin = c_;
+      out.direction = o_unit_;
+      return true;
+    }
+    out.origin = c_ + pair(line[1])[0] * o_;
+  }
+  out.direction = pq[0] * o_ + pq[1] * lambda_r;
+  return true;
+}
 
 }  // namespace mastsim::camera
