@@ -1,0 +1,642 @@
+#include "calib/mast_fit.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <map>
+#include <tuple>
+#include <type_traits>
+
+#include <Eigen/Dense>
+#include <opencv2/calib3d.hpp>
+
+#include "camera/internal.hpp"
+#include "camera/move.hpp"
+
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wshadow"
+#pragma GCC diagnostic ignored "-Wpedantic"
+#include <ceres/autodiff_cost_function.h>
+#include <ceres/covariance.h>
+#include <ceres/crs_matrix.h>
+#include <ceres/jet.h>
+#include <ceres/loss_function.h>
+#include <ceres/manifold.h>
+#include <ceres/problem.h>
+#include <ceres/solver.h>
+#pragma GCC diagnostic pop
+
+namespace mastsim::calib {
+
+using camera::Mat3d;
+using camera::Vec2;
+using camera::Vec3;
+using geometry::Mat3;
+using geometry::Rigid3;
+
+namespace {
+
+constexpr const char* kParamNames[6] = {"t_xm", "t_ym", "t_zm", "θ_xm", "θ_ym", "θ_zm"};
+// Reciprocal condition number of the column-scaled Jacobian below which ψ counts as unobservable.
+// Structural degeneracies (one joint state, pan only) give ~1e-15; real data sets give > 1e-3.
+constexpr double kMinReciprocalCondition = 1e-8;
+
+void set_error(std::string* error, const std::string& why) {
+  if (error) *error = why;
+}
+
+using Psi = std::array<double, 6>;
+
+Psi psi_of(const rover::MastParams& m) {
+  return {m.translation[0], m.translation[1], m.translation[2],
+          m.rotation[0],    m.rotation[1],    m.rotation[2]};
+}
+
+rover::MastParams mast_of(const Psi& psi, const rover::MastParams& offsets) {
+  rover::MastParams m = offsets;
+  m.translation = Vec3d(psi[0], psi[1], psi[2]);
+  m.rotation = Vec3d(psi[3], psi[4], psi[5]);
+  return m;
+}
+
+// G = mast_from_masthead(cal) · mast_from_masthead(image)⁻¹, in the mast frame.
+Mat3d joint_motion(const rover::MastParams& offsets, double cal_pan, double cal_tilt, double pan,
+                   double tilt) {
+  return offsets.mast_from_masthead(cal_pan, cal_tilt).rotation *
+         offsets.mast_from_masthead(pan, tilt).rotation.transpose();
+}
+
+// The residual of one observation, (project(K_o, R_m G R_mᵀ (X - t) + t) - q) / σ, for the
+// parameter block ψ. The model pointer refers to the caller's camera, which outlives the solve.
+struct MastCost {
+  const camera::ModelParams* model;
+  Mat3d g;
+  Vec3d p;
+  Vec2d q;
+  double inv_sigma;
+
+  // X in the frame of K_o: R_m G R_mᵀ (X - t) + t.
+  template <class T>
+  Vec3<T> moved(const T* psi) const {
+    const Vec3<T> t(psi[0], psi[1], psi[2]);
+    const Mat3<T> rm = geometry::rot_x(psi[3]) * geometry::rot_y(psi[4]) * geometry::rot_z(psi[5]);
+    return rm * (g.cast<T>() * (rm.transpose() * (p.cast<T>() - t))) + t;
+  }
+  template <class T>
+  bool operator()(const T* psi, T* res) const {
+    const Vec3<T> y = moved(psi);
+    return std::visit(
+        [&](const auto& m) {
+          const std::optional<Vec2<T>> x = camera::project(m.template cast<T>(), y);
+          if (!x) return false;
+          res[0] = ((*x)[0] - T(q[0])) * T(inv_sigma);
+          res[1] = ((*x)[1] - T(q[1])) * T(inv_sigma);
+          return true;
+        },
+        *model);
+  }
+  // The whitened residual at ψ, or no value when the point has no image.
+  std::optional<Vec2d> eval(const Psi& psi) const {
+    Vec2d r;
+    if (!(*this)(psi.data(), r.data())) return std::nullopt;
+    return r;
+  }
+  static ceres::CostFunction* Create(const MastCost& c) {
+    return new ceres::AutoDiffCostFunction<MastCost, 2, 6>(new MastCost(c));
+  }
+};
+
+std::vector<MastCost> make_costs(const std::vector<MastCamera>& cameras,
+                                 const std::vector<MastObservation>& obs,
+                                 const rover::MastParams& offsets) {
+  std::vector<MastCost> costs;
+  costs.reserve(obs.size());
+  for (const MastObservation& o : obs) {
+    const MastCamera& c = cameras[static_cast<size_t>(o.camera)];
+    costs.push_back({&c.model_in_rover.params,
+                     joint_motion(offsets, c.cal_pan, c.cal_tilt, o.pan, o.tilt), o.p_in_rover, o.q,
+                     1.0 / o.sigma_px});
+  }
+  return costs;
+}
+
+// A model of the same kind as `m` with scalar type T and parameters k (file order).
+template <class T>
+camera::Cahv<T> with_params(const camera::Cahv<double>&, const T* k) {
+  return camera::Cahv<T>::from_params(k);
+}
+template <class T>
+camera::Cahvor<T> with_params(const camera::Cahvor<double>&, const T* k) {
+  return camera::Cahvor<T>::from_params(k);
+}
+template <class T>
+camera::Cahvore<T> with_params(const camera::Cahvore<double>& m, const T* k) {
+  return camera::Cahvore<T>::from_params(k, m.type, m.parameter);
+}
+
+// d(whitened residual)/d(K_o parameters in file order) of one observation at ψ (2 x 12, 18 or 21);
+// no value when the point has no image.
+std::optional<Eigen::MatrixXd> residual_by_model(const MastCost& c, const Psi& psi) {
+  const Vec3d y = c.moved(psi.data());
+  return std::visit(
+      [&](const auto& m) -> std::optional<Eigen::MatrixXd> {
+        constexpr int n = std::decay_t<decltype(m)>::kNumParams;
+        using J = ceres::Jet<double, n>;
+        std::array<double, n> x{};
+        m.to_params(x.data());
+        std::array<J, n> k;
+        for (int i = 0; i < n; ++i) k[static_cast<size_t>(i)] = J(x[static_cast<size_t>(i)], i);
+        const auto q = camera::project(with_params(m, k.data()), Vec3<J>(y.cast<J>()));
+        if (!q) return std::nullopt;
+        Eigen::MatrixXd out(2, n);
+        out.row(0) = (*q)[0].v.transpose() * c.inv_sigma;
+        out.row(1) = (*q)[1].v.transpose() * c.inv_sigma;
+        return out;
+      },
+      *c.model);
+}
+
+// Median whitened residual norm at ψ; points without an image count as infinitely far.
+double median_residual(const std::vector<MastCost>& costs, const Psi& psi) {
+  std::vector<double> r;
+  r.reserve(costs.size());
+  for (const MastCost& c : costs) {
+    const std::optional<Vec2d> x = c.eval(psi);
+    r.push_back(x ? x->norm() : std::numeric_limits<double>::infinity());
+  }
+  if (r.empty()) return std::numeric_limits<double>::infinity();
+  std::nth_element(r.begin(), r.begin() + static_cast<long>(r.size() / 2), r.end());
+  return r[r.size() / 2];
+}
+
+Psi angles_of(const Mat3d& r) {
+  // R = Rx(a) Ry(b) Rz(c): R02 = sin b, R12 = -sin a cos b, R22 = cos a cos b,
+  // R01 = -cos b sin c, R00 = cos b cos c.
+  Psi out{};
+  out[4] = std::asin(std::clamp(r(0, 2), -1.0, 1.0));
+  out[3] = std::atan2(-r(1, 2), r(2, 2));
+  out[5] = std::atan2(-r(0, 1), r(0, 0));
+  return out;
+}
+
+struct Final {
+  Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Zero();
+  Eigen::MatrixXd jacobian;  // whitened residuals (rows, in `use` order) by free parameters
+  std::string degenerate;    // non-empty: ψ is not observable, and why
+};
+
+struct StageOutcome {
+  bool usable = false;
+  bool converged = false;
+  int iterations = 0;
+  std::string message;
+};
+
+// Free parameter indices of ψ.
+std::vector<int> free_params(int params) {
+  return params == 4 ? std::vector<int>{0, 1, 2, 5} : std::vector<int>{0, 1, 2, 3, 4, 5};
+}
+
+// The Jacobian of the whitened residuals (no loss function) by the free parameters of ψ.
+std::optional<Eigen::MatrixXd> jacobian_of(ceres::Problem& problem) {
+  ceres::Problem::EvaluateOptions eo;
+  eo.apply_loss_function = false;
+  ceres::CRSMatrix crs;
+  double cost = 0;
+  if (!problem.Evaluate(eo, &cost, nullptr, nullptr, &crs)) return std::nullopt;
+  Eigen::MatrixXd j = Eigen::MatrixXd::Zero(crs.num_rows, crs.num_cols);
+  for (int r = 0; r < crs.num_rows; ++r) {
+    for (int k = crs.rows[static_cast<size_t>(r)]; k < crs.rows[static_cast<size_t>(r) + 1]; ++k) {
+      j(r, crs.cols[static_cast<size_t>(k)]) = crs.values[static_cast<size_t>(k)];
+    }
+  }
+  if (!j.allFinite()) return std::nullopt;
+  return j;
+}
+
+// Observability of ψ from the Jacobian: empty when fine, else a description of the free direction.
+std::string observability(Eigen::MatrixXd j, int params) {
+  const std::vector<int> names = free_params(params);
+  const int n = static_cast<int>(names.size());
+  if (j.cols() != n) return "unexpected Jacobian size";
+  const Eigen::VectorXd norms = j.colwise().norm().transpose();
+  // A metre or a radian of any parameter moving no point by a micro-pixel: no information.
+  if (!(norms.maxCoeff() > 1e-6)) {
+    return "the observations carry no information on the mast parameters";
+  }
+  for (int c = 0; c < n; ++c) {
+    if (norms[c] > 0) j.col(c) /= norms[c];
+  }
+  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(j, Eigen::ComputeThinV);
+  const Eigen::VectorXd sv = svd.singularValues();
+  const double rcond = sv[n - 1] / sv[0];
+  if (rcond >= kMinReciprocalCondition) return {};
+  int rank = 0;
+  for (int c = 0; c < n; ++c) rank += sv[c] > kMinReciprocalCondition * sv[0] ? 1 : 0;
+  std::string dir;
+  const Eigen::VectorXd v = svd.matrixV().col(n - 1);
+  for (int c = 0; c < n; ++c) {
+    if (std::abs(v[c]) > 0.3) {
+      dir += (dir.empty() ? "" : ", ") + std::string(kParamNames[names[static_cast<size_t>(c)]]);
+    }
+  }
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.1e", rcond);
+  return "the mast parameters are not observable from these observations (Jacobian rank " +
+         std::to_string(rank) + " of " + std::to_string(n) + ", reciprocal condition " + buf +
+         "; free direction mainly " + dir +
+         "): use images at several pan and tilt angles away from the calibration joints";
+}
+
+// One Levenberg-Marquardt solve of ψ over the observations in `use`. With `final`, also the
+// observability test and the (unscaled) covariance at the solution.
+StageOutcome solve_stage(Psi& psi, const std::vector<MastCost>& costs, const std::vector<int>& use,
+                         const MastFitOptions& opt, Final* final) {
+  ceres::Problem problem;
+  ceres::LossFunction* loss = new ceres::HuberLoss(opt.huber_px);  // shared; owned by problem
+  for (const int i : use) {
+    problem.AddResidualBlock(MastCost::Create(costs[static_cast<size_t>(i)]), loss, psi.data());
+  }
+  if (opt.params == 4) problem.SetManifold(psi.data(), new ceres::SubsetManifold(6, {3, 4}));
+
+  ceres::Solver::Options so;
+  so.linear_solver_type = ceres::DENSE_QR;
+  so.max_num_iterations = opt.max_iterations;
+  so.function_tolerance = 1e-16;
+  so.gradient_tolerance = 1e-16;
+  so.parameter_tolerance = 1e-15;
+  so.logging_type = ceres::SILENT;
+  so.minimizer_progress_to_stdout = false;
+  so.num_threads = 1;
+  ceres::Solver::Summary summary;
+  ceres::Solve(so, &problem, &summary);
+
+  StageOutcome out;
+  out.usable = summary.IsSolutionUsable() &&
+               std::all_of(psi.begin(), psi.end(), [](double v) { return std::isfinite(v); });
+  out.converged = summary.termination_type == ceres::CONVERGENCE;
+  out.iterations = static_cast<int>(summary.iterations.size());
+  out.message = summary.message;
+  if (!out.usable || !final) return out;
+
+  const std::optional<Eigen::MatrixXd> j = jacobian_of(problem);
+  if (!j) {
+    final->degenerate = "Jacobian evaluation failed";
+    return out;
+  }
+  final->jacobian = *j;
+  final->degenerate = observability(*j, opt.params);
+  if (!final->degenerate.empty()) return out;
+  ceres::Covariance::Options co;
+  co.algorithm_type = ceres::DENSE_SVD;
+  co.apply_loss_function = false;  // the plain least-squares covariance of the inliers
+  co.num_threads = 1;
+  ceres::Covariance cov(co);
+  const std::vector<std::pair<const double*, const double*>> pairs{{psi.data(), psi.data()}};
+  if (!cov.Compute(pairs, &problem)) {
+    final->degenerate = "covariance computation failed (rank-deficient problem)";
+    return out;
+  }
+  Eigen::Matrix<double, 6, 6, Eigen::RowMajor> c;
+  cov.GetCovarianceBlock(psi.data(), psi.data(), c.data());
+  final->covariance = c;
+  return out;
+}
+
+std::string check_input(const std::vector<MastCamera>& cameras,
+                        const std::vector<MastObservation>& obs) {
+  if (cameras.empty()) return "no cameras";
+  if (obs.empty()) return "no observations";
+  for (size_t k = 0; k < cameras.size(); ++k) {
+    const MastCamera& c = cameras[k];
+    if (!std::isfinite(c.cal_pan) || !std::isfinite(c.cal_tilt)) {
+      return "camera " + std::to_string(k) + " ('" + c.name + "'): non-finite calibration joints";
+    }
+  }
+  for (size_t i = 0; i < obs.size(); ++i) {
+    const MastObservation& o = obs[i];
+    const std::string at = "observation " + std::to_string(i) + ": ";
+    if (o.camera < 0 || o.camera >= static_cast<int>(cameras.size())) {
+      return at + "camera index " + std::to_string(o.camera) + " out of range (" +
+             std::to_string(cameras.size()) + " cameras)";
+    }
+    if (!std::isfinite(o.pan) || !std::isfinite(o.tilt) || !o.p_in_rover.allFinite() ||
+        !o.q.allFinite()) {
+      return at + "non-finite value";
+    }
+    if (!(o.sigma_px > 0) || !std::isfinite(o.sigma_px)) return at + "sigma_px must be positive";
+  }
+  return {};
+}
+
+}  // namespace
+
+std::optional<rover::MastParams> mast_closed_form(const std::vector<MastCamera>& cameras,
+                                                  const std::vector<MastObservation>& obs,
+                                                  const rover::MastParams& offsets, int params,
+                                                  std::string* error) {
+  if (const std::string bad = check_input(cameras, obs); !bad.empty()) {
+    set_error(error, bad);
+    return std::nullopt;
+  }
+  // Images: observations sharing camera and joints.
+  std::map<std::tuple<int, double, double>, std::vector<int>> images;
+  for (size_t i = 0; i < obs.size(); ++i) {
+    images[{obs[i].camera, obs[i].pan, obs[i].tilt}].push_back(static_cast<int>(i));
+  }
+  std::vector<Vec3d> r_g, r_e;    // rotation vectors of G (mast frame) and E (rover frame)
+  std::vector<Rigid3> motions;    // E
+  for (const auto& [key, members] : images) {
+    const auto& [cam, pan, tilt] = key;
+    const MastCamera& c = cameras[static_cast<size_t>(cam)];
+    const Mat3d g = joint_motion(offsets, c.cal_pan, c.cal_tilt, pan, tilt);
+    const Eigen::AngleAxisd g_aa(g);
+    if (members.size() < 6 || g_aa.angle() < 0.02) continue;
+    // Normalised image coordinates of the K_o rays in its camera frame (x right, y down, z along A).
+    const camera::PinholeKRt krt =
+        camera::krt_from_cahv(camera::Cahv<double>{c.model_in_rover.c(), c.model_in_rover.a(),
+                                                   c.model_in_rover.h(), c.model_in_rover.v()});
+    const double focal = krt.k(0, 0);
+    std::vector<cv::Point3d> x3;
+    std::vector<cv::Point2d> x2;
+    std::vector<double> sigma;
+    Vec3d centroid = Vec3d::Zero();
+    for (const int i : members) centroid += obs[static_cast<size_t>(i)].p_in_rover;
+    centroid /= static_cast<double>(members.size());
+    for (const int i : members) {
+      const MastObservation& o = obs[static_cast<size_t>(i)];
+      const std::optional<camera::Ray> ray = camera::unproject(c.model_in_rover, o.q);
+      if (!ray) continue;
+      const Vec3d u = krt.r * ray->direction;
+      if (!(u[2] > 1e-6)) continue;
+      const Vec3d x = o.p_in_rover - centroid;
+      x3.emplace_back(x[0], x[1], x[2]);
+      x2.emplace_back(u[0] / u[2], u[1] / u[2]);
+      sigma.push_back(o.sigma_px);
+    }
+    if (x3.size() < 6) continue;
+    const cv::Mat eye = cv::Mat::eye(3, 3, CV_64F);
+    cv::Mat rvec, tvec;
+    bool ok = false;
+    for (int pass = 0; pass < 2; ++pass) {
+      ok = cv::solvePnP(x3, x2, eye, cv::noArray(), rvec, tvec, false, cv::SOLVEPNP_SQPNP);
+      if (!ok) break;
+      cv::solvePnPRefineLM(x3, x2, eye, cv::noArray(), rvec, tvec);
+      if (pass == 1) break;
+      // Drop the points far off this pose (whitened pixels) and solve once more.
+      std::vector<cv::Point2d> back;
+      cv::projectPoints(x3, rvec, tvec, eye, cv::noArray(), back);
+      std::vector<double> r(x3.size());
+      for (size_t k = 0; k < x3.size(); ++k) {
+        r[k] = focal * std::hypot(back[k].x - x2[k].x, back[k].y - x2[k].y) / sigma[k];
+      }
+      std::vector<double> sorted = r;
+      std::nth_element(sorted.begin(), sorted.begin() + static_cast<long>(sorted.size() / 2), sorted.end());
+      const double limit = std::max(5 * sorted[sorted.size() / 2], 1.0);
+      size_t keep = 0;
+      for (size_t k = 0; k < x3.size(); ++k) {
+        if (r[k] > limit) continue;
+        x3[keep] = x3[k];
+        x2[keep] = x2[k];
+        sigma[keep] = sigma[k];
+        ++keep;
+      }
+      if (keep == x3.size() || keep < 6) break;
+      x3.resize(keep);
+      x2.resize(keep);
+      sigma.resize(keep);
+    }
+    if (!ok) continue;
+    Eigen::Vector3d rv(rvec.at<double>(0), rvec.at<double>(1), rvec.at<double>(2));
+    Eigen::Vector3d tv(tvec.at<double>(0), tvec.at<double>(1), tvec.at<double>(2));
+    if (!rv.allFinite() || !tv.allFinite()) continue;
+    // p_cam = R_p (X - centroid) + t_p = R_cam (E X - C)  =>  E = (R_camᵀ R_p, R_camᵀ (t_p - R_p centroid) + C).
+    const Mat3d rp = geometry::rotation_from_vector(rv);
+    const Rigid3 e{krt.r.transpose() * rp,
+                   krt.r.transpose() * (tv - rp * centroid) + c.model_in_rover.c()};
+    const Eigen::AngleAxisd e_aa(e.rotation);
+    r_g.push_back(g_aa.angle() * g_aa.axis());
+    r_e.push_back(e_aa.angle() * e_aa.axis());
+    motions.push_back(e);
+  }
+  if (motions.size() < 2) {
+    set_error(error, "closed-form start: fewer than two images with 6 or more points away from "
+                     "the calibration joints");
+    return std::nullopt;
+  }
+  // Kabsch: R_m minimising Σ |r_E - R_m r_G|².
+  Mat3d h = Mat3d::Zero();
+  for (size_t k = 0; k < r_g.size(); ++k) h += r_g[k] * r_e[k].transpose();
+  const Eigen::JacobiSVD<Mat3d> svd(h, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  const Eigen::Vector3d s = svd.singularValues();
+  if (!(s[1] > 1e-3 * s[0])) {
+    set_error(error, "closed-form start: the joint motions all turn about one axis (vary both pan "
+                     "and tilt)");
+    return std::nullopt;
+  }
+  Mat3d d = Mat3d::Identity();
+  d(2, 2) = (svd.matrixV() * svd.matrixU().transpose()).determinant() < 0 ? -1 : 1;
+  const Mat3d rm = svd.matrixV() * d * svd.matrixU().transpose();
+  // t: (I - R_E) t = t_E for every motion.
+  Mat3d ata = Mat3d::Zero();
+  Vec3d atb = Vec3d::Zero();
+  for (const Rigid3& e : motions) {
+    const Mat3d a = Mat3d::Identity() - e.rotation;
+    ata += a.transpose() * a;
+    atb += a.transpose() * e.translation;
+  }
+  const Eigen::SelfAdjointEigenSolver<Mat3d> eig(ata);
+  if (!(eig.eigenvalues()[0] > 1e-6 * eig.eigenvalues()[2])) {
+    set_error(error, "closed-form start: the mast position is not determined by the joint motions");
+    return std::nullopt;
+  }
+  const Vec3d t = eig.eigenvectors() *
+                  (eig.eigenvectors().transpose() * atb).cwiseQuotient(eig.eigenvalues());
+  Psi psi = angles_of(rm);
+  psi[0] = t[0];
+  psi[1] = t[1];
+  psi[2] = t[2];
+  if (params == 4) psi[3] = psi[4] = 0;
+  if (!std::all_of(psi.begin(), psi.end(), [](double v) { return std::isfinite(v); })) {
+    set_error(error, "closed-form start: non-finite result");
+    return std::nullopt;
+  }
+  return mast_of(psi, offsets);
+}
+
+std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
+                                      const std::vector<MastObservation>& obs,
+                                      const MastFitOptions& options, std::string* error) {
+  if (const std::string bad = check_input(cameras, obs); !bad.empty()) {
+    set_error(error, bad);
+    return std::nullopt;
+  }
+  if (options.params != 4 && options.params != 6) {
+    set_error(error, "params must be 4 or 6, not " + std::to_string(options.params));
+    return std::nullopt;
+  }
+  if (!(options.huber_px > 0)) {
+    set_error(error, "huber_px must be positive");
+    return std::nullopt;
+  }
+  if (!options.start.translation.allFinite() || !options.start.rotation.allFinite() ||
+      !std::isfinite(options.start.pan_offset) || !std::isfinite(options.start.tilt_offset)) {
+    set_error(error, "non-finite start");
+    return std::nullopt;
+  }
+  const rover::MastParams& offsets = options.start;
+  const int n_free = options.params;
+  const std::vector<MastCost> costs = make_costs(cameras, obs, offsets);
+  const int n = static_cast<int>(obs.size());
+  double largest_motion = 0;
+  for (const MastCost& c : costs) largest_motion = std::max(largest_motion, Eigen::AngleAxisd(c.g).angle());
+  if (!(largest_motion > 1e-9)) {
+    set_error(error, "the observations carry no information on the mast parameters: every image "
+                     "is at its camera's calibration joints");
+    return std::nullopt;
+  }
+
+  // Start: the given values, or the closed form when its median residual is smaller.
+  MastFitResult res;
+  Psi psi = psi_of(options.start);
+  if (options.params == 4) psi[3] = psi[4] = 0;
+  res.start = "given";
+  if (options.closed_form_start) {
+    if (const auto cf = mast_closed_form(cameras, obs, offsets, options.params)) {
+      const Psi alt = psi_of(*cf);
+      if (median_residual(costs, alt) < median_residual(costs, psi)) {
+        psi = alt;
+        res.start = "closed-form";
+      }
+    }
+  }
+
+  // Robust solve over the observations that have an image at the start.
+  std::vector<int> use;
+  for (int i = 0; i < n; ++i) {
+    if (costs[static_cast<size_t>(i)].eval(psi)) use.push_back(i);
+  }
+  if (2 * use.size() < static_cast<size_t>(n) || 2 * static_cast<int>(use.size()) <= n_free) {
+    set_error(error, "the start leaves " + std::to_string(n - static_cast<int>(use.size())) +
+                         " of " + std::to_string(n) + " points without an image");
+    return std::nullopt;
+  }
+  StageOutcome st = solve_stage(psi, costs, use, options, nullptr);
+  res.iterations += st.iterations;
+  if (!st.usable) {
+    set_error(error, "solve failed: " + st.message);
+    return std::nullopt;
+  }
+
+  // Outliers of the robust fit; the inliers are solved again.
+  use.clear();
+  for (int i = 0; i < n; ++i) {
+    const std::optional<Vec2d> r = costs[static_cast<size_t>(i)].eval(psi);
+    if (!r || r->norm() > 3 * options.huber_px) {
+      res.outliers.push_back(i);
+    } else {
+      use.push_back(i);
+    }
+  }
+  if (2 * static_cast<int>(use.size()) <= n_free) {
+    set_error(error, "too few inliers: " + std::to_string(use.size()));
+    return std::nullopt;
+  }
+  Final fin;
+  st = solve_stage(psi, costs, use, options, &fin);
+  res.iterations += st.iterations;
+  if (!st.usable) {
+    set_error(error, "solve failed: " + st.message);
+    return std::nullopt;
+  }
+  if (!fin.degenerate.empty()) {
+    set_error(error, fin.degenerate);
+    return std::nullopt;
+  }
+  res.converged = st.converged;
+
+  // Residual statistics (pixels per camera; whitened for the variance factor).
+  const size_t nc = cameras.size();
+  std::vector<Eigen::Vector2d> sum2(nc, Eigen::Vector2d::Zero());
+  res.residual_max_px.assign(nc, 0.0);
+  res.num_inliers.assign(nc, 0);
+  double white2 = 0;
+  for (const int i : use) {
+    const MastObservation& o = obs[static_cast<size_t>(i)];
+    const std::optional<Vec2d> r = costs[static_cast<size_t>(i)].eval(psi);
+    if (!r) {
+      set_error(error, "an inlier has no image at the solution");
+      return std::nullopt;
+    }
+    const Vec2d px = *r * o.sigma_px;
+    const auto k = static_cast<size_t>(o.camera);
+    sum2[k] += px.cwiseProduct(px);
+    res.residual_max_px[k] = std::max(res.residual_max_px[k], px.norm());
+    ++res.num_inliers[k];
+    white2 += r->squaredNorm();
+  }
+  res.residual_rms_px.resize(nc);
+  for (size_t k = 0; k < nc; ++k) {
+    res.residual_rms_px[k] =
+        res.num_inliers[k] > 0 ? Eigen::Vector2d((sum2[k] / res.num_inliers[k]).cwiseSqrt())
+                               : Eigen::Vector2d::Zero();
+  }
+  const double variance = white2 / static_cast<double>(2 * static_cast<int>(use.size()) - n_free);
+  res.sigma0 = std::sqrt(variance);
+  res.covariance = variance * fin.covariance;
+  // K_o's own uncertainty, to first order: ψ moves by D δK with D = -(JᵀJ)⁻¹ JᵀJ_K per camera.
+  res.covariance_total = res.covariance;
+  {
+    const std::vector<int> idx = free_params(options.params);
+    const Eigen::MatrixXd& jp = fin.jacobian;
+    const Eigen::MatrixXd ainv = (jp.transpose() * jp).inverse();
+    Eigen::MatrixXd added = Eigen::MatrixXd::Zero(jp.cols(), jp.cols());
+    for (size_t k = 0; k < nc; ++k) {
+      const camera::CameraModel& m = cameras[k].model_in_rover;
+      if (!m.covariance || m.covariance->rows() != m.num_params() || !m.covariance->allFinite()) {
+        continue;
+      }
+      Eigen::MatrixXd b = Eigen::MatrixXd::Zero(jp.cols(), m.num_params());
+      for (size_t row = 0; row < use.size(); ++row) {
+        const size_t i = static_cast<size_t>(use[row]);
+        if (obs[i].camera != static_cast<int>(k)) continue;
+        const std::optional<Eigen::MatrixXd> jk = residual_by_model(costs[i], psi);
+        if (!jk) continue;
+        b += jp.middleRows(static_cast<Eigen::Index>(2 * row), 2).transpose() * *jk;
+      }
+      const Eigen::MatrixXd d = -ainv * b;
+      added += d * *m.covariance * d.transpose();
+    }
+    for (size_t a = 0; a < idx.size(); ++a) {
+      for (size_t c = 0; c < idx.size(); ++c) {
+        res.covariance_total(idx[a], idx[c]) +=
+            added(static_cast<Eigen::Index>(a), static_cast<Eigen::Index>(c));
+      }
+    }
+  }
+  if (!res.covariance.allFinite() || !res.covariance_total.allFinite()) {
+    set_error(error, "non-finite covariance");
+    return std::nullopt;
+  }
+
+  res.mast = mast_of(psi, offsets);
+  res.model_in_masthead.reserve(nc);
+  for (const MastCamera& c : cameras) {
+    res.model_in_masthead.push_back(camera::move_model(
+        c.model_in_rover, res.mast.rover_from_masthead(c.cal_pan, c.cal_tilt).inverse()));
+  }
+  return res;
+}
+
+rover::Rig fitted_rig(const std::vector<MastCamera>& cameras, const MastFitResult& result) {
+  rover::Rig rig;
+  rig.mast = result.mast;
+  for (size_t k = 0; k < cameras.size() && k < result.model_in_masthead.size(); ++k) {
+    rig.cameras.push_back({cameras[k].name, rover::Mount::masthead, result.model_in_masthead[k]});
+  }
+  return rig;
+}
+
+}  // namespace mastsim::calib

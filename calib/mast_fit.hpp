@@ -1,0 +1,113 @@
+#pragma once
+// Mast calibration (paper section III.C, eq. 9-10): the six mast parameters
+//   ψ = (t_xm, t_ym, t_zm, θ_xm, θ_ym, θ_zm),   rover_from_mast = Trans(t) · Rx(θ_xm) · Ry(θ_ym) · Rz(θ_zm)
+// from mast-camera images of points known in the rover frame, given each camera's calibrated
+// model K_o in the rover frame and the joint readings (pan_Ko, tilt_Ko) it was calibrated at.
+//
+// Model. A camera's masthead-frame model is M = move(K_o, masthead_from_rover(ψ, pan_Ko, tilt_Ko))
+// and at the joints (pan, tilt) of an image its rover-frame model is move(M, rover_from_masthead(ψ,
+// pan, tilt)). The solver evaluates the same thing with K_o held fixed: a point X projects to
+//   project(K_o, rover_from_masthead(ψ, pan_Ko, tilt_Ko) · masthead_from_rover(ψ, pan, tilt) · X)
+//   = project(K_o, R_m · G · R_mᵀ · (X - t) + t),   G = Rz(pan_Ko + po) Ry(tilt_Ko - tilt) Rz(-pan - po)
+// with R_m = Rx Ry Rz(θ) and po the pan offset. Consequences (pinned by the tests):
+//   - tilt_offset cancels exactly: it changes the masthead frame, not one prediction;
+//   - pan_offset is equivalent to θ_zm + pan_offset (the paper's redundancy): the fitted θ_zm
+//     moves by -pan_offset and every rover-frame prediction stays the same;
+//   - ψ is observable only when the joint motions G turn about at least two different axes, i.e.
+//     the images span both pan and tilt away from the calibration joints. Pan only (at tilt_Ko)
+//     leaves t_zm and θ_zm free; a single joint state leaves two directions free; images at the
+//     calibration joints carry no information at all. Such input is rejected, never solved.
+//
+// The rover-frame model of a fitted camera at any joints is Rig::model_in_rover of fitted_rig():
+// camera::move_model(model_in_masthead[i], mast.rover_from_masthead(pan, tilt)).
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "camera/camera_model.hpp"
+#include "rover/rig.hpp"
+
+namespace mastsim::calib {
+
+using camera::Vec2d;
+using camera::Vec3d;
+
+struct MastCamera {
+  std::string name;
+  camera::CameraModel model_in_rover;  // K_o: calibrated in the rover frame at the joints below
+  double cal_pan = 0, cal_tilt = 0;    // joint readings during that calibration, radians
+};
+
+struct MastObservation {
+  int camera = 0;            // index into the cameras
+  double pan = 0, tilt = 0;  // joint readings of the image, radians
+  Vec3d p_in_rover = Vec3d::Zero();
+  Vec2d q = Vec2d::Zero();  // measured image point, pixels
+  double sigma_px = 1;      // standard deviation of q (each axis); residuals are divided by it
+};
+
+struct MastFitOptions {
+  int params = 6;  // 6: the full ψ; 4: θ_xm = θ_ym = 0 held (a mast assumed exactly vertical)
+  // Start ψ (paper Table IV by default). pan_offset and tilt_offset are fixed inputs, never fitted.
+  rover::MastParams start{};
+  // Also build a start that needs no guess (mast_closed_form) and begin from whichever of the two
+  // has the smaller median residual.
+  bool closed_form_start = true;
+  double huber_px = 1.0;     // Huber scale of the whitened residuals (pixels when σ = 1)
+  int max_iterations = 200;  // per solve
+};
+
+struct MastFitResult {
+  rover::MastParams mast;  // fitted ψ; the offsets are copied from options.start
+  // Covariance of (t_xm, t_ym, t_zm, θ_xm, θ_ym, θ_zm) from ceres::Covariance, scaled by the
+  // variance of the whitened inlier residuals (sigma0²); zero rows and columns for held parameters.
+  Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Zero();
+  // covariance plus the uncertainty of the K_o models (their CameraModel::covariance, when they
+  // carry one, as calib::fit_model's do) propagated to first order: ψ moves by D·δK_o with
+  // D = -(JᵀJ)⁻¹ JᵀJ_K. With thousands of mast points the K_o part usually dominates.
+  Eigen::Matrix<double, 6, 6> covariance_total = Eigen::Matrix<double, 6, 6>::Zero();
+  double sigma0 = 0;  // sqrt(Σ r² / (2·inliers - free parameters)), r = residual / σ
+  // Per camera: M = move(K_o, masthead_from_rover(ψ, cal_pan, cal_tilt)) (carries K_o's
+  // covariance rotated into the masthead frame), and its inlier residual statistics in pixels
+  // (zero when a camera has no inliers).
+  std::vector<camera::CameraModel> model_in_masthead;
+  std::vector<Eigen::Vector2d> residual_rms_px;  // x, y
+  std::vector<double> residual_max_px;           // largest residual norm
+  std::vector<int> num_inliers;
+  std::vector<int> outliers;  // observation indices: |r| > 3 huber_px after the robust fit
+  int iterations = 0;         // total over the solves
+  bool converged = false;     // the final solve reached Ceres' convergence test
+  std::string start;          // "closed-form" or "given": where the solve began
+};
+
+// A start that needs no guess (hand-eye calibration). For every image (observations with the same
+// camera, pan and tilt; at least 6 points, joints at least 0.02 rad from the calibration joints)
+// the rays of K_o give the rigid motion E = rover_from_masthead(cal)·masthead_from_rover(image)
+// by PnP (OpenCV SQPnP, refit once without the points far off). E = T G T⁻¹ with T = rover_from_mast,
+// so the rotation vectors satisfy r_E = R_m r_G (R_m by Kabsch) and t_E = (I - R_E) t (t by
+// linear least squares). No value, with the reason, when fewer than two independent joint motions
+// are usable. params = 4 zeroes θ_xm and θ_ym of the result. Offsets are taken from `offsets`.
+std::optional<rover::MastParams> mast_closed_form(const std::vector<MastCamera>& cameras,
+                                                  const std::vector<MastObservation>& observations,
+                                                  const rover::MastParams& offsets = {},
+                                                  int params = 6, std::string* error = nullptr);
+
+// Levenberg-Marquardt (Ceres) on the residuals above with a Huber loss; observations farther than
+// 3 huber_px (whitened) from the robust fit are flagged as outliers and the inliers solved again.
+// No value, with the reason in *error when given, for bad input (no cameras or observations, a
+// camera index out of range, non-finite values, σ <= 0, params not 4 or 6), when the start leaves
+// most points without an image, or when ψ is not observable from the observations (the Jacobian
+// at the solution, columns scaled to unit length, has a reciprocal condition number below 1e-8;
+// the message names the free direction).
+std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
+                                      const std::vector<MastObservation>& observations,
+                                      const MastFitOptions& options = {},
+                                      std::string* error = nullptr);
+
+// The fitted rig: the mast and one masthead camera per input camera, so that
+// rig.model_in_rover(rig.camera(name), pan, tilt) gives the rover-frame model at any joints.
+rover::Rig fitted_rig(const std::vector<MastCamera>& cameras, const MastFitResult& result);
+
+}  // namespace mastsim::calib
