@@ -255,9 +255,14 @@ std::string observability(Eigen::MatrixXd j, int params) {
 StageOutcome solve_stage(Psi& psi, const std::vector<MastCost>& costs, const std::vector<int>& use,
                          const MastFitOptions& opt, Final* final) {
   ceres::Problem problem;
-  ceres::LossFunction* loss = new ceres::HuberLoss(opt.huber_px);  // shared; owned by problem
+  // Huber at huber_px pixels: huber_px/σ on the whitened residual. One loss per σ, shared; the
+  // problem owns them.
+  std::map<double, ceres::LossFunction*> losses;
   for (const int i : use) {
-    problem.AddResidualBlock(MastCost::Create(costs[static_cast<size_t>(i)]), loss, psi.data());
+    const MastCost& c = costs[static_cast<size_t>(i)];
+    ceres::LossFunction*& loss = losses[c.inv_sigma];
+    if (!loss) loss = new ceres::HuberLoss(opt.huber_px * c.inv_sigma);
+    problem.AddResidualBlock(MastCost::Create(c), loss, psi.data());
   }
   if (opt.params == 4) problem.SetManifold(psi.data(), new ceres::SubsetManifold(6, {3, 4}));
 
@@ -381,9 +386,13 @@ std::optional<rover::MastParams> mast_closed_form(const std::vector<MastCamera>&
     cv::Mat rvec, tvec;
     bool ok = false;
     for (int pass = 0; pass < 2; ++pass) {
-      ok = cv::solvePnP(x3, x2, eye, cv::noArray(), rvec, tvec, false, cv::SOLVEPNP_SQPNP);
+      try {
+        ok = cv::solvePnP(x3, x2, eye, cv::noArray(), rvec, tvec, false, cv::SOLVEPNP_SQPNP);
+        if (ok) cv::solvePnPRefineLM(x3, x2, eye, cv::noArray(), rvec, tvec);
+      } catch (const cv::Exception&) {  // degenerate point sets (e.g. collinear dots)
+        ok = false;
+      }
       if (!ok) break;
-      cv::solvePnPRefineLM(x3, x2, eye, cv::noArray(), rvec, tvec);
       if (pass == 1) break;
       // Drop the points far off this pose (whitened pixels) and solve once more.
       std::vector<cv::Point2d> back;
@@ -534,7 +543,7 @@ std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
   use.clear();
   for (int i = 0; i < n; ++i) {
     const std::optional<Vec2d> r = costs[static_cast<size_t>(i)].eval(psi);
-    if (!r || r->norm() > 3 * options.huber_px) {
+    if (!r || r->norm() * obs[static_cast<size_t>(i)].sigma_px > 3 * options.huber_px) {
       res.outliers.push_back(i);
     } else {
       use.push_back(i);

@@ -14,9 +14,12 @@
 //   - pan_offset is equivalent to θ_zm + pan_offset (the paper's redundancy): the fitted θ_zm
 //     moves by -pan_offset and every rover-frame prediction stays the same;
 //   - ψ is observable only when the joint motions G turn about at least two different axes, i.e.
-//     the images span both pan and tilt away from the calibration joints. Pan only (at tilt_Ko)
-//     leaves t_zm and θ_zm free; a single joint state leaves two directions free; images at the
-//     calibration joints carry no information at all. Such input is rejected, never solved.
+//     the images span both pan and tilt away from the calibration joints. For one camera (or
+//     cameras all calibrated at the same joints) pan only at tilt_Ko leaves t_zm and θ_zm free and
+//     a single joint state leaves two directions free; images at the calibration joints carry no
+//     information at all. Such input is rejected, never solved. Cameras calibrated at different
+//     joints (Pancam at tilt -0.1, Navcam at -0.17) already differ by a tilt motion, so even one
+//     joint state of both determines ψ (weakly: the covariance shows it).
 //
 // The rover-frame model of a fitted camera at any joints is Rig::model_in_rover of fitted_rig():
 // camera::move_model(model_in_masthead[i], mast.rover_from_masthead(pan, tilt)).
@@ -55,7 +58,7 @@ struct MastFitOptions {
   // Also build a start that needs no guess (mast_closed_form) and begin from whichever of the two
   // has the smaller median residual.
   bool closed_form_start = true;
-  double huber_px = 1.0;     // Huber scale of the whitened residuals (pixels when σ = 1)
+  double huber_px = 1.0;     // Huber scale in pixels (σ only weights; it does not rescale this)
   int max_iterations = 200;  // per solve
 };
 
@@ -76,7 +79,7 @@ struct MastFitResult {
   std::vector<Eigen::Vector2d> residual_rms_px;  // x, y
   std::vector<double> residual_max_px;           // largest residual norm
   std::vector<int> num_inliers;
-  std::vector<int> outliers;  // observation indices: |r| > 3 huber_px after the robust fit
+  std::vector<int> outliers;  // observation indices: residual > 3 huber_px after the robust fit
   int iterations = 0;         // total over the solves
   bool converged = false;     // the final solve reached Ceres' convergence test
   std::string start;          // "closed-form" or "given": where the solve began
@@ -94,8 +97,9 @@ std::optional<rover::MastParams> mast_closed_form(const std::vector<MastCamera>&
                                                   const rover::MastParams& offsets = {},
                                                   int params = 6, std::string* error = nullptr);
 
-// Levenberg-Marquardt (Ceres) on the residuals above with a Huber loss; observations farther than
-// 3 huber_px (whitened) from the robust fit are flagged as outliers and the inliers solved again.
+// Levenberg-Marquardt (Ceres) on the residuals above divided by σ, with a Huber loss at huber_px;
+// observations more than 3 huber_px (pixels) off the robust fit are flagged as outliers and the
+// inliers solved again.
 // No value, with the reason in *error when given, for bad input (no cameras or observations, a
 // camera index out of range, non-finite values, σ <= 0, params not 4 or 6), when the start leaves
 // most points without an image, or when ψ is not observable from the observations (the Jacobian

@@ -513,6 +513,55 @@ TEST(MastFit, CahvoreMastCamera) {
   EXPECT_LT(masthead_model_error(s, *r), kExactPx);
 }
 
+// Two cameras calibrated at different joints (tilt -0.1 and -0.17) differ by a tilt motion, so
+// images at a single joint state of both already determine ψ: accepted, and exact on exact data.
+TEST(MastFit, OneJointStateSufficesForCamerasCalibratedAtDifferentJoints) {
+  const Scenario s = make_scenario({});
+  std::vector<MastObservation> one;
+  for (size_t k = 0; k < s.cameras.size(); ++k) {
+    const CameraModel at = s.truth.model_in_rover(s.truth.camera(s.cameras[k].name), 0.3, -0.25);
+    for (MastObservation o : s.obs) {
+      if (o.camera != static_cast<int>(k)) continue;
+      const auto q = camera::project(at, o.p_in_rover);
+      if (!q || !inside(at, *q)) continue;
+      o.pan = 0.3;
+      o.tilt = -0.25;
+      o.q = *q;
+      one.push_back(o);
+    }
+  }
+  ASSERT_GT(one.size(), 500u);
+  std::string why;
+  const auto r = fit_mast(s.cameras, one, {}, &why);
+  ASSERT_TRUE(r) << why;
+  print_fit("one joint state, two calibration joints", *r, s.truth.mast);
+  EXPECT_LT(psi_error(r->mast, s.truth.mast).cwiseAbs().maxCoeff(), kExactPsi);
+}
+
+// σ per observation: Navcam points with 0.6 px noise declared as σ = 0.6 weigh a quarter as much;
+// the whitened residuals (sigma0) are then at 1 for both cameras and the covariance stays right.
+TEST(MastFit, SigmaWeightsObservations) {
+  Scenario s = make_scenario({});
+  for (size_t i = 0; i < s.obs.size(); ++i) {
+    MastObservation& o = s.obs[i];
+    const double sigma = o.camera == 0 ? 0.3 : 0.6;
+    const CounterRng rng(stream_key(21, i, "mast-fit-test:pixel-noise"));
+    o.q += sigma * Vec2d(rng.normal(0), rng.normal(1));
+    o.sigma_px = sigma;
+  }
+  std::string why;
+  const auto r = fit_mast(s.cameras, s.obs, {}, &why);
+  ASSERT_TRUE(r) << why;
+  print_fit("σ 0.3 / 0.6 px", *r, s.truth.mast);
+  // Thousands of samples: the rms values are within a few per cent of the noise.
+  EXPECT_NEAR(r->sigma0, 1.0, 0.05);
+  EXPECT_NEAR(r->residual_rms_px[0].norm() / std::sqrt(2.0), 0.3, 0.015);
+  EXPECT_NEAR(r->residual_rms_px[1].norm() / std::sqrt(2.0), 0.6, 0.03);
+  EXPECT_LT(chi2(*r, s.truth.mast, 6), 27.86);  // χ²(6) 99.99% quantile
+  // huber_px is in pixels whatever σ: 3 px at σ = 0.6 px is 5σ, p ~ e^-12.5 per point.
+  EXPECT_TRUE(r->outliers.empty());
+}
+
 TEST(MastFit, RejectsDegenerateInput) {
   const Scenario s = make_scenario({});
   auto rejects = [&](const std::vector<MastCamera>& cams, const std::vector<MastObservation>& obs,
