@@ -44,11 +44,9 @@ std::array<double, 3> channels(const CameraModel& m, const Vec3d& o, const Vec3d
   return {g * cos_theta, g * sin_over_chip, shift};
 }
 
-// Monomial coefficients in f ∈ [0, 1] of the cubic through y0..y3 at f = 0, 1/3, 2/3, 1 (from
-// the forward differences of the Newton form in k = 3f).
-std::array<double, 4> cubic_through(double y0, double y1, double y2, double y3) {
-  const double d1 = y1 - y0, d2 = y2 - 2 * y1 + y0, d3 = y3 - 3 * y2 + 3 * y1 - y0;
-  return {y0, 3 * (d1 - d2 / 2 + d3 / 3), 4.5 * (d2 - d3), 4.5 * d3};
+// Coefficients of 1, f, f² of the quadratic through y0, y1, y2 at f = 0, 1/2, 1.
+std::array<double, 3> quadratic_through(double y0, double y1, double y2) {
+  return {y0, 4 * y1 - 3 * y0 - y2, 2 * (y0 + y2) - 4 * y1};
 }
 
 }  // namespace
@@ -71,7 +69,6 @@ RayTable::RayTable(const CameraModel& m, double pad, int intervals)
   l0_ = n0_ - w0_ * o_;
   l1_ = n1_ - w1_ * o_;
   l2_ = n2_ - w2_ * o_;
-  lines_ = kind_ == ModelKind::cahvor ? 1 : 2;
 
   // The largest τ over the padded image lies on its boundary (τ grows with the distance from
   // where O pierces the image plane): sample the boundary densely.
@@ -94,33 +91,47 @@ RayTable::RayTable(const CameraModel& m, double pad, int intervals)
   inv_step_ = intervals_ / span;
   s_axis_ = 1e-16 * inv_step_;
 
-  // Exact values at 3·intervals + 1 equally spaced points; the table ends before the first
+  // Exact values at 2·intervals + 1 equally spaced points; the table ends before the first
   // interval with a point where the model has no ray.
-  coeffs_.assign(static_cast<size_t>(intervals_) * lines_, Line{});
+  const int channels_used = kind_ == ModelKind::cahvor ? 2 : 3;
+  const int stride = kind_ == ModelKind::cahvor ? kCahvorStride : kCahvoreStride;
   const Vec3d r = kind_ == ModelKind::cahvor ? std::get<Cahvor<double>>(m.params).r
                                              : std::get<Cahvore<double>>(m.params).r;
+  auto finite = [](const std::array<double, 3>& y) {
+    return std::isfinite(y[0]) && std::isfinite(y[1]) && std::isfinite(y[2]);
+  };
+  coeffs_.assign(static_cast<size_t>(intervals_ + 1) * stride, 0.0);
   std::array<double, 3> prev = channels(m, o_, r, 0);
   int usable = 0;
-  for (int i = 0; i < intervals_; ++i) {
-    std::array<std::array<double, 3>, 4> y;
-    y[0] = prev;
-    for (int k = 1; k <= 3; ++k) y[k] = channels(m, o_, r, (i + k / 3.0) * step);
-    bool finite = true;
-    for (const auto& yk : y) finite = finite && std::isfinite(yk[0]) && std::isfinite(yk[1]) && std::isfinite(yk[2]);
-    if (!finite) break;
-    Line* line = &coeffs_[static_cast<size_t>(i) * lines_];
-    for (int ch = 0; ch < 3; ++ch) {
-      if (ch == 2 && lines_ == 1) break;
-      const auto c = cubic_through(y[0][ch], y[1][ch], y[2][ch], y[3][ch]);
-      for (int pw = 0; pw < 4; ++pw) {
-        line[ch / 2].v[2 * pw + ch % 2] = c[pw];
-      }
+  for (int i = 0; i < intervals_ && finite(prev); ++i) {
+    const std::array<double, 3> mid = channels(m, o_, r, (i + 0.5) * step);
+    const std::array<double, 3> next = channels(m, o_, r, (i + 1.0) * step);
+    if (!finite(mid) || !finite(next)) break;
+    double* c = &coeffs_[static_cast<size_t>(i) * stride];
+    for (int ch = 0; ch < channels_used; ++ch) {
+      const auto q = quadratic_through(prev[ch], mid[ch], next[ch]);
+      for (int pw = 0; pw < 3; ++pw) c[ch < 2 ? 2 * pw + ch : 6 + pw] = q[pw];
     }
-    prev = y[3];
+    prev = next;
     usable = i + 1;
   }
-  last_ = std::max(usable - 1, 0);
-  s_max_ = usable > 0 ? usable : -1.0;
+  if (usable == 0) {  // s_max stays -1: every ray is exact
+    coeffs_.clear();
+    return;
+  }
+  // The interval after the last: the last polynomial continued, p(1 + f), for s = s_max exactly.
+  const double* last = &coeffs_[static_cast<size_t>(usable - 1) * stride];
+  double* after = &coeffs_[static_cast<size_t>(usable) * stride];
+  auto extend = [&](int k0, int k1, int k2) {
+    after[k0] = last[k0] + last[k1] + last[k2];
+    after[k1] = last[k1] + 2 * last[k2];
+    after[k2] = last[k2];
+  };
+  extend(0, 2, 4);                 // P
+  extend(1, 3, 5);                 // Q
+  if (channels_used == 3) extend(6, 7, 8);  // S
+  coeffs_.resize(static_cast<size_t>(usable + 1) * stride);
+  s_max_ = usable;
 }
 
 bool RayTable::lookup_exact(double x, double y, Ray& out) const {

@@ -11,15 +11,17 @@
 // θ(χ') gives P = g·cosθ, Q = g·sinθ/χ', S = the pupil shift s(θ); g(τ) makes the direction unit
 // length (it depends on τ only, even for a non-unit O as flight models have). All three are even
 // in χ' and so smooth in τ: no square root is needed, one division (1/ω) is. RayTable tabulates
-// them once per camera as a cubic polynomial per interval of τ (the interpolant through exact
-// values at four equally spaced points of each interval; 1024 intervals by default) and evaluates
-// them by Horner's rule inline, here in the header, so ray casters can inline the whole lookup.
+// them once per camera as a quadratic per interval of τ (the interpolant through the exact values
+// at both ends and the middle of the interval; 4096 intervals by default, 200-300 kB) and
+// evaluates them by Horner's rule, P and Q as one SSE2 pair, inline here in the header so ray
+// casters inline the whole lookup (measured: cubics on 4 times fewer intervals, or a batch call,
+// cost more per ray; docs/camera.md).
 //
 // Stated accuracy: the table ray and the exact unprojection (unproject()) agree to 1e-6 px of
 // reprojection and 1e-9 rad of direction over the whole image for CAHV, CAHVOR and CAHVORE
 // (perspective, fish-eye and general), for realistic random models (camera/random_model.hpp) and
 // the flight models in ../shared/ref/flight-models (tests/camera/ray_table_test.cpp; measured
-// error about 1e-11 px, docs/camera.md). measure_error() reports it for any model.
+// error below 1e-10 px, docs/camera.md). measure_error() reports it for any model.
 #include <algorithm>
 #include <cmath>
 #include <vector>
@@ -31,7 +33,7 @@ namespace mastsim::camera {
 class RayTable {
  public:
   // Covers the image plus `pad` pixels on each side; pixels beyond fall back to exact unprojection.
-  explicit RayTable(const CameraModel& m, double pad = 2.0, int intervals = 1024);
+  explicit RayTable(const CameraModel& m, double pad = 2.0, int intervals = 4096);
 
   // The ray of pixel (x, y), unit direction. False where the model has no ray.
   [[gnu::always_inline]] bool lookup(double x, double y, Ray& out) const { return lookup_impl<true>(x, y, out); }
@@ -59,10 +61,6 @@ class RayTable {
   int intervals() const { return intervals_; }
 
  private:
-  struct alignas(64) Line {
-    double v[8];
-  };
-
   template <bool kUnit>
   [[gnu::always_inline]] bool lookup_impl(double x, double y, Ray& out) const;
   // Outside the table: exact unprojection.
@@ -78,12 +76,11 @@ class RayTable {
   double s_max_ = -1;     // the table covers s = τ·inv_step in [0, s_max]; -1: every ray is exact
   double s_axis_ = 0;     // CAHVORE: s of χ' = 1e-8, below which JPL returns the axis O
   int intervals_ = 0;
-  int last_ = 0;          // the last usable interval
-  int lines_ = 1;         // cache lines per interval: CAHVOR 1 (P, Q), CAHVORE 2 (P, Q; S)
-  // Per interval, coefficients of powers 0..3 of the position f ∈ [0, 1) in the interval: line 0
-  // holds P and Q interleaved (P0 Q0 P1 Q1 P2 Q2 P3 Q3), line 1 (CAHVORE) S the same way
-  // (S0 0 S1 0 S2 0 S3 0).
-  std::vector<Line> coeffs_;
+  // Per interval, the coefficients of powers 0..2 of the position f ∈ [0, 1] in the interval, P
+  // and Q interleaved, then (CAHVORE) S: P0 Q0 P1 Q1 P2 Q2 [S0 S1 S2]. One more interval after the
+  // last continues its polynomial, so s = s_max needs no clamp.
+  static constexpr int kCahvorStride = 6, kCahvoreStride = 9;
+  std::vector<double> coeffs_;
 };
 
 template <bool kUnit>
@@ -100,7 +97,8 @@ inline bool RayTable::lookup_impl(double x, double y, Ray& out) const {
     out.origin = c_;
     return true;
   }
-  // ω and λ straight from the pixel (both are linear in x and y), then the table index s = τ·N/span.
+  // ω and λ straight from the pixel (both are linear in x and y), then the table position
+  // s = τ·intervals/span.
   const double omega = w0_ - x * w1_ - y * w2_;
   const Vec3d lambda = l0_ - x * l1_ - y * l2_;
   const double r = 1 / omega;
@@ -108,29 +106,26 @@ inline bool RayTable::lookup_impl(double x, double y, Ray& out) const {
   if (!(omega > 0) || !(s <= s_max_)) [[unlikely]] {
     return lookup_exact(x, y, out);
   }
-  const Vec3d lambda_r = r * lambda;
-  const int i = std::min(static_cast<int>(s), last_);
-  const double f = s - i, f2 = f * f;
-  const Line* line = &coeffs_[static_cast<size_t>(i) * lines_];
-  // P and Q together, by Estrin's scheme: (c0 + c1 f) + f²(c2 + c3 f).
+  const int i = static_cast<int>(s);
+  const double f = s - i;
   using Pair = Eigen::Array2d;
-  const auto pair = [&](const Line& l) {
-    const Pair c0 = Pair::Map(l.v), c1 = Pair::Map(l.v + 2), c2 = Pair::Map(l.v + 4), c3 = Pair::Map(l.v + 6);
-    return Pair((c0 + f * c1) + f2 * (c2 + f * c3));
-  };
-  const Pair pq = pair(line[0]);
   if (kind_ == ModelKind::cahvor) {
+    const double* c = &coeffs_[static_cast<size_t>(i) * kCahvorStride];
+    const Pair pq = Pair::Map(c) + f * (Pair::Map(c + 2) + f * Pair::Map(c + 4));
     out.origin = c_;
-  } else {
-    // JPL's on-axis ray (cmod_cahvore_2d_to_3d: χ' < 1e-8).
-    if (s < s_axis_) [[unlikely]] {
-      out.origin = c_;
-      out.direction = o_unit_;
-      return true;
-    }
-    out.origin = c_ + pair(line[1])[0] * o_;
+    out.direction = pq[0] * o_ + (pq[1] * r) * lambda;
+    return true;
   }
-  out.direction = pq[0] * o_ + pq[1] * lambda_r;
+  // JPL's on-axis ray (cmod_cahvore_2d_to_3d: χ' < 1e-8).
+  if (s < s_axis_) [[unlikely]] {
+    out.origin = c_;
+    out.direction = o_unit_;
+    return true;
+  }
+  const double* c = &coeffs_[static_cast<size_t>(i) * kCahvoreStride];
+  const Pair pq = Pair::Map(c) + f * (Pair::Map(c + 2) + f * Pair::Map(c + 4));
+  out.origin = c_ + (c[6] + f * (c[7] + f * c[8])) * o_;
+  out.direction = pq[0] * o_ + (pq[1] * r) * lambda;
   return true;
 }
 

@@ -11,16 +11,18 @@ namespace {
 
 // Stated accuracy of the ray table (camera/ray_table.hpp, docs/camera.md): table vs exact
 // unprojection within 1e-6 px of reprojection and 1e-9 rad of direction. The interpolation error
-// of the cubic per interval is h⁴/24·|f''''|·max|∏(f - f_k)| ≈ 5e-4·h⁴·|f''''| on 1024 intervals,
-// a few 1e-12 in P, Q (about 1e-11 px at f = 4000 px, measured), so the bounds hold with a margin
-// of 1e4 and still catch any real error (a wrong channel, node or interval is 1e-3 px or more).
+// of the quadratic per interval is h³/6·|f‴|·max|f(f - 1/2)(f - 1)| = h³|f‴|/124 on 4096
+// intervals: a few 1e-13 in P and Q for the strongest random distortions, measured up to 2e-13
+// rad and 2e-10 px, so the bounds hold with a margin of 1e3-1e4 and still catch any real error
+// (a wrong channel or interval is orders of magnitude larger).
 constexpr double kTablePx = 1e-6;
 constexpr double kTableRad = 1e-9;
 // The pupil shift S is in metres and at most a few cm: the same relative accuracy.
 constexpr double kTableOriginM = 1e-9;
-// Unit directions: the depth a ray caster reports is tfar·|direction|; 1e-12 relative is 1e-10 m
-// at 100 m. The interpolated normalisation g is good to a few 1e-12 (see above).
-constexpr double kUnitError = 1e-11;
+// Unit directions: a ray caster's depth is tfar·|direction|, so this is its relative error; 1e-10
+// is 1e-8 m at 100 m, far below the renderer's float rays (6e-8). The interpolated normalisation
+// g is good to a few 1e-12 (measured 3e-12).
+constexpr double kUnitError = 1e-10;
 
 void expect_within_stated(const RayTable::Error& e, const std::string& label) {
   EXPECT_LT(e.max_pixel, kTablePx) << label;
@@ -85,24 +87,32 @@ TEST(RayTable, StatedErrorHoldsForFlightModels) {
     const int stride = std::max(1, static_cast<int>(std::sqrt(2.0 * m.width * m.height / 6e4)));
     const RayTable::Error e = table.measure_error(stride);
     EXPECT_GT(e.samples, 10000) << entry.path();
-    expect_within_stated(e, entry.path().filename().string());
+    // A far C (the LCAM EDL model sits 3.4e6 m from its frame's origin, where doubles are 4.7e-10
+    // m apart) rounds both origins C + S·O, table and exact, to neighbouring doubles whenever S
+    // differs in the last bits: allow two of those steps, and what they move a point at 1 m in
+    // the image (at most |H| px per metre).
+    const double rounding_m = 2 * 2.2e-16 * m.c().norm();
+    EXPECT_LT(e.max_pixel, kTablePx + rounding_m * m.h().norm()) << entry.path();
+    EXPECT_LT(e.max_direction_rad, kTableRad) << entry.path();
+    EXPECT_LT(e.max_origin_m, kTableOriginM + rounding_m) << entry.path();
+    EXPECT_LT(e.max_unit_error, kUnitError) << entry.path();
     std::printf("ray table %-40s %.2g px %.2g rad %.2g m\n", entry.path().filename().c_str(), e.max_pixel,
                 e.max_direction_rad, e.max_origin_m);
   }
   EXPECT_GE(files, 20);
 }
 
-TEST(RayTable, ErrorShrinksAsTheFourthPowerOfTheInterval) {
-  // The error is the cubic's interpolation error, not something else: 8 times more intervals
-  // make it about 8⁴ = 4096 times smaller (at least 500: part of the fine table's error is
-  // rounding), until it reaches rounding.
+TEST(RayTable, ErrorShrinksAsTheCubeOfTheInterval) {
+  // The error is the quadratic's interpolation error, not something else: 8 times more
+  // intervals make it about 8³ = 512 times smaller (at least 250, for the part of the fine
+  // table's error that is rounding).
   std::mt19937_64 rng(5);
   for (const auto& kc : testing::all_kinds()) {
     if (kc.kind == ModelKind::cahv) continue;
     const CameraModel m = random_model(rng, {kc.kind, kc.type});
-    const double coarse = RayTable(m, 2.0, 16).measure_error(7).max_direction_rad;
-    const double fine = RayTable(m, 2.0, 128).measure_error(7).max_direction_rad;
-    EXPECT_GT(coarse, 500 * fine) << testing::kind_label(kc.kind, kc.type);
+    const double coarse = RayTable(m, 2.0, 32).measure_error(7).max_direction_rad;
+    const double fine = RayTable(m, 2.0, 256).measure_error(7).max_direction_rad;
+    EXPECT_GT(coarse, 250 * fine) << testing::kind_label(kc.kind, kc.type);
     EXPECT_LT(fine, kTableRad) << testing::kind_label(kc.kind, kc.type);
   }
 }
