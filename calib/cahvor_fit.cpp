@@ -4,6 +4,7 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <set>
 
 #include <Eigen/Dense>
 
@@ -11,10 +12,12 @@
 #pragma GCC diagnostic ignored "-Wshadow"
 #pragma GCC diagnostic ignored "-Wpedantic"
 #include <ceres/autodiff_cost_function.h>
+#include <ceres/dynamic_autodiff_cost_function.h>
 #include <ceres/covariance.h>
 #include <ceres/loss_function.h>
 #include <ceres/manifold.h>
 #include <ceres/problem.h>
+#include <ceres/rotation.h>
 #include <ceres/solver.h>
 #include <ceres/sphere_manifold.h>
 #pragma GCC diagnostic pop
@@ -45,12 +48,31 @@ void set_error(std::string* error, const std::string& why) {
 // project(model, p) - q through the templated model, so Jets flow through; false when the point
 // has no image.
 template <class Model, class T>
-bool image_residual(const Model& m, const Vec3d& p, const Vec2d& q, T* res) {
-  const std::optional<Vec2<T>> x = camera::project(m, Vec3<T>(p.cast<T>()));
+bool image_residual(const Model& m, const Vec3<T>& p, const Vec2d& q, T* res) {
+  const std::optional<Vec2<T>> x = camera::project(m, p);
   if (!x) return false;
   res[0] = (*x)[0] - T(q[0]);
   res[1] = (*x)[1] - T(q[1]);
   return true;
+}
+
+template <class T>
+camera::Cahvor<T> cahvor_of(const T* c, const T* a, const T* h, const T* v, const T* o, const T* r) {
+  camera::Cahvor<T> m;
+  m.c = Eigen::Map<const Vec3<T>>(c);
+  m.a = Eigen::Map<const Vec3<T>>(a);
+  m.h = Eigen::Map<const Vec3<T>>(h);
+  m.v = Eigen::Map<const Vec3<T>>(v);
+  m.o = Eigen::Map<const Vec3<T>>(o);
+  m.r = Eigen::Map<const Vec3<T>>(r);
+  return m;
+}
+
+template <class T>
+camera::Cahvore<T> cahvore_of(const T* c, const T* a, const T* h, const T* v, const T* o, const T* r, const T* e,
+                              int type, double parameter) {
+  const camera::Cahvor<T> b = cahvor_of(c, a, h, v, o, r);
+  return camera::Cahvore<T>{b.c, b.a, b.h, b.v, b.o, b.r, Eigen::Map<const Vec3<T>>(e), type, parameter};
 }
 
 // Residual of one point for CAHVOR parameter blocks C, A, H, V, O, R.
@@ -60,14 +82,7 @@ struct CahvorCost {
   template <class T>
   bool operator()(const T* c, const T* a, const T* h, const T* v, const T* o, const T* r,
                   T* res) const {
-    camera::Cahvor<T> m;
-    m.c = Eigen::Map<const Vec3<T>>(c);
-    m.a = Eigen::Map<const Vec3<T>>(a);
-    m.h = Eigen::Map<const Vec3<T>>(h);
-    m.v = Eigen::Map<const Vec3<T>>(v);
-    m.o = Eigen::Map<const Vec3<T>>(o);
-    m.r = Eigen::Map<const Vec3<T>>(r);
-    return image_residual(m, p, q, res);
+    return image_residual(cahvor_of(c, a, h, v, o, r), Vec3<T>(p.cast<T>()), q, res);
   }
   static ceres::CostFunction* Create(const Vec3d& p, const Vec2d& q) {
     return new ceres::AutoDiffCostFunction<CahvorCost, 2, 3, 3, 3, 3, 3, 3>(new CahvorCost{p, q});
@@ -82,17 +97,7 @@ struct CahvoreCost {
   template <class T>
   bool operator()(const T* c, const T* a, const T* h, const T* v, const T* o, const T* r,
                   const T* e, T* res) const {
-    camera::Cahvore<T> m;
-    m.c = Eigen::Map<const Vec3<T>>(c);
-    m.a = Eigen::Map<const Vec3<T>>(a);
-    m.h = Eigen::Map<const Vec3<T>>(h);
-    m.v = Eigen::Map<const Vec3<T>>(v);
-    m.o = Eigen::Map<const Vec3<T>>(o);
-    m.r = Eigen::Map<const Vec3<T>>(r);
-    m.e = Eigen::Map<const Vec3<T>>(e);
-    m.type = type;
-    m.parameter = parameter;
-    return image_residual(m, p, q, res);
+    return image_residual(cahvore_of(c, a, h, v, o, r, e, type, parameter), Vec3<T>(p.cast<T>()), q, res);
   }
   static ceres::CostFunction* Create(const Vec3d& p, const Vec2d& q, int type, double parameter) {
     return new ceres::AutoDiffCostFunction<CahvoreCost, 2, 3, 3, 3, 3, 3, 3, 3>(
@@ -439,6 +444,227 @@ std::optional<FitResult> fit_model(const std::vector<Vec3d>& p, const std::vecto
   res.model.height = height;
   res.model.covariance = res.covariance;
   return res;
+}
+
+namespace {
+
+// A board dot through the board's pose (angle-axis w, translation t) and the camera.
+struct BoardDotCost {
+  Vec3d pb;
+  Vec2d q;
+  double inv_sigma;
+  int type;
+  double parameter;
+  bool eore;
+  template <class T>
+  bool operator()(T const* const* x, T* res) const {
+    const T pbt[3] = {T(pb[0]), T(pb[1]), T(pb[2])};
+    T pr[3];
+    ceres::AngleAxisRotatePoint(x[0], pbt, pr);
+    const Vec3<T> p(pr[0] + x[0][3], pr[1] + x[0][4], pr[2] + x[0][5]);
+    const bool ok = eore ? image_residual(cahvore_of(x[1], x[2], x[3], x[4], x[5], x[6], x[7], type, parameter), p, q, res)
+                         : image_residual(cahvor_of(x[1], x[2], x[3], x[4], x[5], x[6]), p, q, res);
+    res[0] *= T(inv_sigma);
+    res[1] *= T(inv_sigma);
+    return ok;
+  }
+};
+
+// A measured tape against the board's pose.
+struct TapeCost {
+  Vec3d tb, tr;
+  double inv_sigma;
+  template <class T>
+  bool operator()(const T* pose, T* res) const {
+    const T tbt[3] = {T(tb[0]), T(tb[1]), T(tb[2])};
+    T pr[3];
+    ceres::AngleAxisRotatePoint(pose, tbt, pr);
+    for (int i = 0; i < 3; ++i) res[i] = (pr[i] + pose[3 + i] - T(tr[i])) * T(inv_sigma);
+    return true;
+  }
+};
+
+std::array<double, 6> pose_params(const geometry::Rigid3& t) {
+  std::array<double, 6> x{};
+  ceres::RotationMatrixToAngleAxis(ceres::ColumnMajorAdapter3x3(t.rotation.data()), x.data());
+  for (int i = 0; i < 3; ++i) x[3 + static_cast<size_t>(i)] = t.translation[i];
+  return x;
+}
+
+geometry::Rigid3 pose_of(const std::array<double, 6>& x) {
+  geometry::Rigid3 t;
+  ceres::AngleAxisToRotationMatrix(x.data(), ceres::ColumnMajorAdapter3x3(t.rotation.data()));
+  t.translation = Vec3d(x[3], x[4], x[5]);
+  return t;
+}
+
+}  // namespace
+
+std::optional<BoardFitResult> fit_model_with_boards(const std::vector<Vec3d>& dots_in_board, const std::vector<int>& board_of,
+                                                    const std::vector<Vec2d>& q, const std::vector<BoardPrior>& boards,
+                                                    int width, int height, const FitOptions& options, std::string* error) {
+  const size_t n = dots_in_board.size();
+  if (board_of.size() != n || q.size() != n) {
+    set_error(error, "point counts differ");
+    return std::nullopt;
+  }
+  for (const int b : board_of) {
+    if (b < 0 || b >= static_cast<int>(boards.size())) {
+      set_error(error, "a point's board index is out of range");
+      return std::nullopt;
+    }
+  }
+  for (const auto& b : boards) {
+    if (b.tapes_in_board.size() != b.tapes_in_rover.size() || b.tapes_in_board.size() < 3 || !(b.sigma_m > 0)) {
+      set_error(error, "each board needs three or more measured tapes and a positive survey sigma");
+      return std::nullopt;
+    }
+  }
+  // Start: the fixed-point fit on the tape-fitted poses.
+  std::vector<Vec3d> p(n);
+  for (size_t i = 0; i < n; ++i) p[i] = boards[static_cast<size_t>(board_of[i])].rover_from_board * dots_in_board[i];
+  std::optional<FitResult> start = fit_model(p, q, width, height, options, error);
+  if (!start) return std::nullopt;
+  State s;
+  s.kind = options.kind == ModelKind::cahvore ? ModelKind::cahvore : ModelKind::cahvor;
+  s.type = options.cahvore_type;
+  s.parameter = options.cahvore_parameter;
+  std::visit([&](const auto& m) { m.to_params(s.x.data()); }, start->model.params);
+  std::vector<std::array<double, 6>> poses;
+  for (const auto& b : boards) poses.push_back(pose_params(b.rover_from_board));
+  std::set<int> outliers(start->outliers.begin(), start->outliers.end());
+
+  // Image σ: first guess from the start's residuals (an upper bound: they also carry the poses'
+  // errors), then from the joint solve's own image residuals.
+  double sigma_px = std::max(0.01, start->residual_rms_px.norm() / std::sqrt(2.0));
+  Eigen::MatrixXd cov;
+  int iterations = start->iterations;
+  bool converged = false;
+  for (int pass = 0; pass < 3; ++pass) {
+    ceres::Problem problem;
+    ceres::LossFunction* loss = new ceres::HuberLoss(options.huber_px / sigma_px);
+    std::vector<double*> cam;
+    for (int b = 0; b < s.num_blocks(); ++b) cam.push_back(s.block(b));
+    for (size_t i = 0; i < n; ++i) {
+      if (outliers.count(static_cast<int>(i))) continue;
+      auto* f = new ceres::DynamicAutoDiffCostFunction<BoardDotCost, 8>(
+          new BoardDotCost{dots_in_board[i], q[i], 1.0 / sigma_px, s.type, s.parameter, s.kind == ModelKind::cahvore});
+      f->AddParameterBlock(6);
+      for (int b = 0; b < s.num_blocks(); ++b) f->AddParameterBlock(3);
+      f->SetNumResiduals(2);
+      std::vector<double*> blocks{poses[static_cast<size_t>(board_of[i])].data()};
+      blocks.insert(blocks.end(), cam.begin(), cam.end());
+      problem.AddResidualBlock(f, loss, blocks);
+    }
+    for (size_t b = 0; b < boards.size(); ++b) {
+      if (!problem.HasParameterBlock(poses[b].data())) continue;  // a board with no inlier dots
+      for (size_t k = 0; k < boards[b].tapes_in_board.size(); ++k) {
+        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<TapeCost, 3, 6>(
+                                     new TapeCost{boards[b].tapes_in_board[k], boards[b].tapes_in_rover[k], 1.0 / boards[b].sigma_m}),
+                                 nullptr, poses[b].data());
+      }
+    }
+    problem.SetManifold(s.block(kA), new ceres::SphereManifold<3>());
+    problem.SetManifold(s.block(kO), new ceres::SphereManifold<3>());
+    if (options.fix_rho0) problem.SetManifold(s.block(kR), new ceres::SubsetManifold(3, {0}));
+    ceres::Solver::Options so;
+    so.linear_solver_type = ceres::DENSE_SCHUR;
+    so.max_num_iterations = options.max_iterations;
+    so.function_tolerance = 1e-14;
+    so.gradient_tolerance = 1e-14;
+    so.parameter_tolerance = 1e-13;
+    so.logging_type = ceres::SILENT;
+    so.num_threads = 1;
+    ceres::Solver::Summary summary;
+    ceres::Solve(so, &problem, &summary);
+    iterations += static_cast<int>(summary.iterations.size());
+    converged = summary.termination_type == ceres::CONVERGENCE;
+    if (!summary.IsSolutionUsable() || !std::all_of(s.x.begin(), s.x.end(), [](double v) { return std::isfinite(v); })) {
+      set_error(error, "joint board solve failed: " + summary.message);
+      return std::nullopt;
+    }
+    // New σ from the inlier image residuals; new outliers beyond 3 huber_px.
+    double sum = 0;
+    int m = 0;
+    outliers.clear();
+    for (size_t i = 0; i < n; ++i) {
+      const auto x = s.project(pose_of(poses[static_cast<size_t>(board_of[i])]) * dots_in_board[i]);
+      if (!x || (*x - q[i]).norm() > 3 * options.huber_px) {
+        outliers.insert(static_cast<int>(i));
+        continue;
+      }
+      sum += (*x - q[i]).squaredNorm();
+      ++m;
+    }
+    if (m < 10) {
+      set_error(error, "too few inliers in the joint board solve");
+      return std::nullopt;
+    }
+    const double new_sigma = std::max(1e-4, std::sqrt(sum / (2.0 * m)));
+    const bool settled = std::abs(new_sigma - sigma_px) < 0.05 * sigma_px;
+    sigma_px = new_sigma;
+    if (settled || pass == 2) {
+      ceres::Covariance::Options co;
+      co.algorithm_type = ceres::DENSE_SVD;
+      co.null_space_rank = -1;
+      co.min_reciprocal_condition_number = 1e-14;
+      ceres::Covariance c(co);
+      std::vector<std::pair<const double*, const double*>> pairs;
+      for (int i = 0; i < s.num_blocks(); ++i) {
+        for (int j = i; j < s.num_blocks(); ++j) pairs.emplace_back(s.block(i), s.block(j));
+      }
+      const int np = 3 * s.num_blocks();
+      cov.setZero(np, np);
+      if (c.Compute(pairs, &problem)) {
+        for (int i = 0; i < s.num_blocks(); ++i) {
+          for (int j = i; j < s.num_blocks(); ++j) {
+            Eigen::Matrix<double, 3, 3, Eigen::RowMajor> blk;
+            c.GetCovarianceBlock(s.block(i), s.block(j), blk.data());
+            cov.block<3, 3>(3 * i, 3 * j) = blk;
+            cov.block<3, 3>(3 * j, 3 * i) = blk.transpose();
+          }
+        }
+      } else {
+        cov.setConstant(std::numeric_limits<double>::quiet_NaN());
+      }
+      break;
+    }
+  }
+  for (const int b : {1, 4}) Eigen::Map<Vec3d>(s.block(b)).normalize();
+
+  BoardFitResult out;
+  out.sigma_px = sigma_px;
+  for (const auto& x : poses) out.rover_from_board.push_back(pose_of(x));
+  FitResult& r = out.fit;
+  r.iterations = iterations;
+  r.converged = converged;
+  r.outliers.assign(outliers.begin(), outliers.end());
+  Eigen::Vector2d sum2 = Eigen::Vector2d::Zero();
+  int m = 0;
+  for (size_t i = 0; i < n; ++i) {
+    if (outliers.count(static_cast<int>(i))) continue;
+    const auto x = s.project(out.rover_from_board[static_cast<size_t>(board_of[i])] * dots_in_board[i]);
+    const Vec2d d = *x - q[i];
+    sum2 += d.cwiseProduct(d);
+    r.max_residual_px = std::max(r.max_residual_px, d.norm());
+    ++m;
+  }
+  r.residual_rms_px = (sum2 / m).cwiseSqrt();
+  double tape2 = 0;
+  int nt = 0;
+  for (size_t b = 0; b < boards.size(); ++b) {
+    for (size_t k = 0; k < boards[b].tapes_in_board.size(); ++k) {
+      tape2 += (out.rover_from_board[b] * boards[b].tapes_in_board[k] - boards[b].tapes_in_rover[k]).squaredNorm();
+      ++nt;
+    }
+  }
+  out.tape_rms_residual_m = nt ? std::sqrt(tape2 / nt) : 0;
+  r.covariance = cov;
+  r.model.params = s.params();
+  r.model.width = width;
+  r.model.height = height;
+  r.model.covariance = cov;
+  return out;
 }
 
 }  // namespace mastsim::calib

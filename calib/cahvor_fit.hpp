@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "camera/camera_model.hpp"
+#include "geometry/rigid.hpp"
 
 namespace mastsim::calib {
 
@@ -60,5 +61,37 @@ camera::CameraModel with_rho0(const camera::CameraModel& m, double rho0);
 std::optional<FitResult> fit_model(const std::vector<Vec3d>& p, const std::vector<Vec2d>& q,
                                    int width, int height, const FitOptions& options = {},
                                    std::string* error = nullptr);
+
+// Joint fit of the camera and the boards' poses (bundle adjustment with survey priors). A board's
+// pose from three tapes surveyed at σ = 2 mm is off by millimetres and milliradians, which fixed
+// 3-D points pass straight into the camera model; here each board's pose is a parameter too, held
+// to its measured tapes by their σ, while its dots hold it to the image:
+//   image residual (project(model, rover_from_board · dot) − q) / σ_px   (Huber, huber_px)
+//   tape residual  (rover_from_board · tape_in_board − tape_in_rover) / σ_m
+// Starts from fit_model() on the tape-fitted points. σ_px is not known beforehand: it is
+// estimated from the image residuals of a first joint solve (variance component estimation) and
+// the problem solved again. The covariance is that of the camera parameters with the board poses
+// marginalised (no rescaling: the residuals are whitened by their estimated σ).
+struct BoardPrior {
+  geometry::Rigid3 rover_from_board;     // start: the pose from the tapes
+  std::vector<Vec3d> tapes_in_board;     // the measured tapes' drawing positions ...
+  std::vector<Vec3d> tapes_in_rover;     // ... and where the survey put them
+  double sigma_m = 0.002;                // survey σ per axis
+};
+
+struct BoardFitResult {
+  FitResult fit;                                 // residuals: image, pixels
+  std::vector<geometry::Rigid3> rover_from_board;  // refined poses
+  double sigma_px = 0;                           // the estimated image σ
+  double tape_rms_residual_m = 0;                // refined pose vs measured tapes
+};
+
+// dots_in_board[i] belongs to board[board_of[i]] and was seen at q[i].
+std::optional<BoardFitResult> fit_model_with_boards(const std::vector<Vec3d>& dots_in_board,
+                                                    const std::vector<int>& board_of,
+                                                    const std::vector<Vec2d>& q,
+                                                    const std::vector<BoardPrior>& boards, int width,
+                                                    int height, const FitOptions& options = {},
+                                                    std::string* error = nullptr);
 
 }  // namespace mastsim::calib

@@ -142,6 +142,20 @@ std::vector<CalibratedCamera> read_camera_calibration(const fs::path& dir) {
     c.pan = number(member(it.value(), "pan_rad", file, path), file, path + ".pan_rad");
     c.tilt = number(member(it.value(), "tilt_rad", file, path), file, path + ".tilt_rad");
     c.model_in_rover = model_at(dir, member(it.value(), "model", file, path), file, path + ".model");
+    const json& f = member(it.value(), "rover_frame", file, path);
+    const json& frames = member(j, "rover_frames", file, "");
+    if (!f.is_number_integer() || !frames.is_array() || f.get<int>() < 0 || f.get<size_t>() >= frames.size()) {
+      throw InputError(file.string(), 0, path + ".rover_frame", "must index rover_frames");
+    }
+    const std::string fp = "rover_frames[" + std::to_string(f.get<int>()) + "].rover_from_station";
+    const json& t = member(frames[f.get<size_t>()], "rover_from_station", file, "rover_frames");
+    const json& rot = member(t, "rotation", file, fp);
+    if (!rot.is_array() || rot.size() != 3) throw InputError(file.string(), 0, fp + ".rotation", "must be 3x3");
+    for (int r = 0; r < 3; ++r) {
+      const Vec3d row = vec3(rot[static_cast<size_t>(r)], file, fp + ".rotation");
+      c.rover_from_station.rotation.row(r) = row.transpose();
+    }
+    c.rover_from_station.translation = vec3(member(t, "translation", file, fp), file, fp + ".translation");
     out.push_back(std::move(c));
   }
   return out;

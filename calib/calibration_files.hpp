@@ -27,6 +27,7 @@ struct CalibratedCamera {
   rover::Mount mount = rover::Mount::masthead;
   camera::CameraModel model_in_rover;  // at (pan, tilt) for mast cameras
   double pan = 0, tilt = 0;
+  Rigid3 rover_from_station;  // the rover frame it was calibrated in (cameras.json rover_frames)
 };
 
 struct CalibratedMast {

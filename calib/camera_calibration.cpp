@@ -136,7 +136,7 @@ DatasetObservations observe_dataset(const io::Dataset& ds, int threads, const st
 }
 
 CameraCalibration calibrate_camera(const io::Dataset& ds, const DatasetObservations& obs, const std::string& camera,
-                                   const FitOptions& base) {
+                                   const FitOptions& base, bool refine_boards) {
   CameraCalibration cal;
   cal.name = camera;
   cal.spec = ds.camera(camera);
@@ -156,9 +156,33 @@ CameraCalibration calibrate_camera(const io::Dataset& ds, const DatasetObservati
     cal.images.push_back(k);
     pan_lo = std::min(pan_lo, it.pan), pan_hi = std::max(pan_hi, it.pan), pan_sum += it.pan;
     tilt_lo = std::min(tilt_lo, it.tilt), tilt_hi = std::max(tilt_hi, it.tilt), tilt_sum += it.tilt;
+    const Rigid3& rover_from_station = obs.frames.frames[static_cast<size_t>(f)].rover_from_station;
+    std::map<std::string, int> index;
     for (const auto& d : im.dots) {
+      auto b = index.find(d.board);
+      if (b == index.end()) {
+        const io::BoardDrawing& drawing = *std::find_if(it.boards.begin(), it.boards.end(),
+                                                        [&](const io::BoardDrawing& x) { return x.name == d.board; });
+        BoardPrior prior;
+        prior.rover_from_board = obs.boards[im.item].at(d.board).rover_from_board;
+        prior.sigma_m = std::max(ds.station_noise_m, 1e-4);  // a noise-free survey still rounds: 0.1 mm floor
+        for (const auto& s : it.shots) {
+          const auto t = drawing.tapes_in_board.find(s.target);
+          if (t == drawing.tapes_in_board.end()) continue;
+          prior.tapes_in_board.push_back(t->second);
+          prior.tapes_in_rover.push_back(rover_from_station * s.xyz_in_station);
+        }
+        b = index.emplace(d.board, static_cast<int>(cal.boards.size())).first;
+        cal.boards.push_back(std::move(prior));
+        cal.board_ids.emplace_back(im.item, d.board);
+      }
+      const io::BoardDrawing& drawing = *std::find_if(it.boards.begin(), it.boards.end(),
+                                                      [&](const io::BoardDrawing& x) { return x.name == d.board; });
       cal.p.push_back(d.p_in_rover);
       cal.q.push_back(d.uv);
+      cal.dots_in_board.push_back(drawing.dot_in_board(d.row, d.col));
+      cal.board_of.push_back(b->second);
+      cal.dot_ids.push_back(d.board + "/dot/" + std::to_string(d.row) + "/" + std::to_string(d.col));
     }
   }
   if (cal.images.empty()) throw InputError(where, 0, camera, "no board was detected in any of its images");
@@ -174,11 +198,25 @@ CameraCalibration calibrate_camera(const io::Dataset& ds, const DatasetObservati
   opt.cahvore_type = cal.spec.cahvore_type;
   opt.cahvore_parameter = cal.spec.cahvore_parameter;
   std::string why;
-  const auto fit = fit_model(cal.p, cal.q, cal.spec.width, cal.spec.height, opt, &why);
-  if (!fit) {
-    throw InputError(where, 0, camera, "calibration failed with " + std::to_string(cal.p.size()) + " points in " +
-                                           std::to_string(cal.images.size()) + " images: " + why);
+  auto failed = [&] {
+    return InputError(where, 0, camera, "calibration failed with " + std::to_string(cal.p.size()) + " points in " +
+                                            std::to_string(cal.images.size()) + " images: " + why);
+  };
+  if (refine_boards) {
+    const auto fit = fit_model_with_boards(cal.dots_in_board, cal.board_of, cal.q, cal.boards, cal.spec.width,
+                                           cal.spec.height, opt, &why);
+    if (!fit) throw failed();
+    cal.fit = fit->fit;
+    cal.boards_refined = true;
+    cal.sigma_px = fit->sigma_px;
+    cal.tape_rms_residual_m = fit->tape_rms_residual_m;
+    for (size_t i = 0; i < cal.p.size(); ++i) {
+      cal.p[i] = fit->rover_from_board[static_cast<size_t>(cal.board_of[i])] * cal.dots_in_board[i];
+    }
+    return cal;
   }
+  const auto fit = fit_model(cal.p, cal.q, cal.spec.width, cal.spec.height, opt, &why);
+  if (!fit) throw failed();
   cal.fit = *fit;
   return cal;
 }

@@ -5,7 +5,9 @@
 //   3. dots detected in every image (calib/detect.hpp), matched to boards by their AprilTag;
 //   4. per camera, a CAHVOR (CAHVORE for a CAHVORE camera, of the type rig.json gives) fit to all
 //      its dots (calib/cahvor_fit.hpp), at its calibration joints (masthead cameras: the mean of
-//      the encoder readings of its images, which must all show one mast pose).
+//      the encoder readings of its images, which must all show one mast pose); by default jointly
+//      with the poses of the boards it saw, each held to its surveyed tapes by the survey σ
+//      (fit_model_with_boards), since 2 mm on three tapes tilts a board by milliradians.
 // Reads only what a lab records; never truth/.
 #include <functional>
 #include <map>
@@ -57,6 +59,14 @@ struct CameraCalibration {
   std::vector<size_t> images;  // indices into DatasetObservations::images
   std::vector<Vec3d> p;       // the points it was fitted to (rover frame) ...
   std::vector<Vec2d> q;       // ... and their image points
+  std::vector<Vec3d> dots_in_board;  // the same points on their boards
+  std::vector<int> board_of;         // index into boards
+  std::vector<std::string> dot_ids;  // "board/dot/row/col", as truth/ names them
+  std::vector<BoardPrior> boards;    // one per (item, board) seen: tape-fitted start and tapes
+  std::vector<std::pair<size_t, std::string>> board_ids;  // (item index, board name) of each
+  bool boards_refined = false;
+  double sigma_px = 0;               // estimated image σ (joint fit)
+  double tape_rms_residual_m = 0;    // refined board poses vs their tapes
   FitResult fit;
 };
 
@@ -67,6 +77,6 @@ inline constexpr double kSamePoseTolerance = 2e-3;
 // Fits one camera from its observations. Throws InputError naming the dataset when the camera has
 // too few detections, its images show several mast poses or rover frames, or the fit fails.
 CameraCalibration calibrate_camera(const io::Dataset& ds, const DatasetObservations& obs, const std::string& camera,
-                                   const FitOptions& base = {});
+                                   const FitOptions& base = {}, bool refine_boards = true);
 
 }  // namespace mastsim::calib

@@ -227,6 +227,14 @@ Dataset read_dataset(const fs::path& dir) {
   const Obj enc(r.at("encoders"), rig_path.string(), "encoders");
   ds.pan_resolution = enc.number("pan_resolution_rad");
   ds.tilt_resolution = enc.number("tilt_resolution_rad");
+  for (const char* key : {"pan_limits_rad", "tilt_limits_rad"}) {
+    const json& l = enc.at(key);
+    if (!l.is_array() || l.size() != 2 || !l[0].is_number() || !l[1].is_number() || !(l[0].get<double>() < l[1].get<double>())) {
+      enc.fail(key, "must be [min, max] with min < max");
+    }
+    (key[0] == 'p' ? ds.pan_min : ds.tilt_min) = l[0].get<double>();
+    (key[0] == 'p' ? ds.pan_max : ds.tilt_max) = l[1].get<double>();
+  }
 
   // Items: cameras and boards from the records, in the dataset's order.
   if (!ident.at("items").is_array() || ident.at("items").empty()) id.fail("items", "must be a non-empty array");

@@ -60,6 +60,7 @@ struct Dataset {
   std::vector<Vec3d> prisms_cad;  // rover frame
   double station_noise_m = 0;
   double pan_resolution = 0, tilt_resolution = 0;
+  double pan_min = -3, pan_max = 3, tilt_min = -1.4, tilt_max = 0.7;  // joint limits, radians
   std::vector<DatasetItem> items;
 
   // Throws InputError naming rig.json when `name` is not one of the cameras.

@@ -1,0 +1,126 @@
+#include "calib/opencv_peer.hpp"
+
+#include <cmath>
+#include <map>
+
+#include <opencv2/calib3d.hpp>
+
+namespace mastsim::calib {
+
+namespace {
+
+cv::Matx33d to_cv(const Eigen::Matrix3d& r) {
+  cv::Matx33d m;
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) m(i, j) = r(i, j);
+  }
+  return m;
+}
+
+Rigid3 from_rvec(const cv::Vec3d& rvec, const cv::Vec3d& tvec) {
+  cv::Matx33d r;
+  cv::Rodrigues(rvec, r);
+  Rigid3 t;
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) t.rotation(i, j) = r(i, j);
+  }
+  t.translation = Vec3d(tvec[0], tvec[1], tvec[2]);
+  return t;
+}
+
+}  // namespace
+
+std::optional<OpenCvCalibration> opencv_calibrate(const io::Dataset& ds, const DatasetObservations& obs,
+                                                  const CameraCalibration& cal, std::string* why) {
+  auto fail = [&](const std::string& w) -> std::optional<OpenCvCalibration> {
+    if (why) *why = w;
+    return std::nullopt;
+  };
+  std::vector<std::vector<cv::Point3f>> object;
+  std::vector<std::vector<cv::Point2f>> image;
+  std::vector<Rigid3> rover_from_board;
+  std::vector<cv::Point3d> all_p;
+  std::vector<cv::Point2d> all_q;
+  for (const size_t k : cal.images) {
+    const ImageObservations& im = obs.images[k];
+    std::map<std::string, size_t> view_of;
+    std::vector<size_t> views;
+    for (const auto& d : im.dots) {
+      auto v = view_of.find(d.board);
+      if (v == view_of.end()) {
+        v = view_of.emplace(d.board, object.size()).first;
+        object.emplace_back();
+        image.emplace_back();
+        rover_from_board.push_back(obs.boards[im.item].at(d.board).rover_from_board);
+        views.push_back(v->second);
+      }
+      const io::BoardDrawing* drawing = nullptr;
+      for (const auto& b : ds.items[im.item].boards) {
+        if (b.name == d.board) drawing = &b;
+      }
+      const Vec3d pb = drawing->dot_in_board(d.row, d.col);
+      object[v->second].emplace_back(static_cast<float>(pb.x()), static_cast<float>(pb.y()), 0.f);
+      image[v->second].emplace_back(static_cast<float>(d.uv.x()), static_cast<float>(d.uv.y()));
+      all_p.emplace_back(d.p_in_rover.x(), d.p_in_rover.y(), d.p_in_rover.z());
+      all_q.emplace_back(d.uv.x(), d.uv.y());
+    }
+  }
+  // Views with too few dots for a pose are dropped.
+  for (size_t v = object.size(); v-- > 0;) {
+    if (object[v].size() < 8) {
+      object.erase(object.begin() + static_cast<long>(v));
+      image.erase(image.begin() + static_cast<long>(v));
+      rover_from_board.erase(rover_from_board.begin() + static_cast<long>(v));
+    }
+  }
+  if (object.size() < 3) return fail(std::to_string(object.size()) + " usable views (need 3)");
+  OpenCvCalibration out;
+  out.views = static_cast<int>(object.size());
+  cv::Mat k, dist;
+  std::vector<cv::Mat> rvecs, tvecs;
+  try {
+    out.rms_px = cv::calibrateCamera(object, image, cv::Size(cal.spec.width, cal.spec.height), k, dist, rvecs, tvecs, 0,
+                                     cv::TermCriteria(cv::TermCriteria::COUNT + cv::TermCriteria::EPS, 100, 1e-12));
+  } catch (const cv::Exception& e) {
+    return fail(std::string("calibrateCamera failed: ") + e.what());
+  }
+  if (!std::isfinite(out.rms_px)) return fail("calibrateCamera gave a non-finite result");
+  out.k = cv::Matx33d(k);
+  for (int i = 0; i < 5; ++i) out.dist[i] = dist.at<double>(i);
+  // The rover-frame pose: start from the first view (cam_from_board · board_from_rover), then
+  // solvePnP on every dot with the intrinsics held.
+  const Rigid3 cam_from_board = from_rvec(cv::Vec3d(rvecs[0]), cv::Vec3d(tvecs[0]));
+  const Rigid3 start = cam_from_board * rover_from_board[0].inverse();
+  cv::Vec3d rvec, tvec(start.translation.x(), start.translation.y(), start.translation.z());
+  cv::Rodrigues(to_cv(start.rotation), rvec);
+  try {
+    cv::solvePnP(all_p, all_q, k, dist, rvec, tvec, true, cv::SOLVEPNP_ITERATIVE);
+    cv::solvePnPRefineLM(all_p, all_q, k, dist, rvec, tvec,
+                         cv::TermCriteria(cv::TermCriteria::COUNT + cv::TermCriteria::EPS, 100, 1e-12));
+  } catch (const cv::Exception& e) {
+    return fail(std::string("solvePnP failed: ") + e.what());
+  }
+  out.cam_from_rover = from_rvec(rvec, tvec);
+  double sum = 0;
+  int n = 0;
+  for (size_t i = 0; i < all_p.size(); ++i) {
+    if (const auto q = opencv_project(out, Vec3d(all_p[i].x, all_p[i].y, all_p[i].z))) {
+      sum += (*q - Vec2d(all_q[i].x, all_q[i].y)).squaredNorm();
+      ++n;
+    }
+  }
+  out.pnp_rms_px = n ? std::sqrt(sum / n) : 0;
+  return out;
+}
+
+std::optional<Vec2d> opencv_project(const OpenCvCalibration& c, const Vec3d& p_in_rover) {
+  const Vec3d x = c.cam_from_rover * p_in_rover;
+  if (!(x.z() > 0)) return std::nullopt;
+  // OpenCV's own projection of the camera-frame point (identity pose).
+  const std::vector<cv::Point3d> in{{x.x(), x.y(), x.z()}};
+  std::vector<cv::Point2d> out;
+  cv::projectPoints(in, cv::Vec3d(0, 0, 0), cv::Vec3d(0, 0, 0), c.k, c.dist, out);
+  return Vec2d(out[0].x, out[0].y);
+}
+
+}  // namespace mastsim::calib

@@ -1,0 +1,82 @@
+// `mastsim calibrate cameras` and `mastsim calibrate mast`.
+#include <fstream>
+#include <iostream>
+#include <memory>
+
+#include "cli/commands.hpp"
+#include "core/error.hpp"
+#include "harness/calibration.hpp"
+
+namespace mastsim::cli {
+namespace {
+
+struct CalibrateArgs {
+  std::string dataset, out, cameras, camera;
+  int params = 6;
+  int threads = 0;
+  bool no_peer = false, no_budget = false;
+};
+
+void print_summary(const std::filesystem::path& md) {
+  std::ifstream in(md);
+  std::cout << in.rdbuf();
+}
+
+}  // namespace
+
+void register_calibrate(CLI::App& app, std::function<int()>& run) {
+  auto args = std::make_shared<CalibrateArgs>();
+  CalibrateArgs& a = *args;
+  CLI::App* cal = app.add_subcommand("calibrate", "Camera and mast calibration from a dataset (docs/calibration.md).");
+  cal->require_subcommand(1);
+  CLI::App* cams = cal->add_subcommand(
+      "cameras",
+      "Calibrate every camera of a dataset in the rover frame (CAHVOR; CAHVORE for CAHVORE cameras), scored against the\n"
+      "dataset's truth when it has one.\nExample:\n  mastsim calibrate cameras out/camera-cal --out out/cal");
+  cams->add_option("DATASET", a.dataset, "dataset folder (mastsim dataset --plan camera-cal)")->required();
+  cams->add_option("--out", a.out, "calibration folder")->required();
+  cams->add_option("--camera", a.camera, "calibrate only this camera");
+  cams->add_option("--threads", a.threads, "detection threads (0: all cores)")->check(CLI::NonNegativeNumber);
+  cams->add_flag("--no-opencv", a.no_peer, "skip the OpenCV calibrateCamera comparison");
+  cams->add_flag("--no-budget", a.no_budget, "skip the error budget");
+  cams->callback([&run, args] {
+    run = [args] {
+      harness::CalibrateCamerasRequest r;
+      r.dataset = args->dataset;
+      r.out = args->out;
+      if (!args->camera.empty()) r.camera = args->camera;
+      r.threads = args->threads;
+      r.progress = true;
+      r.peer = !args->no_peer;
+      r.budget = !args->no_budget;
+      harness::calibrate_cameras(r);
+      print_summary(r.out / "cameras_summary.md");
+      return 0;
+    };
+  });
+  CLI::App* mast = cal->add_subcommand(
+      "mast",
+      "Mast calibration (paper eq. 9-10): the mast parameters from images at many pan/tilt angles, given the cameras'\n"
+      "calibration.\nExample:\n  mastsim calibrate mast out/mast-cal --cameras out/cal --out out/cal");
+  mast->add_option("DATASET", a.dataset, "dataset folder (mastsim dataset --plan mast-cal)")->required();
+  mast->add_option("--cameras", a.cameras, "the folder `mastsim calibrate cameras` wrote")->required();
+  mast->add_option("--out", a.out, "calibration folder (may be the --cameras folder)")->required();
+  mast->add_option("--params", a.params, "6 (full), or 4 (theta_xm = theta_ym = 0)")->check(CLI::IsMember({4, 6}));
+  mast->add_option("--threads", a.threads, "detection threads (0: all cores)")->check(CLI::NonNegativeNumber);
+  mast->callback([&run, args] {
+    run = [args] {
+      harness::CalibrateMastRequest r;
+      r.dataset = args->dataset;
+      r.cameras = args->cameras;
+      r.out = args->out;
+      r.params = args->params;
+      r.threads = args->threads;
+      r.progress = true;
+      harness::calibrate_mast(r);
+      print_summary(r.out / "mast_summary.md");
+      return 0;
+    };
+  });
+}
+
+}  // namespace mastsim::cli

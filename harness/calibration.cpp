@@ -1,0 +1,627 @@
+#include "harness/calibration.hpp"
+
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <map>
+#include <set>
+
+#include "calib/calibration_files.hpp"
+#include "calib/camera_calibration.hpp"
+#include "calib/mast_fit.hpp"
+#include "calib/opencv_peer.hpp"
+#include "camera/model_file.hpp"
+#include "camera/move.hpp"
+#include "core/atomic_file.hpp"
+#include "core/error.hpp"
+#include "harness/calib_scoring.hpp"
+#include "geometry/triangulate.hpp"
+#include "harness/plot.hpp"
+
+namespace mastsim::harness {
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+
+json vec_json(const Eigen::Vector2d& v) { return {v.x(), v.y()}; }
+json vec_json(const Vec3d& v) { return {v.x(), v.y(), v.z()}; }
+
+// A progress bar on stderr when it is a terminal.
+std::function<void(int, int)> progress_bar(bool enabled, const std::string& label) {
+  if (!enabled || !::isatty(STDERR_FILENO)) return {};
+  return [label](int done, int total) {
+    const int width = 30, filled = width * done / std::max(1, total);
+    std::fprintf(stderr, "\r%s [%s%s] %d/%d", label.c_str(), std::string(static_cast<size_t>(filled), '#').c_str(),
+                 std::string(static_cast<size_t>(width - filled), ' ').c_str(), done, total);
+    if (done == total) std::fprintf(stderr, "\n");
+    std::fflush(stderr);
+  };
+}
+
+void prepare_out(const fs::path& out) {
+  std::error_code ec;
+  if (fs::exists(out, ec) && !fs::is_directory(out, ec)) throw InputError(out.string(), 0, "--out", "is not a folder");
+}
+
+void write_files(const fs::path& out, const std::map<std::string, std::string>& files) {
+  for (const auto& [rel, text] : files) {
+    fs::create_directories((out / rel).parent_path());
+    write_file_atomic(out / rel, text);
+  }
+}
+
+// Residual vectors (model − measured) of a fit, over the image.
+plot::Image residual_image(const std::string& title, int width, int height, const camera::CameraModel& model,
+                           const std::vector<Vec3d>& p, const std::vector<Vec2d>& q, const std::set<int>& outliers) {
+  plot::ResidualPlot r;
+  r.title = title;
+  r.image_width = width;
+  r.image_height = height;
+  plot::ResidualSet in{"inliers", {}, {}, plot::marker(0)}, out{"outliers", {}, {}, plot::marker(1)};
+  for (size_t i = 0; i < p.size(); ++i) {
+    const auto x = camera::project(model, p[i]);
+    if (!x) continue;
+    auto& set = outliers.count(static_cast<int>(i)) ? out : in;
+    set.points.push_back(q[i]);
+    set.residuals.push_back(*x - q[i]);
+  }
+  r.sets.push_back(std::move(in));
+  if (!out.points.empty()) r.sets.push_back(std::move(out));
+  return plot::render_residuals(r);
+}
+
+// One calibration run's models scored against truth: per camera unaligned, and aligned with one
+// rigid transform per rover frame (shared by the cameras calibrated in it).
+struct Scored {
+  ProjectionScore raw, aligned;
+};
+std::vector<Scored> score_models(const std::vector<Projector>& models, const std::vector<std::vector<GridPoint>>& grids,
+                                 const std::vector<int>& frame, std::map<int, Rigid3>* alignments = nullptr) {
+  std::vector<Scored> out(models.size());
+  std::set<int> frames(frame.begin(), frame.end());
+  for (const int f : frames) {
+    std::vector<Projector> m;
+    std::vector<std::vector<GridPoint>> g;
+    std::vector<size_t> idx;
+    for (size_t c = 0; c < models.size(); ++c) {
+      if (frame[c] != f) continue;
+      m.push_back(models[c]);
+      g.push_back(grids[c]);
+      idx.push_back(c);
+    }
+    const Rigid3 t = align_frames(m, g);
+    if (alignments) (*alignments)[f] = t;
+    for (size_t k = 0; k < idx.size(); ++k) {
+      out[idx[k]].raw = score_projection(m[k], g[k]);
+      out[idx[k]].aligned = score_projection(m[k], g[k], t);
+    }
+  }
+  return out;
+}
+
+std::string fmt(double x, int digits = 3) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.*f", digits, x);
+  return buf;
+}
+
+}  // namespace
+
+json calibrate_cameras(const CalibrateCamerasRequest& req) {
+  const auto t0 = Clock::now();
+  prepare_out(req.out);
+  const io::Dataset ds = io::read_dataset(req.dataset);
+  const calib::DatasetObservations obs = calib::observe_dataset(ds, req.threads, progress_bar(req.progress, "detect"));
+  const double t_detect = seconds_since(t0);
+
+  // The cameras to calibrate, in rig order; a board no image of its item shows is an error.
+  std::vector<std::string> cams;
+  for (const auto& c : ds.cameras) {
+    bool has = false;
+    for (const auto& im : obs.images) has = has || im.camera == c.name;
+    if (has && (!req.camera || *req.camera == c.name)) cams.push_back(c.name);
+  }
+  if (req.camera && cams.empty()) throw InputError("--camera", 0, *req.camera, "no images of this camera in " + ds.dir.string());
+  for (size_t i = 0; i < ds.items.size(); ++i) {
+    const auto& ic = ds.items[i].cameras;
+    if (std::none_of(ic.begin(), ic.end(), [&](const std::string& c) { return std::count(cams.begin(), cams.end(), c) > 0; })) continue;
+    for (const auto& b : ds.items[i].boards) {
+      bool seen = false;
+      for (const auto& im : obs.images) {
+        if (im.item != i) continue;
+        for (const auto& d : im.dots) seen = seen || d.board == b.name;
+      }
+      if (!seen) {
+        throw InputError(ds.dir.string(), 0, "items/" + ds.items[i].id + ".json",
+                         "board " + b.name + " (tag " + std::to_string(b.tag_id) + ") was never seen in the item's images");
+      }
+    }
+  }
+  std::vector<calib::CameraCalibration> cals;
+  for (const auto& c : cams) cals.push_back(calib::calibrate_camera(ds, obs, c));
+  const double t_fit = seconds_since(t0) - t_detect;
+
+  json report = {{"mastsim_report", "cameras"},
+                 {"dataset", ds.dir.string()},
+                 {"frame", "rover"},
+                 {"pixel_convention", camera::kPixelConvention}};
+  json frames = json::array();
+  for (const auto& f : obs.frames.frames) {
+    frames.push_back({{"items", f.items}, {"prism_shots", f.shots}, {"prism_rms_residual_mm", f.rms_residual_m * 1e3}});
+  }
+  json cj = json::object();
+  std::map<std::string, plot::Image> plots;
+  for (const auto& c : cals) {
+    std::set<int> outliers(c.fit.outliers.begin(), c.fit.outliers.end());
+    int rejected = 0;
+    for (const size_t k : c.images) rejected += obs.images[k].rejected_dots;
+    cj[c.name] = {{"kind", camera::kind_name(c.fit.model.kind())},
+                  {"model", c.name + camera::model_extension(c.fit.model)},
+                  {"mount", c.spec.mount == rover::Mount::masthead ? "masthead" : "body"},
+                  {"pan_rad", c.pan},
+                  {"tilt_rad", c.tilt},
+                  {"rover_frame", c.frame},
+                  {"images", c.images.size()},
+                  {"points", c.p.size()},
+                  {"rejected_dots", rejected},
+                  {"outliers", c.fit.outliers.size()},
+                  {"residual_rms_px", vec_json(c.fit.residual_rms_px)},
+                  {"residual_max_px", c.fit.max_residual_px},
+                  {"iterations", c.fit.iterations},
+                  {"converged", c.fit.converged}};
+    plots["residuals_" + c.name + ".png"] =
+        residual_image(c.name + " calibration residuals (model - measured)", c.spec.width, c.spec.height, c.fit.model, c.p,
+                       c.q, outliers);
+  }
+
+  // The OpenCV peer on the same detections.
+  std::vector<std::optional<calib::OpenCvCalibration>> peers(cals.size());
+  if (req.peer) {
+    for (size_t i = 0; i < cals.size(); ++i) {
+      std::string why;
+      peers[i] = calib::opencv_calibrate(ds, obs, cals[i], &why);
+      json pj = {{"model", "pinhole k1 k2 p1 p2 k3 (cv::calibrateCamera), pose by cv::solvePnP on the rover-frame dots"}};
+      if (peers[i]) {
+        const auto& p = *peers[i];
+        pj["views"] = p.views;
+        pj["residual_rms_px"] = p.pnp_rms_px;
+        pj["calibrate_camera_rms_px"] = p.rms_px;
+      } else {
+        pj["error"] = why;
+      }
+      cj[cals[i].name]["opencv"] = pj;
+    }
+  }
+
+  // Scoring against truth.
+  json budget;
+  if (ds.has_truth()) {
+    const DatasetTruth truth = read_truth(ds);
+    std::vector<std::vector<GridPoint>> grids;
+    std::vector<int> frame;
+    std::vector<Projector> ours, theirs;
+    std::vector<int> peer_frame;
+    std::vector<std::vector<GridPoint>> peer_grids;
+    std::vector<size_t> peer_index;
+    for (size_t i = 0; i < cals.size(); ++i) {
+      const auto& c = cals[i];
+      const size_t item = obs.images[c.images.front()].item;
+      grids.push_back(truth_grid(truth.model_in_rover(ds, c.name, item)));
+      frame.push_back(c.frame);
+      ours.push_back(projector(c.fit.model));
+      if (peers[i]) {
+        const calib::OpenCvCalibration p = *peers[i];
+        theirs.push_back([p](const Vec3d& x) { return calib::opencv_project(p, x); });
+        peer_frame.push_back(c.frame);
+        peer_grids.push_back(grids.back());
+        peer_index.push_back(i);
+      }
+      // Detection error: measured uv against the exact projection of the dot centre.
+      double sum = 0;
+      int n = 0;
+      for (const size_t k : c.images) {
+        const auto dots = truth.dots(ds, obs.images[k].item, c.name);
+        for (const auto& d : obs.images[k].dots) {
+          const auto t = dots.find(d.board + "/dot/" + std::to_string(d.row) + "/" + std::to_string(d.col));
+          if (t == dots.end()) continue;
+          sum += (d.uv - t->second.uv).squaredNorm();
+          ++n;
+        }
+      }
+      cj[c.name]["truth"]["detection_rms_px"] = n ? std::sqrt(sum / n) : 0.0;
+    }
+    std::map<int, Rigid3> align;
+    const auto scored = score_models(ours, grids, frame, &align);
+    for (size_t i = 0; i < cals.size(); ++i) {
+      json& t = cj[cals[i].name]["truth"];
+      t["projection_rms_px"] = scored[i].raw.rms_px;
+      t["projection_max_px"] = scored[i].raw.max_px;
+      t["projection_rms_px_aligned"] = scored[i].aligned.rms_px;
+      t["projection_max_px_aligned"] = scored[i].aligned.max_px;
+      t["grid_points"] = scored[i].raw.points;
+      t["grid_failed"] = scored[i].raw.failed;
+      const camera::CameraModel tm = truth.model_in_rover(ds, cals[i].name, obs.images[cals[i].images.front()].item);
+      t["center_error_mm"] = (cals[i].fit.model.c() - tm.c()).norm() * 1e3;
+      t["axis_error_mrad"] = std::acos(std::clamp(cals[i].fit.model.a().dot(tm.a()), -1.0, 1.0)) * 1e3;
+    }
+    for (size_t f = 0; f < obs.frames.frames.size(); ++f) {
+      // The prism fit's error: estimated rover_from_station against the true one.
+      const size_t item = static_cast<size_t>(std::find(obs.frames.item_frame.begin(), obs.frames.item_frame.end(), static_cast<int>(f)) -
+                                              obs.frames.item_frame.begin());
+      const RigidError e = rigid_error(obs.frames.frames[f].rover_from_station * truth.rover_from_station(item).inverse());
+      frames[f]["truth"] = {{"translation_mm", vec_json(e.translation_mm)}, {"rotation_mrad", vec_json(e.rotation_mrad)}};
+      if (align.count(static_cast<int>(f))) {
+        const RigidError a = rigid_error(align[static_cast<int>(f)]);
+        frames[f]["truth"]["alignment"] = {{"translation_mm", vec_json(a.translation_mm)}, {"rotation_mrad", vec_json(a.rotation_mrad)}};
+      }
+    }
+    if (!theirs.empty()) {
+      const auto ps = score_models(theirs, peer_grids, peer_frame);
+      for (size_t k = 0; k < peer_index.size(); ++k) {
+        cj[cals[peer_index[k]].name]["opencv"]["truth"] = {{"projection_rms_px", ps[k].raw.rms_px},
+                                                           {"projection_max_px", ps[k].raw.max_px},
+                                                           {"projection_rms_px_aligned", ps[k].aligned.rms_px},
+                                                           {"grid_failed", ps[k].raw.failed}};
+      }
+    }
+
+    // Error budget: the calibration again with one error source at a time, the others replaced by
+    // their exact values from truth, scored the same way.
+    if (req.budget) {
+      const auto tb = Clock::now();
+      struct Variant {
+        std::string name, what;
+      };
+      const std::vector<Variant> variants = {
+          {"total_station", "board tapes measured by the total station (noise), rover frame and image points exact"},
+          {"prism_frame", "rover frame from the measured prisms (station noise, CAD error), board points and image points exact"},
+          {"image", "detected image points (sensor noise and detection error), 3-D points exact"}};
+      json runs = json::object();
+      for (const auto& v : variants) {
+        std::vector<Projector> models;
+        json per = json::object();
+        for (const auto& c : cals) {
+          // The camera's inputs with every source but v's exact: tapes in the rover frame and dots.
+          std::vector<calib::BoardPrior> boards = c.boards;
+          std::vector<Vec2d> q = c.q;
+          std::map<size_t, std::map<std::string, DatasetTruth::Dot>> dots;  // per item
+          for (const auto& [item, name] : c.board_ids) {
+            if (!dots.count(item)) dots[item] = truth.dots(ds, item, c.name);
+          }
+          for (size_t b = 0; b < boards.size(); ++b) {
+            const auto& [item, name] = c.board_ids[b];
+            const auto& drawing = *std::find_if(ds.items[item].boards.begin(), ds.items[item].boards.end(),
+                                                [&](const io::BoardDrawing& x) { return x.name == name; });
+            // The board's true pose, from its true dots.
+            std::vector<Vec3d> in_board, in_rover;
+            for (int r = 0; r < drawing.rows; ++r) {
+              for (int col = 0; col < drawing.cols; ++col) {
+                const auto t = dots[item].find(name + "/dot/" + std::to_string(r) + "/" + std::to_string(col));
+                if (t == dots[item].end()) continue;
+                in_board.push_back(drawing.dot_in_board(r, col));
+                in_rover.push_back(t->second.p_in_rover);
+              }
+            }
+            const auto true_pose = geometry::absolute_orientation(in_board, in_rover);
+            if (!true_pose) continue;
+            const Rigid3 true_rs = truth.rover_from_station(item);
+            const Rigid3 est_from_true =
+                obs.frames.frames[static_cast<size_t>(obs.frames.item_frame[item])].rover_from_station * true_rs.inverse();
+            size_t k = 0;
+            for (const auto& shot : ds.items[item].shots) {
+              const auto t = drawing.tapes_in_board.find(shot.target);
+              if (t == drawing.tapes_in_board.end() || k >= boards[b].tapes_in_rover.size()) continue;
+              const Vec3d exact = true_pose->to_from_from * t->second;
+              boards[b].tapes_in_rover[k++] = v.name == "total_station" ? true_rs * shot.xyz_in_station
+                                              : v.name == "prism_frame" ? est_from_true * exact
+                                                                        : exact;
+            }
+            boards[b].rover_from_board = v.name == "prism_frame" ? est_from_true * true_pose->to_from_from : true_pose->to_from_from;
+          }
+          if (v.name != "image") {
+            for (size_t i = 0; i < q.size(); ++i) {
+              const size_t item = c.board_ids[static_cast<size_t>(c.board_of[i])].first;
+              const auto t = dots[item].find(c.dot_ids[i]);
+              if (t != dots[item].end()) q[i] = t->second.uv;
+            }
+          }
+          calib::FitOptions opt;
+          opt.kind = c.fit.model.kind();
+          opt.cahvore_type = c.spec.cahvore_type;
+          opt.cahvore_parameter = c.spec.cahvore_parameter;
+          std::string why;
+          const auto fit = calib::fit_model_with_boards(c.dots_in_board, c.board_of, q, boards, c.spec.width, c.spec.height, opt, &why);
+          models.push_back(fit ? projector(fit->fit.model) : Projector([](const Vec3d&) { return std::optional<Vec2d>(); }));
+        }
+        const auto s = score_models(models, grids, frame);
+        for (size_t i = 0; i < cals.size(); ++i) {
+          per[cals[i].name] = {{"projection_rms_px", s[i].raw.rms_px}, {"projection_rms_px_aligned", s[i].aligned.rms_px}};
+        }
+        runs[v.name] = {{"what", v.what}, {"cameras", per}};
+      }
+      json all = json::object();
+      for (size_t i = 0; i < cals.size(); ++i) {
+        all[cals[i].name] = {{"projection_rms_px", scored[i].raw.rms_px}, {"projection_rms_px_aligned", scored[i].aligned.rms_px}};
+      }
+      runs["all"] = {{"what", "every source, as calibrated"}, {"cameras", all}};
+      budget = {{"method", "each source alone (the others exact, from truth), scored like the calibration"},
+                {"sources", runs},
+                {"seconds", seconds_since(tb)}};
+    }
+  }
+  report["rover_frames"] = frames;
+  report["cameras"] = cj;
+  if (!budget.is_null()) report["error_budget"] = budget;
+  report["seconds"] = {{"detection", t_detect}, {"fit", t_fit}, {"total", seconds_since(t0)}};
+
+  // Markdown summary.
+  std::string md = "# Camera calibration: " + ds.dir.filename().string() + "\n\n";
+  md += "Rover frame (" + std::string(camera::kPixelConvention) + "). Residuals are model − measured over the inliers.\n\n";
+  md += "| camera | points | residual rms x / y (px) |";
+  const bool truth = ds.has_truth();
+  if (truth) md += " vs truth rms / max (px) | frame-aligned rms (px) | OpenCV vs truth rms / aligned (px) |";
+  md += "\n| --- | --- | --- |";
+  if (truth) md += " --- | --- | --- |";
+  md += "\n";
+  for (const auto& c : cals) {
+    const json& j = cj[c.name];
+    md += "| " + c.name + " | " + std::to_string(c.p.size()) + " | " + fmt(c.fit.residual_rms_px.x()) + " / " +
+          fmt(c.fit.residual_rms_px.y()) + " |";
+    if (truth) {
+      const json& t = j["truth"];
+      md += " " + fmt(t["projection_rms_px"]) + " / " + fmt(t["projection_max_px"]) + " | " + fmt(t["projection_rms_px_aligned"]) + " |";
+      if (j.contains("opencv") && j["opencv"].contains("truth")) {
+        md += " " + fmt(j["opencv"]["truth"]["projection_rms_px"]) + " / " + fmt(j["opencv"]["truth"]["projection_rms_px_aligned"]) + " |";
+      } else {
+        md += " — |";
+      }
+    }
+    md += "\n";
+  }
+  if (!budget.is_null()) {
+    md += "\nError budget (frame-aligned rms vs truth, px; each source alone):\n\n| camera |";
+    for (const char* s : {"total_station", "prism_frame", "image", "all"}) md += std::string(" ") + s + " |";
+    md += "\n| --- | --- | --- | --- | --- |\n";
+    for (const auto& c : cals) {
+      md += "| " + c.name + " |";
+      for (const char* s : {"total_station", "prism_frame", "image", "all"}) {
+        md += " " + fmt(budget["sources"][s]["cameras"][c.name]["projection_rms_px_aligned"]) + " |";
+      }
+      md += "\n";
+    }
+  }
+  md += "\nDetection " + fmt(t_detect, 1) + " s, fits " + fmt(t_fit, 1) + " s.\n";
+
+  // Everything is computed: write.
+  fs::create_directories(req.out);
+  write_files(req.out, calib::camera_calibration_files(cals, obs.frames));
+  write_file_atomic(req.out / "cameras_report.json", report.dump(1) + "\n");
+  write_file_atomic(req.out / "cameras_summary.md", md);
+  for (const auto& [name, img] : plots) plot::write_png(req.out / name, img);
+  return report;
+}
+
+json calibrate_mast(const CalibrateMastRequest& req) {
+  const auto t0 = Clock::now();
+  prepare_out(req.out);
+  if (req.params != 4 && req.params != 6) throw InputError("--params", 0, std::to_string(req.params), "must be 6 or 4");
+  const io::Dataset ds = io::read_dataset(req.dataset);
+  const std::vector<calib::CalibratedCamera> cal = calib::read_camera_calibration(req.cameras);
+  calib::DatasetObservations obs = calib::observe_dataset(ds, req.threads, progress_bar(req.progress, "detect"));
+  const double t_detect = seconds_since(t0);
+
+  // The mast cameras with a calibration and images here.
+  std::vector<calib::MastCamera> cams;
+  std::vector<const calib::CalibratedCamera*> cam_cal;
+  for (const auto& c : cal) {
+    if (c.mount != rover::Mount::masthead) continue;
+    bool has = false;
+    for (const auto& im : obs.images) has = has || (im.camera == c.name && !im.dots.empty());
+    if (!has) continue;
+    cams.push_back({c.name, c.model_in_rover, c.pan, c.tilt});
+    cam_cal.push_back(&c);
+  }
+  if (cams.empty()) {
+    throw InputError(ds.dir.string(), 0, "images", "no board was detected in any image of a mast camera calibrated in " +
+                                                       req.cameras.string());
+  }
+  // The rover frame: the paper keeps the same prism measurements for camera and mast calibration.
+  // When this dataset's prisms show the same rover and station pose as the cameras' calibration
+  // frame (every prism where both frames put it agrees within kSameStationFactor·σ, or 1 mm), the
+  // board points use that frame; otherwise this dataset's own prism fit, and the report says so.
+  const Rigid3 cal_frame = cam_cal.front()->rover_from_station;
+  bool one_cal_frame = true;
+  for (const auto* c : cam_cal) {
+    one_cal_frame = one_cal_frame && (c->rover_from_station.translation - cal_frame.translation).norm() < 1e-9 &&
+                    (c->rover_from_station.rotation - cal_frame.rotation).norm() < 1e-12;
+  }
+  const double tol = std::max(calib::kSameStationFactor * ds.station_noise_m, 1e-3);
+  bool reuse = one_cal_frame && obs.frames.frames.size() == 1;
+  if (reuse) {
+    const Rigid3 own_inv = obs.frames.frames[0].rover_from_station.inverse(), cal_inv = cal_frame.inverse();
+    for (const Vec3d& p : ds.prisms_cad) reuse = reuse && (own_inv * p - cal_inv * p).norm() <= tol;
+  }
+  if (reuse) {
+    obs.frames.frames[0].rover_from_station = cal_frame;
+    for (size_t i = 0; i < ds.items.size(); ++i) {
+      obs.boards[i].clear();
+      for (const auto& b : ds.items[i].boards) {
+        if (auto pose = calib::board_pose(b, ds.items[i].shots, cal_frame)) obs.boards[i][b.name] = *pose;
+      }
+    }
+    for (auto& im : obs.images) {
+      for (auto& d : im.dots) {
+        const auto& b = *std::find_if(ds.items[im.item].boards.begin(), ds.items[im.item].boards.end(),
+                                      [&](const io::BoardDrawing& x) { return x.name == d.board; });
+        d.p_in_rover = obs.boards[im.item].at(d.board).rover_from_board * b.dot_in_board(d.row, d.col);
+      }
+    }
+  }
+  std::vector<calib::MastObservation> mobs;
+  std::vector<std::vector<size_t>> per_cam(cams.size());
+  for (const auto& im : obs.images) {
+    for (size_t c = 0; c < cams.size(); ++c) {
+      if (cams[c].name != im.camera) continue;
+      for (const auto& d : im.dots) {
+        per_cam[c].push_back(mobs.size());
+        mobs.push_back({static_cast<int>(c), ds.items[im.item].pan, ds.items[im.item].tilt, d.p_in_rover, d.uv, 1.0});
+      }
+    }
+  }
+  calib::MastFitOptions opt;
+  opt.params = req.params;
+  std::string why;
+  const auto fit = calib::fit_mast(cams, mobs, opt, &why);
+  if (!fit) throw InputError(ds.dir.string(), 0, "mast", "mast calibration failed with " + std::to_string(mobs.size()) + " points: " + why);
+  const double t_fit = seconds_since(t0) - t_detect;
+
+  calib::CalibratedMast result;
+  result.mast = fit->mast;
+  result.params = req.params;
+  result.covariance = fit->covariance;
+  for (size_t c = 0; c < cams.size(); ++c) result.model_in_masthead[cams[c].name] = fit->model_in_masthead[c];
+
+  json report = {{"mastsim_report", "mast"},
+                 {"dataset", ds.dir.string()},
+                 {"cameras_calibration", req.cameras.string()},
+                 {"params", req.params},
+                 {"pixel_convention", camera::kPixelConvention},
+                 {"rover_frame", reuse ? "the cameras' calibration frame (same prism measurements)" : "this dataset's prism fit"},
+                 {"points", mobs.size()},
+                 {"outliers", fit->outliers.size()},
+                 {"converged", fit->converged},
+                 {"start", fit->start},
+                 {"sigma0", fit->sigma0}};
+  const Eigen::Matrix<double, 6, 1> sd = fit->covariance.diagonal().cwiseMax(0).cwiseSqrt();
+  report["mast"] = {{"translation_m", vec_json(fit->mast.translation)},
+                    {"rotation_rad", vec_json(fit->mast.rotation)},
+                    {"translation_sigma_mm", vec_json(Vec3d(sd.head<3>() * 1e3))},
+                    {"rotation_sigma_mrad", vec_json(Vec3d(sd.tail<3>() * 1e3))}};
+  json rms = json::object(), rmax = json::object();
+  std::map<std::string, plot::Image> plots;
+  const rover::Rig fitted = calib::fitted_rig(cams, *fit);
+  std::set<int> outliers(fit->outliers.begin(), fit->outliers.end());
+  for (size_t c = 0; c < cams.size(); ++c) {
+    rms[cams[c].name] = vec_json(fit->residual_rms_px[c]);
+    rmax[cams[c].name] = fit->residual_max_px[c];
+    // Residuals of every image of this camera, each through the fitted model at its joints.
+    plot::ResidualPlot r;
+    const io::DatasetCamera& spec = ds.camera(cams[c].name);
+    r.title = cams[c].name + " mast calibration residuals (" + std::to_string(req.params) + " parameters)";
+    r.image_width = spec.width;
+    r.image_height = spec.height;
+    plot::ResidualSet in{"inliers", {}, {}, plot::marker(0)}, out{"outliers", {}, {}, plot::marker(1)};
+    for (const size_t k : per_cam[c]) {
+      const auto& o = mobs[k];
+      const auto x = camera::project(fitted.model_in_rover(fitted.camera(cams[c].name), o.pan, o.tilt), o.p_in_rover);
+      if (!x) continue;
+      auto& set = outliers.count(static_cast<int>(k)) ? out : in;
+      set.points.push_back(o.q);
+      set.residuals.push_back(*x - o.q);
+    }
+    r.sets.push_back(std::move(in));
+    if (!out.points.empty()) r.sets.push_back(std::move(out));
+    plots["mast_residuals_" + cams[c].name + ".png"] = plot::render_residuals(r);
+  }
+  report["residual_rms_px"] = rms;
+  report["residual_max_px"] = rmax;
+
+  if (ds.has_truth()) {
+    const DatasetTruth truth = read_truth(ds);
+    json t;
+    t["translation_error_mm"] = vec_json(Vec3d((fit->mast.translation - truth.mast.translation) * 1e3));
+    t["rotation_error_mrad"] = vec_json(Vec3d((fit->mast.rotation - truth.mast.rotation) * 1e3));
+    // Calibrated against true projections over the whole pan/tilt range (joint limits, 5 x 4 poses).
+    std::vector<Projector> models;
+    std::vector<std::vector<GridPoint>> grids;
+    std::vector<size_t> owner;
+    for (size_t c = 0; c < cams.size(); ++c) {
+      const auto tm = truth.model_in_mount.find(cams[c].name);
+      if (tm == truth.model_in_mount.end()) continue;
+      for (int i = 0; i < 5; ++i) {
+        for (int j = 0; j < 4; ++j) {
+          const double pan = ds.pan_min + (ds.pan_max - ds.pan_min) * i / 4.0;
+          const double tilt = ds.tilt_min + (ds.tilt_max - ds.tilt_min) * j / 3.0;
+          grids.push_back(truth_grid(camera::move_model(tm->second, truth.mast.rover_from_masthead(pan, tilt)), 9, 7));
+          models.push_back(projector(fitted.model_in_rover(fitted.camera(cams[c].name), pan, tilt)));
+          owner.push_back(c);
+        }
+      }
+    }
+    const Rigid3 align = align_frames(models, grids);
+    json pr = json::object(), pa = json::object(), pm = json::object();
+    for (size_t c = 0; c < cams.size(); ++c) {
+      std::vector<GridPoint> all;
+      double s_raw = 0, s_al = 0, m_raw = 0;
+      int n_raw = 0, n_al = 0;
+      for (size_t k = 0; k < models.size(); ++k) {
+        if (owner[k] != c) continue;
+        const ProjectionScore a = score_projection(models[k], grids[k]), b = score_projection(models[k], grids[k], align);
+        s_raw += a.rms_px * a.rms_px * a.points, n_raw += a.points, m_raw = std::max(m_raw, a.max_px);
+        s_al += b.rms_px * b.rms_px * b.points, n_al += b.points;
+      }
+      pr[cams[c].name] = n_raw ? std::sqrt(s_raw / n_raw) : 0.0;
+      pm[cams[c].name] = m_raw;
+      pa[cams[c].name] = n_al ? std::sqrt(s_al / n_al) : 0.0;
+    }
+    t["projection_rms_px"] = pr;
+    t["projection_max_px"] = pm;
+    t["projection_rms_px_aligned"] = pa;
+    const Rigid3 used = obs.frames.frames[0].rover_from_station;
+    const RigidError fe = rigid_error(used * truth.rover_from_station(0).inverse());
+    t["rover_frame_error"] = {{"translation_mm", vec_json(fe.translation_mm)}, {"rotation_mrad", vec_json(fe.rotation_mrad)}};
+    report["truth"] = t;
+  }
+  report["seconds"] = {{"detection", t_detect}, {"fit", t_fit}, {"total", seconds_since(t0)}};
+
+  // Markdown: Table V beside the paper's.
+  static const std::map<std::string, std::pair<double, double>> paper6 = {{"pancam", {0.854, 1.102}}, {"navcam", {1.129, 1.002}}};
+  static const std::map<std::string, std::pair<double, double>> paper4 = {{"pancam", {2.871, 22.294}}, {"navcam", {2.784, 7.934}}};
+  std::string md = "# Mast calibration (" + std::to_string(req.params) + " parameters): " + ds.dir.filename().string() + "\n\n";
+  md += "psi = t (" + fmt(fit->mast.translation.x(), 4) + ", " + fmt(fit->mast.translation.y(), 4) + ", " +
+        fmt(fit->mast.translation.z(), 4) + ") m, theta (" + fmt(fit->mast.rotation.x(), 4) + ", " + fmt(fit->mast.rotation.y(), 4) +
+        ", " + fmt(fit->mast.rotation.z(), 4) + ") rad; " + std::to_string(mobs.size()) + " points, rover frame: " +
+        report["rover_frame"].get<std::string>() + ".\n\n";
+  md += "| camera | residual rms x / y (px) | paper Table V x / y (px) |";
+  if (report.contains("truth")) md += " vs truth rms (px) | frame-aligned (px) |";
+  md += "\n| --- | --- | --- |";
+  if (report.contains("truth")) md += " --- | --- |";
+  md += "\n";
+  for (const auto& c : cams) {
+    const std::string base = c.name.substr(0, c.name.find('_'));
+    const auto& paper = req.params == 6 ? paper6 : paper4;
+    const auto pp = paper.find(base);
+    md += "| " + c.name + " | " + fmt(rms[c.name][0]) + " / " + fmt(rms[c.name][1]) + " | " +
+          (pp != paper.end() ? fmt(pp->second.first) + " / " + fmt(pp->second.second) : std::string("—")) + " |";
+    if (report.contains("truth")) {
+      md += " " + fmt(report["truth"]["projection_rms_px"][c.name]) + " | " + fmt(report["truth"]["projection_rms_px_aligned"][c.name]) + " |";
+    }
+    md += "\n";
+  }
+  if (report.contains("truth")) {
+    const json& t = report["truth"];
+    md += "\nvs truth: translation error (" + fmt(t["translation_error_mm"][0], 2) + ", " + fmt(t["translation_error_mm"][1], 2) + ", " +
+          fmt(t["translation_error_mm"][2], 2) + ") mm, rotation error (" + fmt(t["rotation_error_mrad"][0], 3) + ", " +
+          fmt(t["rotation_error_mrad"][1], 3) + ", " + fmt(t["rotation_error_mrad"][2], 3) + ") mrad; rover frame error (" +
+          fmt(t["rover_frame_error"]["translation_mm"][0], 2) + ", " + fmt(t["rover_frame_error"]["translation_mm"][1], 2) + ", " +
+          fmt(t["rover_frame_error"]["translation_mm"][2], 2) + ") mm, (" + fmt(t["rover_frame_error"]["rotation_mrad"][0], 3) + ", " +
+          fmt(t["rover_frame_error"]["rotation_mrad"][1], 3) + ", " + fmt(t["rover_frame_error"]["rotation_mrad"][2], 3) + ") mrad.\n";
+  }
+  md += "\nDetection " + fmt(t_detect, 1) + " s, fit " + fmt(t_fit, 1) + " s.\n";
+
+  fs::create_directories(req.out);
+  write_files(req.out, calib::mast_calibration_files(result));
+  write_file_atomic(req.out / "mast_report.json", report.dump(1) + "\n");
+  write_file_atomic(req.out / "mast_summary.md", md);
+  for (const auto& [name, img] : plots) plot::write_png(req.out / name, img);
+  return report;
+}
+
+}  // namespace mastsim::harness

@@ -1,0 +1,40 @@
+#pragma once
+// `mastsim calibrate cameras|mast`: the calibration pipeline on a dataset (calib/), then, when the
+// dataset has truth/, its scoring (harness/calib_scoring.hpp), the OpenCV peer and the error
+// budget; reports as JSON, Markdown and PNG residual plots (docs/calibration.md).
+#include <filesystem>
+#include <optional>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+namespace mastsim::harness {
+
+struct CalibrateCamerasRequest {
+  std::filesystem::path dataset;
+  std::filesystem::path out;
+  std::optional<std::string> camera;  // only this camera (default: every camera with images)
+  int threads = 0;
+  bool progress = false;
+  bool peer = true;    // the OpenCV comparison
+  bool budget = true;  // the error budget (needs truth)
+};
+
+// Writes OUT/<camera>.<ext>, cameras.json, cameras_report.json, cameras_summary.md and
+// residuals_<camera>.png; returns the report. Everything is computed before anything is written.
+nlohmann::json calibrate_cameras(const CalibrateCamerasRequest& request);
+
+struct CalibrateMastRequest {
+  std::filesystem::path dataset;
+  std::filesystem::path cameras;  // the folder `calibrate cameras` wrote
+  std::filesystem::path out;
+  int params = 6;  // 6, or 4 with θ_xm = θ_ym = 0
+  int threads = 0;
+  bool progress = false;
+};
+
+// Writes OUT/mast.json, masthead/<camera>.<ext>, mast_report.json, mast_summary.md and
+// mast_residuals_<camera>.png; returns the report.
+nlohmann::json calibrate_mast(const CalibrateMastRequest& request);
+
+}  // namespace mastsim::harness
