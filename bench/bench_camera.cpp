@@ -61,6 +61,8 @@ void unproject_bench(benchmark::State& state, ModelKind kind, int type) {
       s.model.params);
 }
 
+// One lookup per iteration at the next of 4096 random pixels, inlined into the loop as ray casters
+// inline it; DoNotOptimize(r) makes every ray reach memory, so nothing is hoisted or skipped.
 void table_bench(benchmark::State& state, ModelKind kind, int type) {
   const Setup s = make(kind, type);
   const RayTable table(s.model);

@@ -11,6 +11,7 @@ void register_cmod(CLI::App& app, std::function<int()>& run);
 void register_render(CLI::App& app, std::function<int()>& run);
 void register_rig(CLI::App& app, std::function<int()>& run);
 void register_dataset(CLI::App& app, std::function<int()>& run);
+void register_point(CLI::App& app, std::function<int()>& run);
 void register_calibrate(CLI::App& app, std::function<int()>& run);
 
 }  // namespace mastsim::cli
