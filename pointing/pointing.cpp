@@ -170,22 +170,20 @@ Result solve(const rover::MastParams& mast, const camera::CameraModel& model, co
     return fail(r, Failure::out_of_tilt_reach,
                 "no tilt brings the aim ray to the target's height (" + fmt(x.z()) + " m along the pan axis)");
   }
-  const Solution* exact = nullptr;
+  std::string needed;
   double best_residual = std::numeric_limits<double>::infinity();
   for (const Solution& s : r.solutions) {
-    if (s.exact() && !exact) exact = &s;
+    if (s.exact()) needed += std::string(needed.empty() ? "" : " or ") + "(pan " + fmt(s.pan) + ", tilt " + fmt(s.tilt) + ")";
     if (s.in_front) best_residual = std::min(best_residual, s.residual_px);
   }
-  if (!exact) {
+  if (needed.empty()) {
     std::string why = std::isfinite(best_residual) ? "the nearest lands " + fmt(best_residual) + " px away"
                                                    : "the target has no image at any of them";
     return fail(r, Failure::off_aim_pixel,
                 "no solution puts the target on the aim pixel (" + why + ")");
   }
   return fail(r, Failure::out_of_limits,
-              "the target needs pan " + fmt(exact->pan) + " rad, tilt " + fmt(exact->tilt) +
-                  " rad (or another solution also outside the limits), outside the joint limits (" +
-                  limits_text(limits) + ")");
+              "the target needs " + needed + " rad, outside the joint limits (" + limits_text(limits) + ")");
 }
 
 Result solve(const rover::MastParams& mast, const camera::CameraModel& model, const Vec2d& aim_pixel,

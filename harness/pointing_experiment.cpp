@@ -1,0 +1,1103 @@
+#include "harness/pointing_experiment.hpp"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <map>
+
+#include <Eigen/Cholesky>
+#include <Eigen/LU>
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "calib/calibration_files.hpp"
+#include "camera/move.hpp"
+#include "core/atomic_file.hpp"
+#include "core/error.hpp"
+#include "core/random.hpp"
+#include "core/version.hpp"
+#include "geometry/triangulate.hpp"
+#include "harness/plot.hpp"
+#include "harness/render_job.hpp"
+#include "render/renderer.hpp"
+
+namespace mastsim::harness {
+
+using camera::CameraModel;
+using camera::Vec2d;
+using geometry::Vec3d;
+using nlohmann::json;
+
+namespace {
+
+json vec_json(const Vec2d& v) { return json::array({v.x(), v.y()}); }
+json vec_json(const Vec3d& v) { return json::array({v.x(), v.y(), v.z()}); }
+
+std::string fmt(const char* f, double x) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, f, x);
+  return buf;
+}
+
+const rover::RigCamera& rig_camera(const rover::Rig& rig, const std::string& name, const std::string& flag) {
+  try {
+    const rover::RigCamera& c = rig.camera(name);
+    if (c.mount != rover::Mount::masthead)
+      throw InputError(flag, 0, "", "camera '" + name + "' is on the body, not the masthead: the mast cannot point it");
+    return c;
+  } catch (const std::invalid_argument& e) {
+    throw InputError(flag, 0, "", e.what());
+  }
+}
+
+rover::Rig belief_rig(const scenes::Scene& scene, const std::optional<std::filesystem::path>& cal) {
+  if (!cal) return scene.rover.rig;
+  return calib::load_calibration(*cal, scene.rover.rig);
+}
+
+}  // namespace
+
+// ---- point solve ----------------------------------------------------------------------------
+
+json solution_json(const pointing::Solution& s) {
+  return {{"pan_rad", s.pan},
+          {"tilt_rad", s.tilt},
+          {"range_m", s.range_m},
+          {"in_front", s.in_front},
+          {"projects", s.projects},
+          {"residual_px", std::isfinite(s.residual_px) ? json(s.residual_px) : json()},
+          {"in_limits", s.in_limits},
+          {"exact", s.exact()}};
+}
+
+json point_solve(const PointSolveRequest& req) {
+  if (!req.target_in_rover.allFinite()) throw InputError("--target", 0, "", "not a finite point");
+  if (req.aim && !req.aim->allFinite()) throw InputError("--aim", 0, "", "not a finite pixel");
+  if (!std::isfinite(req.current.pan) || !std::isfinite(req.current.tilt))
+    throw InputError("--from", 0, "", "not finite joint angles");
+  const scenes::Scene scene = load_scene_or_default(req.scene);
+  const rover::Rig rig = belief_rig(scene, req.cal);
+  const rover::RigCamera& cam = rig_camera(rig, req.camera, "--camera");
+  Vec2d aim;
+  if (req.aim) {
+    aim = *req.aim;
+    if (cam.model.has_size() && (aim.x() < -0.5 || aim.y() < -0.5 || aim.x() > cam.model.width - 0.5 ||
+                                 aim.y() > cam.model.height - 0.5))
+      throw InputError("--aim", 0, "",
+                       "(" + fmt("%g", aim.x()) + ", " + fmt("%g", aim.y()) + ") is outside the " +
+                           std::to_string(cam.model.width) + "x" + std::to_string(cam.model.height) + " image");
+  } else {
+    if (!cam.model.has_size()) throw InputError("--aim", 0, "", "the camera model has no image size: give --aim");
+    aim = cam.model.image_centre();
+  }
+  const rover::PanTiltModel& limits = scene.rover.joints;
+  const pointing::Result r = pointing::solve(rig.mast, cam.model, aim, req.target_in_rover, limits, req.current);
+  if (!r.ok()) throw InputError("--target", 0, "", "cannot be reached: " + r.reason);
+  json sols = json::array();
+  for (const pointing::Solution& s : r.solutions) sols.push_back(solution_json(s));
+  const pointing::Solution& b = r.best();
+  return {{"pan_rad", b.pan},
+          {"tilt_rad", b.tilt},
+          {"range_m", b.range_m},
+          {"residual_px", b.residual_px},
+          {"chosen", *r.chosen},
+          {"solutions", std::move(sols)},
+          {"camera", req.camera},
+          {"rig", req.cal ? "calibrated" : "true"},
+          {"cal", req.cal ? json(req.cal->string()) : json()},
+          {"aim_px", vec_json(aim)},
+          {"target_rover_m", vec_json(req.target_in_rover)},
+          {"from_rad", json::array({req.current.pan, req.current.tilt})},
+          {"limits_rad",
+           {{"pan", {limits.pan.min_rad, limits.pan.max_rad}}, {"tilt", {limits.tilt.min_rad, limits.tilt.max_rad}}}},
+          {"pixel_convention", camera::kPixelConvention}};
+}
+
+// ---- parsing --------------------------------------------------------------------------------
+
+Correspondence parse_correspondence(const std::string& name) {
+  if (name == "truth") return Correspondence::truth;
+  if (name == "match") return Correspondence::match;
+  throw InputError("--correspondence", 0, "", "'" + name + "' is not truth or match");
+}
+
+std::vector<double> parse_ranges(const std::string& text) {
+  std::vector<double> out;
+  size_t pos = 0;
+  while (true) {
+    const size_t comma = text.find(',', pos);
+    const std::string item = text.substr(pos, comma == std::string::npos ? std::string::npos : comma - pos);
+    char* end = nullptr;
+    const double v = std::strtod(item.c_str(), &end);
+    if (item.empty() || end != item.c_str() + item.size() || !std::isfinite(v) || !(v > 0))
+      throw InputError("--ranges", 0, "", "'" + item + "' is not a positive number of metres (give e.g. 10,6,2)");
+    if (v < 0.5 || v > 100) throw InputError("--ranges", 0, "", "'" + item + "' m: ranges must be 0.5 to 100 m");
+    for (const double o : out)
+      if (o == v) throw InputError("--ranges", 0, "", "'" + item + "' is given twice");
+    out.push_back(v);
+    if (comma == std::string::npos) break;
+    pos = comma + 1;
+  }
+  if (out.size() > 16) throw InputError("--ranges", 0, "", "at most 16 ranges");
+  return out;
+}
+
+std::string range_key(double r) {
+  // The shortest "%g" text that reads back to r, without an exponent when one is not needed
+  // ("10", not "1e+01").
+  for (const bool allow_exponent : {false, true})
+    for (int digits = 1; digits <= 17; ++digits) {
+      char buf[40];
+      std::snprintf(buf, sizeof buf, "%.*g", digits, r);
+      if (!allow_exponent && std::string(buf).find('e') != std::string::npos) continue;
+      if (std::strtod(buf, nullptr) == r) return buf;
+    }
+  return fmt("%.17g", r);
+}
+
+// ---- subframes and image matching ------------------------------------------------------------
+
+CameraModel subframe(const CameraModel& m, double x0, double y0, int width, int height) {
+  if (width < 1 || height < 1) throw std::invalid_argument("subframe: size must be positive");
+  CameraModel out = m;
+  std::visit(
+      [&](auto& p) {
+        p.h -= x0 * p.a;
+        p.v -= y0 * p.a;
+      },
+      out.params);
+  out.width = width;
+  out.height = height;
+  out.covariance.reset();
+  out.internal_covariance.reset();
+  return out;
+}
+
+namespace {
+
+// Keys' cubic convolution kernel (a = -0.5) and its derivative.
+inline void keys(double t, double w[4], double dw[4]) {
+  // Taps at offsets -1, 0, 1, 2 from floor(x); t = x - floor(x) in [0, 1).
+  constexpr double a = -0.5;
+  const double d[4] = {t + 1, t, 1 - t, 2 - t};  // distances to the taps
+  for (int k = 0; k < 4; ++k) {
+    const double s = d[k];
+    double v, dv;  // value and derivative with respect to the distance
+    if (s <= 1) {
+      v = ((a + 2) * s - (a + 3)) * s * s + 1;
+      dv = (3 * (a + 2) * s - 2 * (a + 3)) * s;
+    } else {
+      v = ((a * s - 5 * a) * s + 8 * a) * s - 4 * a;
+      dv = (3 * a * s - 10 * a) * s + 8 * a;
+    }
+    w[k] = v;
+    // d(distance)/dx: +1 for the taps left of x (k = 0, 1), -1 for those right of it.
+    dw[k] = k < 2 ? dv : -dv;
+  }
+}
+
+// Bicubic value and gradient at image coordinates (x, y); false within 1 px (left/top) or 2 px
+// (right/bottom) of the window's edge.
+bool sample(const GreyWindow& im, double x, double y, double& value, double* gx = nullptr, double* gy = nullptr) {
+  const double lx = x - im.x0, ly = y - im.y0;
+  const double fx = std::floor(lx), fy = std::floor(ly);
+  const int ix = static_cast<int>(fx), iy = static_cast<int>(fy);
+  if (ix < 1 || iy < 1 || ix + 2 > im.width - 1 || iy + 2 > im.height - 1) return false;
+  double wx[4], dwx[4], wy[4], dwy[4];
+  keys(lx - fx, wx, dwx);
+  keys(ly - fy, wy, dwy);
+  double v = 0, vx = 0, vy = 0;
+  for (int j = 0; j < 4; ++j) {
+    const float* row = &im.v[static_cast<size_t>(iy - 1 + j) * im.width + (ix - 1)];
+    double r = 0, rx = 0;
+    for (int i = 0; i < 4; ++i) {
+      r += wx[i] * row[i];
+      rx += dwx[i] * row[i];
+    }
+    v += wy[j] * r;
+    vx += wy[j] * rx;
+    vy += dwy[j] * r;
+  }
+  value = v;
+  if (gx) *gx = vx;
+  if (gy) *gy = vy;
+  return true;
+}
+
+double distance_to_polyline(const Vec2d& p, const std::vector<Vec2d>& line) {
+  if (line.size() == 1) return (p - line[0]).norm();
+  double best = std::numeric_limits<double>::infinity();
+  for (size_t i = 0; i + 1 < line.size(); ++i) {
+    const Vec2d a = line[i], ab = line[i + 1] - line[i];
+    const double len2 = ab.squaredNorm();
+    const double t = len2 > 0 ? std::clamp((p - a).dot(ab) / len2, 0.0, 1.0) : 0.0;
+    best = std::min(best, (p - (a + t * ab)).norm());
+  }
+  return best;
+}
+
+double correlation(const std::vector<double>& a, const std::vector<double>& b) {
+  const double n = static_cast<double>(a.size());
+  double ma = 0, mb = 0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    ma += a[i];
+    mb += b[i];
+  }
+  ma /= n;
+  mb /= n;
+  double sab = 0, saa = 0, sbb = 0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    sab += (a[i] - ma) * (b[i] - mb);
+    saa += (a[i] - ma) * (a[i] - ma);
+    sbb += (b[i] - mb) * (b[i] - mb);
+  }
+  return saa > 0 && sbb > 0 ? sab / std::sqrt(saa * sbb) : 0;
+}
+
+}  // namespace
+
+namespace {
+
+// The part of `im` covering image pixels [x_lo, x_hi] × [y_lo, y_hi] (clipped), blurred by a
+// Gaussian of `sigma` px; pixels within 3σ of the source window's edge (where the blur would
+// see the border) are dropped.
+GreyWindow blurred_crop(const GreyWindow& im, double x_lo, double y_lo, double x_hi, double y_hi, double sigma) {
+  const int m = static_cast<int>(std::ceil(3 * sigma)) + 1;
+  const int gx0 = std::max(0, static_cast<int>(std::floor(x_lo)) - im.x0 - m);
+  const int gy0 = std::max(0, static_cast<int>(std::floor(y_lo)) - im.y0 - m);
+  const int gx1 = std::min(im.width - 1, static_cast<int>(std::ceil(x_hi)) - im.x0 + m);
+  const int gy1 = std::min(im.height - 1, static_cast<int>(std::ceil(y_hi)) - im.y0 + m);
+  GreyWindow out;
+  if (gx1 - gx0 < 2 * m + 4 || gy1 - gy0 < 2 * m + 4) return out;
+  const cv::Mat whole(im.height, im.width, CV_32F, const_cast<float*>(im.v.data()));
+  cv::Mat blurred;
+  cv::GaussianBlur(whole(cv::Rect(gx0, gy0, gx1 - gx0 + 1, gy1 - gy0 + 1)), blurred, cv::Size(0, 0), sigma, sigma,
+                   cv::BORDER_REPLICATE);
+  // Keep only what lies at least m pixels inside the source window.
+  const int kx0 = std::max(gx0, m), ky0 = std::max(gy0, m);
+  const int kx1 = std::min(gx1, im.width - 1 - m), ky1 = std::min(gy1, im.height - 1 - m);
+  if (kx1 < kx0 || ky1 < ky0) return out;
+  out.x0 = im.x0 + kx0;
+  out.y0 = im.y0 + ky0;
+  out.width = kx1 - kx0 + 1;
+  out.height = ky1 - ky0 + 1;
+  out.v.resize(static_cast<size_t>(out.width) * out.height);
+  for (int y = 0; y < out.height; ++y)
+    for (int x = 0; x < out.width; ++x)
+      out.v[static_cast<size_t>(y) * out.width + x] = blurred.at<float>(ky0 - gy0 + y, kx0 - gx0 + x);
+  return out;
+}
+
+}  // namespace
+
+MatchResult match_patch(const GreyWindow& src_in, const Vec2d& src_pixel, const GreyWindow& dst_in,
+                        const Eigen::Matrix2d& predicted, const std::vector<Vec2d>& band, double band_px,
+                        const MatchOptions& opt) {
+  MatchResult res;
+  const int h = opt.half, n = 2 * h + 1;
+  if (!(std::abs(predicted.determinant()) > 1e-6)) {
+    res.reason = "the predicted warp is singular";
+    return res;
+  }
+  GreyWindow src_b, dst_b;
+  const GreyWindow* srcp = &src_in;
+  const GreyWindow* dstp = &dst_in;
+  if (opt.blur_sigma > 0) {
+    // Only what the template and the search need.
+    const double rs = 1.5 * h * std::max(1.0, predicted.inverse().norm()) + 4;
+    src_b = blurred_crop(src_in, src_pixel.x() - rs, src_pixel.y() - rs, src_pixel.x() + rs, src_pixel.y() + rs,
+                         opt.blur_sigma);
+    double lx = dst_in.x0, ly = dst_in.y0, hx = dst_in.x0 + dst_in.width - 1, hy = dst_in.y0 + dst_in.height - 1;
+    if (!band.empty()) {
+      double bx = std::numeric_limits<double>::infinity(), by = bx, ex = -bx, ey = -bx;
+      for (const Vec2d& p : band) {
+        bx = std::min(bx, p.x());
+        by = std::min(by, p.y());
+        ex = std::max(ex, p.x());
+        ey = std::max(ey, p.y());
+      }
+      const double rd = band_px + 1.5 * h * std::max(1.0, predicted.norm()) + opt.max_refine_px + 8;
+      lx = std::max(lx, bx - rd);
+      ly = std::max(ly, by - rd);
+      hx = std::min(hx, ex + rd);
+      hy = std::min(hy, ey + rd);
+    }
+    dst_b = blurred_crop(dst_in, lx, ly, hx, hy, opt.blur_sigma);
+    if (src_b.v.empty() || dst_b.v.empty()) {
+      res.reason = "the patch or the search region is outside the image";
+      return res;
+    }
+    srcp = &src_b;
+    dstp = &dst_b;
+  }
+  const GreyWindow& src = *srcp;
+  const GreyWindow& dst = *dstp;
+  // The template in src geometry, T(u) = src(src_pixel + u), and warped into dst geometry for
+  // the coarse search, T'(v) = src(src_pixel + predicted⁻¹ v).
+  const Eigen::Matrix2d inv = predicted.inverse();
+  std::vector<double> tmpl(static_cast<size_t>(n) * n);
+  cv::Mat warped(n, n, CV_32F);
+  for (int j = -h; j <= h; ++j)
+    for (int i = -h; i <= h; ++i) {
+      double v = 0;
+      if (!sample(src, src_pixel.x() + i, src_pixel.y() + j, v)) {
+        res.reason = "the patch around the source pixel is not inside the source image";
+        return res;
+      }
+      tmpl[static_cast<size_t>(j + h) * n + (i + h)] = v;
+      const Vec2d s = src_pixel + inv * Vec2d(i, j);
+      if (!sample(src, s.x(), s.y(), v)) {
+        res.reason = "the warped patch is not inside the source image";
+        return res;
+      }
+      warped.at<float>(j + h, i + h) = static_cast<float>(v);
+    }
+
+  // Candidate centres: within band_px of the band, with the whole patch (and the refinement's
+  // margin) inside the dst window.
+  const int margin = h + 4;
+  double bx0 = dst.x0 + margin, by0 = dst.y0 + margin;
+  double bx1 = dst.x0 + dst.width - 1 - margin, by1 = dst.y0 + dst.height - 1 - margin;
+  if (!band.empty()) {
+    double lx = std::numeric_limits<double>::infinity(), ly = lx, hx = -lx, hy = -lx;
+    for (const Vec2d& p : band) {
+      lx = std::min(lx, p.x());
+      ly = std::min(ly, p.y());
+      hx = std::max(hx, p.x());
+      hy = std::max(hy, p.y());
+    }
+    bx0 = std::max(bx0, lx - band_px);
+    by0 = std::max(by0, ly - band_px);
+    bx1 = std::min(bx1, hx + band_px);
+    by1 = std::min(by1, hy + band_px);
+  }
+  const int cx0 = static_cast<int>(std::ceil(bx0)), cy0 = static_cast<int>(std::ceil(by0));
+  const int cx1 = static_cast<int>(std::floor(bx1)), cy1 = static_cast<int>(std::floor(by1));
+  if (cx1 < cx0 || cy1 < cy0) {
+    res.reason = "the search region is outside the image";
+    return res;
+  }
+  cv::Mat region(cy1 - cy0 + n, cx1 - cx0 + n, CV_32F);
+  for (int y = 0; y < region.rows; ++y)
+    for (int x = 0; x < region.cols; ++x) region.at<float>(y, x) = dst.at(cx0 - h - dst.x0 + x, cy0 - h - dst.y0 + y);
+  cv::Mat score;
+  cv::matchTemplate(region, warped, score, cv::TM_CCOEFF_NORMED);
+  double best = -2;
+  Vec2d peak(0, 0);
+  for (int y = 0; y < score.rows; ++y)
+    for (int x = 0; x < score.cols; ++x) {
+      const double s = score.at<float>(y, x);
+      if (!std::isfinite(s) || s <= best) continue;
+      const Vec2d c(cx0 + x, cy0 + y);
+      if (!band.empty() && distance_to_polyline(c, band) > band_px) continue;
+      best = s;
+      peak = c;
+    }
+  res.ncc = best;
+  if (!(best >= opt.min_ncc)) {
+    res.reason = "no match: best NCC " + fmt("%.3f", best) + " below " + fmt("%.2f", opt.min_ncc);
+    return res;
+  }
+
+  // Lucas-Kanade: dst(t + A u) ≈ g·T(u) + b over the template, Gauss-Newton on t and, when
+  // asked, A and (g, b).
+  Vec2d t = peak;
+  Eigen::Matrix2d A = predicted;
+  double g = 1, b = 0;
+  const int np = 2 + (opt.affine ? 4 : 0) + (opt.photometric ? 2 : 0);
+  std::vector<double> vals(tmpl.size());
+  Eigen::MatrixXd H(np, np);
+  Eigen::VectorXd r(np), J(np);
+  auto gather = [&](bool grad) {
+    if (grad) {
+      H.setZero();
+      r.setZero();
+    }
+    for (int j = -h; j <= h; ++j)
+      for (int i = -h; i <= h; ++i) {
+        const Vec2d p = t + A * Vec2d(i, j);
+        double v, gx, gy;
+        if (!sample(dst, p.x(), p.y(), v, grad ? &gx : nullptr, grad ? &gy : nullptr)) return false;
+        const size_t k = static_cast<size_t>(j + h) * n + (i + h);
+        vals[k] = v;
+        if (!grad) continue;
+        J[0] = gx;
+        J[1] = gy;
+        int c = 2;
+        if (opt.affine) {
+          J[c++] = gx * i;
+          J[c++] = gx * j;
+          J[c++] = gy * i;
+          J[c++] = gy * j;
+        }
+        if (opt.photometric) {
+          J[c++] = -tmpl[k];
+          J[c++] = -1;
+        }
+        const double e = v - (g * tmpl[k] + b);
+        H.noalias() += J * J.transpose();
+        r.noalias() += J * e;
+      }
+    return true;
+  };
+  if (!gather(false)) {
+    res.reason = "the match is too close to the image edge";
+    return res;
+  }
+  bool converged = false;
+  for (int it = 0; it < opt.max_iterations; ++it) {
+    if (!gather(true)) {
+      res.reason = "the refinement left the image";
+      return res;
+    }
+    const Eigen::VectorXd step = -H.ldlt().solve(r);
+    if (!step.allFinite()) {
+      res.reason = "the refinement is singular (no texture?)";
+      return res;
+    }
+    t += step.head<2>();
+    int c = 2;
+    double da = 0;
+    if (opt.affine) {
+      A(0, 0) += step[c];
+      A(0, 1) += step[c + 1];
+      A(1, 0) += step[c + 2];
+      A(1, 1) += step[c + 3];
+      da = step.segment(c, 4).norm();
+      c += 4;
+    }
+    if (opt.photometric) {
+      g += step[c];
+      b += step[c + 1];
+    }
+    if ((t - peak).norm() > opt.max_refine_px) {
+      res.reason = "the refinement moved " + fmt("%.2f", (t - peak).norm()) + " px from the NCC peak";
+      return res;
+    }
+    if (step.head<2>().norm() < 1e-4 && da < 1e-5) {
+      converged = true;
+      break;
+    }
+  }
+  if (!converged) {
+    res.reason = "the refinement did not converge";
+    return res;
+  }
+  if (!gather(false) || !(A.determinant() > 0.25)) {
+    res.reason = "the refined warp is implausible";
+    return res;
+  }
+  res.refined_ncc = correlation(tmpl, vals);
+  res.pixel = t;
+  res.ok = true;
+  return res;
+}
+
+// ---- the experiment --------------------------------------------------------------------------
+
+json paper_table_vi() {
+  auto row = [](double fx, double fy, double sx, double sy) {
+    return json{{"first", {{"rms_dx_px", fx}, {"rms_dy_px", fy}}}, {"second", {{"rms_dx_px", sx}, {"rms_dy_px", sy}}}};
+  };
+  return {{"10", row(0.591, 1.219, 0.527, 0.778)}, {"6", row(0.743, 1.243, 0.596, 0.844)}, {"2", row(1.260, 0.925, 0.672, 0.921)}};
+}
+
+namespace {
+
+struct Stage {
+  bool ok = false;
+  std::string failure;
+  pointing::Joints joints;
+  Vec3d estimate = Vec3d::Zero();  // triangulated target, rover frame
+  Vec2d right_px{0, 0};            // the right correspondence used
+  Vec2d landing{0, 0};             // exact: P through the true model
+  bool detected = false;
+  Vec2d detected_px{0, 0};
+  std::string detection_failure;
+  double detected_ncc = 0;
+};
+
+struct Trial {
+  int range_index = 0, index = 0;
+  bool have_target = false;
+  std::string failure;  // why no target (or the first stage failed before pointing)
+  Vec3d target_site = Vec3d::Zero(), target_rover = Vec3d::Zero();
+  Vec2d click{0, 0}, right_truth{0, 0};
+  Stage first, second;
+};
+
+struct Stats {
+  int n = 0;
+  double sxx = 0, syy = 0, max = 0;
+  void add(const Vec2d& e) {
+    ++n;
+    sxx += e.x() * e.x();
+    syy += e.y() * e.y();
+    max = std::max(max, e.norm());
+  }
+  json to_json() const {
+    if (n == 0) return {{"n", 0}, {"rms_dx_px", nullptr}, {"rms_dy_px", nullptr}, {"rms_px", nullptr}, {"max_px", nullptr}};
+    return {{"n", n},
+            {"rms_dx_px", std::sqrt(sxx / n)},
+            {"rms_dy_px", std::sqrt(syy / n)},
+            {"rms_px", std::sqrt((sxx + syy) / n)},
+            {"max_px", max}};
+  }
+};
+
+GreyWindow to_grey(const render::Frame& f, int x0, int y0) {
+  GreyWindow g;
+  g.x0 = x0;
+  g.y0 = y0;
+  g.width = f.width;
+  g.height = f.height;
+  g.v.assign(f.image.dn.begin(), f.image.dn.end());
+  return g;
+}
+
+// Integer window [x0, x0 + w) × [y0, y0 + h) covering the box (lo, hi) plus `pad`, clipped to the image.
+struct Rect {
+  int x0 = 0, y0 = 0, w = 0, h = 0;
+};
+Rect window_around(const Vec2d& lo, const Vec2d& hi, double pad, int width, int height) {
+  Rect r;
+  r.x0 = std::max(0, static_cast<int>(std::floor(lo.x() - pad)));
+  r.y0 = std::max(0, static_cast<int>(std::floor(lo.y() - pad)));
+  const int x1 = std::min(width - 1, static_cast<int>(std::ceil(hi.x() + pad)));
+  const int y1 = std::min(height - 1, static_cast<int>(std::ceil(hi.y() + pad)));
+  r.w = x1 - r.x0 + 1;
+  r.h = y1 - r.y0 + 1;
+  return r;
+}
+
+class Experiment {
+ public:
+  Experiment(const PointingExperimentRequest& req, const scenes::Scene& scene, const rover::Rig& belief,
+             std::string left, std::string right)
+      : req_(req),
+        scene_(scene),
+        belief_(belief),
+        left_(std::move(left)),
+        right_(std::move(right)),
+        world_(scene, scene.camera_in_site(left_, 0, 0).c()) {
+    const CameraModel m = scene.camera_in_site(left_, 0, 0);
+    width_ = m.width;
+    height_ = m.height;
+    aim_ = m.image_centre();
+    mopt_.half = req.patch / 2;
+    detect_opt_ = mopt_;
+  }
+
+  json run() {
+    json per_range = json::array();
+    json trials = json::array();
+    std::map<std::string, Stats> first_exact, first_det, second_exact, second_det;
+    std::map<std::string, std::map<std::string, int>> failures;
+    std::map<std::string, std::vector<plot::Point>> plot_first, plot_second, plot_first_det, plot_second_det;
+    for (size_t ri = 0; ri < req_.ranges.size(); ++ri) {
+      const double range = req_.ranges[ri];
+      const std::string key = range_key(range);
+      const auto t0 = std::chrono::steady_clock::now();
+      setup_range(static_cast<int>(ri), range);
+      for (int t = 0; t < req_.trials; ++t) {
+        const Trial tr = run_trial(static_cast<int>(ri), t, range);
+        if (tr.first.ok) {
+          first_exact[key].add(tr.first.landing - aim_);
+          plot_first[key].push_back(tr.first.landing - aim_);
+          if (tr.first.detected) {
+            first_det[key].add(tr.first.detected_px - aim_);
+            plot_first_det[key].push_back(tr.first.detected_px - aim_);
+          }
+        }
+        if (tr.second.ok) {
+          second_exact[key].add(tr.second.landing - aim_);
+          plot_second[key].push_back(tr.second.landing - aim_);
+          if (tr.second.detected) {
+            second_det[key].add(tr.second.detected_px - aim_);
+            plot_second_det[key].push_back(tr.second.detected_px - aim_);
+          }
+        }
+        const std::string why = !tr.have_target   ? tr.failure
+                                : !tr.first.ok    ? "first: " + tr.first.failure
+                                : !tr.second.ok   ? "second: " + tr.second.failure
+                                                  : "";
+        if (!why.empty()) ++failures[key][why];
+        trials.push_back(trial_json(tr, range));
+        if (req_.progress && ::isatty(STDERR_FILENO)) {
+          std::fprintf(stderr, "\rpoint experiment: %s m, trial %d/%d", key.c_str(), t + 1, req_.trials);
+          std::fflush(stderr);
+        }
+      }
+      if (req_.progress) {
+        const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        const json f = first_exact[key].to_json();
+        std::fprintf(stderr, "%spoint experiment: %s m: %d/%d trials pointed, first rms (%s, %s) px, %.1f s\n",
+                     ::isatty(STDERR_FILENO) ? "\r" : "", key.c_str(), first_exact[key].n, req_.trials,
+                     f["rms_dx_px"].is_null() ? "-" : fmt("%.3g", f["rms_dx_px"].get<double>()).c_str(),
+                     f["rms_dy_px"].is_null() ? "-" : fmt("%.3g", f["rms_dy_px"].get<double>()).c_str(), s);
+      }
+      per_range.push_back({{"range_m", range},
+                           {"initial_pan_rad", initial_.pan},
+                           {"initial_tilt_rad", initial_.tilt}});
+    }
+
+    json report;
+    report["software"] = std::string("mastsim ") + kVersion;
+    report["pixel_convention"] = camera::kPixelConvention;
+    report["scene"] = scene_.source;
+    report["camera"] = left_;
+    report["right_camera"] = right_;
+    report["correspondence"] = req_.correspondence == Correspondence::truth ? "truth" : "match";
+    report["rig"] = req_.cal ? "calibrated" : "true";
+    report["cal"] = req_.cal ? json(req_.cal->string()) : json();
+    report["trials_per_range"] = req_.trials;
+    report["seed"] = req_.seed;
+    report["spp"] = req_.spp;
+    report["window_px"] = req_.window;
+    report["patch_px"] = 2 * mopt_.half + 1;
+    report["aim_px"] = vec_json(aim_);
+    report["ranges"] = per_range;
+    report["landing_error"] = "measured landing pixel minus aim pixel; rms over the trials that were pointed";
+    for (const double range : req_.ranges) {
+      const std::string key = range_key(range);
+      json f = first_exact[key].to_json(), s = second_exact[key].to_json();
+      f["detected"] = first_det[key].to_json();
+      s["detected"] = second_det[key].to_json();
+      report["first"][key] = f;
+      report["second"][key] = s;
+      report["failures"][key] = failures[key].empty() ? json::object() : json(failures[key]);
+    }
+    report["paper_table_vi"] = paper_table_vi();
+    report["trials"] = trials;
+    write_plot(plot_first, plot_second, plot_first_det, plot_second_det);
+    write_file_atomic(req_.out / "report.json", report.dump(1) + "\n");
+    return report;
+  }
+
+ private:
+  render::RenderOptions options(uint64_t item) const {
+    render::RenderOptions o;
+    o.spp = req_.spp;
+    o.seed = req_.seed;
+    o.item = item;
+    o.threads = req_.threads;
+    return o;
+  }
+
+  // The rover's belief of a camera's model in the rover frame at the joints.
+  CameraModel belief_model(const std::string& cam, const pointing::Joints& j) const {
+    return belief_.model_in_rover(belief_.camera(cam), j.pan, j.tilt);
+  }
+  CameraModel true_site(const std::string& cam, const pointing::Joints& j) const {
+    return scene_.camera_in_site(cam, j.pan, j.tilt);
+  }
+  Vec3d to_rover(const Vec3d& site) const { return scene_.rover.site_from_rover.inverse() * site; }
+  Vec3d to_site(const Vec3d& rover) const { return scene_.rover.site_from_rover * rover; }
+
+  // A window of the true view at `j` (image coordinates preserved through the subframe).
+  GreyWindow render_window(const std::string& cam, const pointing::Joints& j, const Rect& r, uint64_t item) const {
+    const CameraModel sub = subframe(true_site(cam, j), r.x0, r.y0, r.w, r.h);
+    const render::Frame f = render::render_frame(world_, sub, options(item));
+    return to_grey(f, r.x0, r.y0);
+  }
+
+  void setup_range(int ri, double range) {
+    // Look at the ground `range` metres ahead: the rover's own solver, from the zero pose.
+    const Vec3d ahead_site = to_site(Vec3d(range, 0, 0));
+    const Vec3d ground = to_rover(Vec3d(ahead_site.x(), ahead_site.y(), scene_.ground_z(ahead_site.x(), ahead_site.y())));
+    const pointing::Result r = pointing::solve(belief_, left_, ground, aim_, scene_.rover.joints, {});
+    if (!r.ok()) throw InputError("--ranges", 0, "", "the mast cannot look at the ground " + range_key(range) + " m ahead: " + r.reason);
+    initial_ = {r.best().pan, r.best().tilt};
+    const render::Frame fl = render::render_frame(world_, true_site(left_, initial_), options(item(ri, 0, 0)));
+    const render::Frame fr = render::render_frame(world_, true_site(right_, initial_), options(item(ri, 0, 1)));
+    left0_ = to_grey(fl, 0, 0);
+    right0_ = to_grey(fr, 0, 0);
+    depth0_ = fl.depth;
+    ids0_ = fl.ids;
+    ids_right0_ = fr.ids;
+  }
+
+  static uint64_t item(int ri, int trial, int stage) {
+    return 1 + static_cast<uint64_t>(ri) * 10000000ULL + static_cast<uint64_t>(trial) * 10ULL + static_cast<uint64_t>(stage);
+  }
+
+  bool choose_target(int ri, int t, double range, Trial& tr) const {
+    const CounterRng rng(stream_key(req_.seed, static_cast<uint64_t>(ri) * 1000003ULL + static_cast<uint64_t>(t), "point/target"));
+    const CameraModel left = true_site(left_, initial_), right = true_site(right_, initial_);
+    const double m = mopt_.half + 6;
+    for (int attempt = 0; attempt < 400; ++attempt) {
+      const double x = range * (1 + 0.05 * (2 * rng.uniform(attempt, 0) - 1));
+      const double y = range * 0.4 * (2 * rng.uniform(attempt, 1) - 1);
+      const Vec3d s = to_site(Vec3d(x, y, 0));
+      const Vec3d g(s.x(), s.y(), scene_.ground_z(s.x(), s.y()));
+      const auto q = camera::project(left, g);
+      if (!q || q->x() < m || q->y() < m || q->x() > width_ - 1 - m || q->y() > height_ - 1 - m) continue;
+      const Vec2d click(std::round(q->x()), std::round(q->y()));
+      const size_t pix = static_cast<size_t>(click.y()) * width_ + static_cast<size_t>(click.x());
+      if (!std::isfinite(depth0_[pix])) continue;
+      // Natural ground only, as a scientist would pick: the whole patch around the target shows
+      // terrain or rock in both images (no board, brick, rover part or sky, no occluding edge).
+      if (!natural_patch(ids0_, *q)) continue;
+      const auto ray = camera::unproject(left, click);
+      if (!ray) continue;
+      const Vec3d p = ray->origin + static_cast<double>(depth0_[pix]) * ray->direction;
+      const auto qr = camera::project(right, p);
+      if (!qr || qr->x() < m || qr->y() < m || qr->x() > width_ - 1 - m || qr->y() > height_ - 1 - m) continue;
+      if (!natural_patch(ids_right0_, *qr)) continue;
+      tr.click = click;
+      tr.target_site = p;
+      tr.target_rover = to_rover(p);
+      tr.right_truth = *qr;
+      return true;
+    }
+    return false;
+  }
+
+  bool natural_patch(const std::vector<uint16_t>& ids, const Vec2d& centre) const {
+    const int r = mopt_.half + 3;
+    const int cx = static_cast<int>(std::lround(centre.x())), cy = static_cast<int>(std::lround(centre.y()));
+    for (int y = cy - r; y <= cy + r; ++y)
+      for (int x = cx - r; x <= cx + r; ++x) {
+        if (x < 0 || y < 0 || x >= width_ || y >= height_) return false;
+        const uint16_t id = ids[static_cast<size_t>(y) * width_ + x];
+        if (id == 0) return false;
+        const render::Material mat = world_.object(id - 1u).material;
+        if (mat != render::Material::terrain && mat != render::Material::rock) return false;
+      }
+    return true;
+  }
+
+  // The epipolar polyline in the right image of a left pixel, from the rover's belief: the left
+  // ray's points from r0 to r1 metres projected into the right camera.
+  std::vector<Vec2d> epipolar(const pointing::Joints& j, const Vec2d& left_px, double r0, double r1) const {
+    std::vector<Vec2d> line;
+    const CameraModel l = belief_model(left_, j), r = belief_model(right_, j);
+    const auto ray = camera::unproject(l, left_px);
+    if (!ray) return line;
+    const int n = 64;
+    for (int k = 0; k <= n; ++k) {
+      const double range = r0 * std::pow(r1 / r0, static_cast<double>(k) / n);
+      const auto q = camera::project(r, ray->origin + range * ray->direction);
+      if (q) line.push_back(*q);
+    }
+    return line;
+  }
+
+  std::optional<Vec3d> triangulate(const pointing::Joints& j, const Vec2d& lpx, const Vec2d& rpx) const {
+    const auto a = camera::unproject(belief_model(left_, j), lpx);
+    const auto b = camera::unproject(belief_model(right_, j), rpx);
+    if (!a || !b) return std::nullopt;
+    const auto t = geometry::triangulate_midpoint(a->origin, a->direction, b->origin, b->direction);
+    if (!t) return std::nullopt;
+    return t->point;
+  }
+
+  // The local affine map, in the rover's belief, from left pixels at `from` near `px` to left
+  // pixels at `to`, for points at the estimated target's distance along each ray.
+  Eigen::Matrix2d predicted_warp(const pointing::Joints& from, const pointing::Joints& to, const Vec2d& px,
+                                 const Vec3d& estimate, Vec2d& centre) const {
+    const CameraModel a = belief_model(left_, from), b = belief_model(left_, to);
+    const auto ray = camera::unproject(a, px);
+    Eigen::Matrix2d m = Eigen::Matrix2d::Identity();
+    centre = Vec2d(aim_);
+    if (!ray) return m;
+    const double dist = (estimate - ray->origin).norm();
+    auto f = [&](const Vec2d& q, Vec2d& out) {
+      const auto r = camera::unproject(a, q);
+      if (!r) return false;
+      const auto p = camera::project(b, r->origin + dist * r->direction);
+      if (!p) return false;
+      out = *p;
+      return true;
+    };
+    Vec2d c, xp, xm, yp, ym;
+    if (!f(px, c) || !f(px + Vec2d(1, 0), xp) || !f(px - Vec2d(1, 0), xm) || !f(px + Vec2d(0, 1), yp) ||
+        !f(px - Vec2d(0, 1), ym))
+      return m;
+    centre = c;
+    m.col(0) = 0.5 * (xp - xm);
+    m.col(1) = 0.5 * (yp - ym);
+    return m;
+  }
+
+  // Renders the left view at the stage's joints around the aim pixel, measures the landing by
+  // exact projection and by detection of the clicked patch.
+  GreyWindow measure(Stage& st, const Trial& tr, int ri, int stage) const {
+    const auto exact = camera::project(true_site(left_, st.joints), tr.target_site);
+    if (!exact) {
+      st.failure = "the target has no image at the new joints";
+      return {};
+    }
+    st.landing = *exact;
+    const Rect r = window_around(aim_, aim_, req_.window / 2.0, width_, height_);
+    GreyWindow win = render_window(left_, st.joints, r, item(ri, tr.index, stage));
+    Vec2d centre;
+    const Eigen::Matrix2d warp = predicted_warp(initial_, st.joints, tr.click, st.estimate, centre);
+    const double search = std::max(2.0, req_.window / 2.0 - mopt_.half - 5);
+    const MatchResult m = match_patch(left0_, tr.click, win, warp, {centre}, search, detect_opt_);
+    st.detected = m.ok;
+    st.detected_ncc = m.ncc;
+    if (m.ok) {
+      st.detected_px = m.pixel;
+    } else {
+      st.detection_failure = m.reason;
+    }
+    st.ok = true;
+    return win;
+  }
+
+  // Triangulate, point, render, measure. `right_px` is the right correspondence of `click_px`.
+  void point_and_measure(Stage& st, const Trial& tr, int ri, int stage, const pointing::Joints& from,
+                         const Vec2d& click_px, const Vec2d& right_px, GreyWindow* view) const {
+    st.right_px = right_px;
+    const auto p = triangulate(from, click_px, right_px);
+    if (!p) {
+      st.failure = "the rays do not meet in front of the cameras";
+      return;
+    }
+    st.estimate = *p;
+    const pointing::Result r = pointing::solve(belief_, left_, *p, aim_, scene_.rover.joints, from);
+    if (!r.ok()) {
+      st.failure = "pointing: " + r.reason;
+      return;
+    }
+    st.joints = {r.best().pan, r.best().tilt};
+    GreyWindow w = measure(st, tr, ri, stage);
+    if (view) *view = std::move(w);
+  }
+
+  Trial run_trial(int ri, int t, double range) const {
+    Trial tr;
+    tr.range_index = ri;
+    tr.index = t;
+    tr.have_target = choose_target(ri, t, range, tr);
+    if (!tr.have_target) {
+      tr.failure = "no target point visible in both images";
+      return tr;
+    }
+    const bool truth = req_.correspondence == Correspondence::truth;
+    // First pointing.
+    Vec2d right_px = tr.right_truth;
+    if (!truth) {
+      const MatchResult m = match_patch(left0_, tr.click, right0_, Eigen::Matrix2d::Identity(),
+                                        epipolar(initial_, tr.click, 0.8, 200), 3.0, mopt_);
+      if (!m.ok) {
+        tr.first.failure = "stereo match: " + m.reason;
+        return tr;
+      }
+      right_px = m.pixel;
+    }
+    GreyWindow view1;
+    point_and_measure(tr.first, tr, ri, 2, initial_, tr.click, right_px, &view1);
+    if (!tr.first.ok) return tr;
+
+    // Second pointing, from the new view: the landing measurement is the new click.
+    Vec2d click2 = tr.first.landing;
+    Vec2d right2 = Vec2d::Zero();
+    if (truth) {
+      const auto q = camera::project(true_site(right_, tr.first.joints), tr.target_site);
+      if (!q) {
+        tr.second.failure = "the target has no image in the right camera at the new joints";
+        return tr;
+      }
+      right2 = *q;
+    } else {
+      if (!tr.first.detected) {
+        tr.second.failure = "no detection to re-click: " + tr.first.detection_failure;
+        return tr;
+      }
+      click2 = tr.first.detected_px;
+      const double est = (tr.first.estimate - belief_model(left_, tr.first.joints).c()).norm();
+      const std::vector<Vec2d> band = epipolar(tr.first.joints, click2, 0.5 * est, 3 * est);
+      if (band.empty()) {
+        tr.second.failure = "no epipolar band in the right image";
+        return tr;
+      }
+      Vec2d lo = band[0], hi = band[0];
+      for (const Vec2d& p : band) {
+        lo = lo.cwiseMin(p);
+        hi = hi.cwiseMax(p);
+      }
+      const Rect r = window_around(lo, hi, mopt_.half + 8, width_, height_);
+      if (r.w < 2 * mopt_.half + 12 || r.h < 2 * mopt_.half + 12) {
+        tr.second.failure = "the epipolar band leaves the right image";
+        return tr;
+      }
+      const GreyWindow rwin = render_window(right_, tr.first.joints, r, item(ri, t, 3));
+      const MatchResult m = match_patch(view1, click2, rwin, Eigen::Matrix2d::Identity(), band, 3.0, mopt_);
+      if (!m.ok) {
+        tr.second.failure = "stereo match: " + m.reason;
+        return tr;
+      }
+      right2 = m.pixel;
+    }
+    point_and_measure(tr.second, tr, ri, 4, tr.first.joints, click2, right2, nullptr);
+    return tr;
+  }
+
+  json stage_json(const Stage& s) const {
+    if (!s.ok && s.failure.empty()) return nullptr;
+    json j = {{"ok", s.ok}};
+    if (!s.failure.empty()) j["failure"] = s.failure;
+    if (!s.ok) return j;
+    j["pan_rad"] = s.joints.pan;
+    j["tilt_rad"] = s.joints.tilt;
+    j["triangulated_rover_m"] = vec_json(s.estimate);
+    j["right_px"] = vec_json(s.right_px);
+    j["landing_px"] = vec_json(s.landing);
+    j["dx_px"] = s.landing.x() - aim_.x();
+    j["dy_px"] = s.landing.y() - aim_.y();
+    if (s.detected) {
+      j["detected_px"] = vec_json(s.detected_px);
+      j["detected_dx_px"] = s.detected_px.x() - aim_.x();
+      j["detected_dy_px"] = s.detected_px.y() - aim_.y();
+      j["detected_ncc"] = s.detected_ncc;
+    } else {
+      j["detected_px"] = nullptr;
+      j["detection_failure"] = s.detection_failure;
+    }
+    return j;
+  }
+
+  json trial_json(const Trial& t, double range) const {
+    json j = {{"range_m", range}, {"trial", t.index}};
+    if (!t.have_target) {
+      j["failure"] = t.failure;
+      return j;
+    }
+    j["initial"] = {{"pan_rad", initial_.pan}, {"tilt_rad", initial_.tilt}};
+    j["target_site_m"] = vec_json(t.target_site);
+    j["target_rover_m"] = vec_json(t.target_rover);
+    j["click_px"] = vec_json(t.click);
+    j["right_truth_px"] = vec_json(t.right_truth);
+    if (t.first.ok) j["triangulation_error_m"] = (t.first.estimate - t.target_rover).norm();
+    j["first"] = stage_json(t.first);
+    j["second"] = stage_json(t.second);
+    return j;
+  }
+
+  void write_plot(const std::map<std::string, std::vector<plot::Point>>& first,
+                  const std::map<std::string, std::vector<plot::Point>>& second,
+                  const std::map<std::string, std::vector<plot::Point>>& first_det,
+                  const std::map<std::string, std::vector<plot::Point>>& second_det) const {
+    auto panel = [&](const std::string& title, const std::map<std::string, std::vector<plot::Point>>& data) {
+      plot::ScatterPlot p;
+      p.title = title;
+      p.x_label = "dx [px]";
+      p.y_label = "dy [px]";
+      p.width = 520;
+      p.height = 520;
+      p.y_up = false;  // image rows: +dy is down
+      double s2 = 0;
+      int n = 0;
+      for (size_t i = 0; i < req_.ranges.size(); ++i) {
+        const std::string key = range_key(req_.ranges[i]);
+        const auto it = data.find(key);
+        plot::Marker m = plot::marker(static_cast<int>(i));
+        m.filled = true;
+        plot::Series s{key + " m", it == data.end() ? std::vector<plot::Point>{} : it->second, m};
+        for (const plot::Point& e : s.points) {
+          s2 += e.squaredNorm();
+          ++n;
+        }
+        p.series.push_back(std::move(s));
+      }
+      if (n > 0 && s2 > 0) p.circles.push_back({{0, 0}, std::sqrt(s2 / n), "rms " + fmt("%.3g", std::sqrt(s2 / n)) + " px"});
+      return plot::render_scatter(p);
+    };
+    const plot::Image top = plot::hconcat({panel("first pointing: exact landing", first), panel("second pointing: exact landing", second)});
+    const plot::Image bottom = plot::hconcat({panel("first pointing: detected landing", first_det),
+                                              panel("second pointing: detected landing", second_det)});
+    plot::Image both;
+    both.width = std::max(top.width, bottom.width);
+    both.height = top.height + bottom.height;
+    both.grey.assign(static_cast<size_t>(both.width) * both.height, 255);
+    for (int y = 0; y < top.height; ++y)
+      std::copy_n(top.grey.data() + static_cast<size_t>(y) * top.width, top.width, both.grey.data() + static_cast<size_t>(y) * both.width);
+    for (int y = 0; y < bottom.height; ++y)
+      std::copy_n(bottom.grey.data() + static_cast<size_t>(y) * bottom.width, bottom.width,
+                  both.grey.data() + static_cast<size_t>(y + top.height) * both.width);
+    plot::write_png(req_.out / "landing_errors.png", both);
+  }
+
+  const PointingExperimentRequest& req_;
+  const scenes::Scene& scene_;
+  const rover::Rig& belief_;
+  std::string left_, right_;
+  render::World world_;
+  int width_ = 0, height_ = 0;
+  Vec2d aim_{0, 0};
+  MatchOptions mopt_, detect_opt_;
+  // The current range's initial pose and views.
+  pointing::Joints initial_;
+  GreyWindow left0_, right0_;
+  std::vector<float> depth0_;
+  std::vector<uint16_t> ids0_, ids_right0_;
+};
+
+}  // namespace
+
+json run_pointing_experiment(const PointingExperimentRequest& req) {
+  if (req.trials < 1 || req.trials > 100000) throw InputError("--trials", 0, "", "must be 1 to 100000");
+  if (req.ranges.empty()) throw InputError("--ranges", 0, "", "no ranges");
+  if (req.spp < 1 || req.spp > 1024) throw InputError("--spp", 0, "", "must be 1 to 1024");
+  if (req.patch < 7 || req.patch > 101 || req.patch % 2 == 0) throw InputError("--patch", 0, "", "must be odd, 7 to 101");
+  if (req.window < req.patch + 16 || req.window > 2048)
+    throw InputError("--window", 0, "", "must be at least the patch plus 16 px, and at most 2048");
+  if (req.threads < 0) throw InputError("--threads", 0, "", "must be 0 (all cores) or more");
+  if (req.out.empty()) throw InputError("--out", 0, "", "no output folder");
+  const scenes::Scene scene = load_scene_or_default(req.scene);
+  std::string base = req.camera;
+  if (base.size() > 5 && base.compare(base.size() - 5, 5, "_left") == 0) base.resize(base.size() - 5);
+  const std::string left = base + "_left", right = base + "_right";
+  rig_camera(scene.rover.rig, left, "--camera");
+  rig_camera(scene.rover.rig, right, "--camera");
+  const rover::Rig belief = belief_rig(scene, req.cal);
+  rig_camera(belief, left, "--cal");
+  rig_camera(belief, right, "--cal");
+  if (!scene.rover.rig.camera(left).model.has_size()) throw InputError("--camera", 0, "", "the left camera has no image size");
+  if (std::filesystem::exists(req.out) && !std::filesystem::is_directory(req.out))
+    throw InputError("--out", 0, "", req.out.string() + " exists and is not a folder");
+  std::filesystem::create_directories(req.out);
+  Experiment e(req, scene, belief, left, right);
+  return e.run();
+}
+
+std::string table_vi_text(const json& report) {
+  const json paper = paper_table_vi();
+  auto num = [](const json& j, const char* k) {
+    return j.contains(k) && j[k].is_number() ? fmt("%7.3f", j[k].get<double>()) : std::string("      -");
+  };
+  auto small = [](const json& j, const char* k) {
+    return j.contains(k) && j[k].is_number() ? fmt("%9.2g", j[k].get<double>()) : std::string("        -");
+  };
+  std::string out;
+  out += "Table VI: camera pointing rms pixel errors (" + report.value("camera", std::string()) + ", " +
+         report.value("rig", std::string()) + " rig, " + report.value("correspondence", std::string()) +
+         " correspondences)\n";
+  out += "                 mastsim (exact landing)               |  paper (Kim, Ansar, Steele)      | mastsim (detected landing)\n";
+  out += "range   n    first dx  first dy  second dx second dy  |  first dx first dy sec dx sec dy | first dx first dy sec dx sec dy\n";
+  for (const json& rj : report["ranges"]) {
+    const std::string key = range_key(rj["range_m"].get<double>());
+    const json& f = report["first"][key];
+    const json& s = report["second"][key];
+    std::string line = std::string(key.size() < 5 ? 5 - key.size() : 0, ' ') + key + " m" + fmt("%4.0f", f.value("n", 0) * 1.0) + " " + small(f, "rms_dx_px") +
+                       " " + small(f, "rms_dy_px") + " " + small(s, "rms_dx_px") + " " + small(s, "rms_dy_px") + "  |";
+    if (paper.contains(key)) {
+      line += num(paper[key]["first"], "rms_dx_px") + num(paper[key]["first"], "rms_dy_px") +
+              num(paper[key]["second"], "rms_dx_px") + num(paper[key]["second"], "rms_dy_px") + "    |";
+    } else {
+      line += "        -       -      -      -     |";
+    }
+    line += num(f["detected"], "rms_dx_px") + num(f["detected"], "rms_dy_px") + num(s["detected"], "rms_dx_px") +
+            num(s["detected"], "rms_dy_px");
+    out += line + "\n";
+  }
+  return out;
+}
+
+}  // namespace mastsim::harness

@@ -1,0 +1,143 @@
+#pragma once
+// `mastsim point solve` and `mastsim point experiment`: exact pointing on a rig, and the paper's
+// Table VI experiment rendered end to end (docs/pointing.md).
+//
+// The experiment, per range R (10, 6, 2 m by default) and trial:
+//  1. The mast looks at the range: the rig's own solver points the left camera's image centre at
+//     the ground R metres ahead (the same pose for every trial at R). Both cameras render there.
+//  2. A random ground point at about R metres with a random lateral offset; the "click" is the
+//     integer pixel nearest its projection in the left image, and the target P is what that
+//     pixel's centre ray actually sees (the rendered depth along the exact pixel ray).
+//  3. Its right-image correspondence: from truth (P's exact projection) or by image matching
+//     (NCC of a patch around the click along the epipolar band, then affine Lucas-Kanade
+//     refinement to sub-pixel).
+//  4. Triangulation (midpoint of the two rays) and the pointing solve with the rig the rover
+//     believes in (the true one, or the calibrated one from --cal), for the left camera's aim
+//     pixel; the mast moves exactly to the solved joints.
+//  5. The view at the new joints is rendered with the TRUE rig (a window around the aim pixel: an
+//     exact subframe of the model, cmod's shift); the target's landing pixel is measured by exact
+//     projection of P through the true model and by detection (the clicked patch matched in the
+//     new image, warped by the geometry the rover believes in, then refined).
+//  6. Once more from the new view: the landing measurement is the new click (truth mode: the exact
+//     landing; match mode: the detected one), its right correspondence again from truth or by
+//     matching in the new right image, re-triangulate, re-point, render, measure.
+// Landing errors are measured pixel minus aim pixel.
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "camera/camera_model.hpp"
+#include "pointing/pointing.hpp"
+#include "rover/rig.hpp"
+
+namespace mastsim::harness {
+
+// ---- point solve ----------------------------------------------------------------------------
+
+struct PointSolveRequest {
+  std::optional<std::filesystem::path> scene;
+  std::string camera;
+  geometry::Vec3d target_in_rover = geometry::Vec3d::Zero();
+  std::optional<camera::Vec2d> aim;  // default: the image centre
+  std::optional<std::filesystem::path> cal;
+  pointing::Joints current;  // the joints the mast is at (the choice among solutions follows them)
+};
+
+// The JSON of `mastsim point solve`: {"pan_rad", "tilt_rad", "solutions": [...], ...}. Throws
+// InputError (exit 2) for bad input and, with the solver's reason, when the target cannot be
+// reached.
+nlohmann::json point_solve(const PointSolveRequest& request);
+
+// The JSON of one solution (pan_rad, tilt_rad, range_m, in_front, projects, residual_px, in_limits).
+nlohmann::json solution_json(const pointing::Solution& s);
+
+// ---- point experiment -----------------------------------------------------------------------
+
+enum class Correspondence { truth, match };
+// "truth" or "match"; InputError naming --correspondence otherwise.
+Correspondence parse_correspondence(const std::string& name);
+// "10,6,2": positive finite ranges in metres, at most 16, no duplicates; InputError naming
+// --ranges otherwise.
+std::vector<double> parse_ranges(const std::string& text);
+// A range's key in the report: the shortest text that reads back to it ("10", "6", "2.5").
+std::string range_key(double range_m);
+
+struct PointingExperimentRequest {
+  std::optional<std::filesystem::path> scene;
+  std::string camera = "navcam";  // the stereo pair <base>_left / <base>_right (or the left camera's name)
+  int trials = 50;                // per range
+  std::vector<double> ranges{10, 6, 2};
+  std::optional<std::filesystem::path> cal;  // the rover's belief: calibrated rig (default: the true rig)
+  Correspondence correspondence = Correspondence::truth;
+  uint64_t seed = 1;
+  std::filesystem::path out;
+  int spp = 16;       // samples per pixel of every render
+  int window = 128;   // side of the windows rendered around where the target is expected, pixels
+  int patch = 41;     // side of the matched patch, pixels (odd)
+  int threads = 0;
+  bool progress = false;  // progress on stderr
+};
+
+// Runs the experiment; writes OUT/report.json and OUT/landing_errors.png (nothing when the
+// request is bad: everything is validated first) and returns the report.
+nlohmann::json run_pointing_experiment(const PointingExperimentRequest& request);
+
+// The paper's Table VI (rms pixel errors, first and second pointing, Δx and Δy).
+nlohmann::json paper_table_vi();
+
+// Table VI as text: measured figures beside the paper's, one line per range.
+std::string table_vi_text(const nlohmann::json& report);
+
+// ---- image matching (exposed for tests) ----------------------------------------------------
+
+// A window of a grey camera image: pixel (x, y) of the window is (x0 + x, y0 + y) of the image.
+struct GreyWindow {
+  int x0 = 0, y0 = 0, width = 0, height = 0;
+  std::vector<float> v;  // row-major
+  float at(int x, int y) const { return v[static_cast<size_t>(y) * width + x]; }
+};
+
+struct MatchOptions {
+  int half = 20;                // template half-side: (2·half+1)² pixels
+  double min_ncc = 0.5;         // below this the coarse peak is rejected
+  double max_refine_px = 2.5;   // the refined position may move at most this far from the coarse peak
+  int max_iterations = 50;
+  // What the refinement estimates besides the translation: the 2×2 part of the affine warp
+  // (otherwise it stays the predicted one), and a gain and bias (otherwise intensities are taken
+  // as equal: same sensor, exposure and Lambertian shading). A bias makes a shift of a smooth
+  // intensity ramp unobservable, so it is off unless the images differ photometrically.
+  bool affine = true;
+  bool photometric = false;
+  // Both images are smoothed by a Gaussian of this sigma (px) before matching: cubic
+  // interpolation is biased for detail near the pixel pitch, which the smoothing removes (the
+  // same blur on both sides keeps the geometry).
+  double blur_sigma = 1.0;
+};
+
+struct MatchResult {
+  bool ok = false;
+  camera::Vec2d pixel{0, 0};  // in image coordinates: where the template's centre lands
+  double ncc = 0;             // of the coarse peak
+  double refined_ncc = 0;     // of the refined, warped patch
+  std::string reason;         // when !ok
+};
+
+// Finds the patch of `src` centred on `src_pixel` (image coordinates, may be sub-pixel) in `dst`.
+// `predicted` maps src offsets to dst offsets to first order (the local affine warp expected from
+// geometry; identity when unknown). The coarse search is NCC (OpenCV matchTemplate) of the
+// predicted-warped patch over the dst window, restricted to pixels within `band_px` of the
+// polyline `band` (image coordinates; empty: the whole window); the refinement is Gauss-Newton on
+// an affine warp with gain and bias (Lucas-Kanade), on bicubic samples.
+MatchResult match_patch(const GreyWindow& src, const camera::Vec2d& src_pixel, const GreyWindow& dst,
+                        const Eigen::Matrix2d& predicted, const std::vector<camera::Vec2d>& band, double band_px,
+                        const MatchOptions& options = {});
+
+// A subframe of a model: pixel (x, y) of the result is pixel (x0 + x, y0 + y) of `m`, with the
+// given size (cmod_cahv_shift: H -= x0·A, V -= y0·A).
+// x0 and y0 may be fractional (a sub-pixel shift of the whole image).
+camera::CameraModel subframe(const camera::CameraModel& m, double x0, double y0, int width, int height);
+
+}  // namespace mastsim::harness
