@@ -1,6 +1,5 @@
 #pragma once
-// Pixel -> ray without a Newton solve, a square root or a branch on the model kind's details per
-// ray.
+// Pixel -> ray without a Newton solve or a square root per ray.
 //
 // Every model's ray starts from the CAHV ray field w(x, y) = n0 - x·n1 - y·n2 (the cross product
 // (V - yA) × (H - xA), expanded once per camera), which is exact and costs six multiply-adds. With
@@ -14,14 +13,15 @@
 // them once per camera as a quadratic per interval of τ (the interpolant through the exact values
 // at both ends and the middle of the interval; 4096 intervals by default, 200-300 kB) and
 // evaluates them by Horner's rule, P and Q as one SSE2 pair, inline here in the header so ray
-// casters inline the whole lookup (measured: cubics on 4 times fewer intervals, or a batch call,
-// cost more per ray; docs/camera.md).
+// casters inline the whole lookup (measured: cubics on 4 times fewer intervals cost more per ray,
+// and a batch call saved only about 10 %; docs/camera.md).
 //
 // Stated accuracy: the table ray and the exact unprojection (unproject()) agree to 1e-6 px of
 // reprojection and 1e-9 rad of direction over the whole image for CAHV, CAHVOR and CAHVORE
 // (perspective, fish-eye and general), for realistic random models (camera/random_model.hpp) and
-// the flight models in ../shared/ref/flight-models (tests/camera/ray_table_test.cpp; measured
-// error below 1e-10 px, docs/camera.md). measure_error() reports it for any model.
+// the flight models in ../shared/ref/flight-models (tests/camera/ray_table_test.cpp; measured at
+// most 2e-10 px for random and 2e-9 px for flight models, docs/camera.md). measure_error() reports
+// it for any model.
 #include <algorithm>
 #include <cmath>
 #include <vector>
