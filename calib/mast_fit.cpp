@@ -275,11 +275,17 @@ StageOutcome solve_stage(Psi& psi, const std::vector<MastCost>& costs, const std
   so.logging_type = ceres::SILENT;
   so.minimizer_progress_to_stdout = false;
   so.num_threads = 1;
+  so.max_num_consecutive_invalid_steps = 20;
   ceres::Solver::Summary summary;
   ceres::Solve(so, &problem, &summary);
 
   StageOutcome out;
-  out.usable = summary.IsSolutionUsable() &&
+  // Near the minimum of a far-from-linear fit (the 4-parameter model on a tilted mast) a step can
+  // move a point off a camera's image; Ceres then stops with "invalid steps" but keeps the last
+  // accepted ψ, which is what we want.
+  const bool stopped_at_invalid = summary.termination_type == ceres::FAILURE && summary.iterations.size() > 1 &&
+                                  std::isfinite(summary.final_cost);
+  out.usable = (summary.IsSolutionUsable() || stopped_at_invalid) &&
                std::all_of(psi.begin(), psi.end(), [](double v) { return std::isfinite(v); });
   out.converged = summary.termination_type == ceres::CONVERGENCE;
   out.iterations = static_cast<int>(summary.iterations.size());

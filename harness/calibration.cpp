@@ -477,6 +477,10 @@ json calibrate_mast(const CalibrateMastRequest& req) {
   }
   calib::MastFitOptions opt;
   opt.params = req.params;
+  // The board survey's errors make residuals of about a pixel that are systematic per board, not
+  // outliers: a Huber scale of 2 px keeps them in. The four-parameter model's misfit is systematic
+  // too (tens of pixels on a tilted mast), so it is plain least squares, as in the paper.
+  opt.huber_px = req.params == 6 ? 2.0 : 1e4;
   std::string why;
   const auto fit = calib::fit_mast(cams, mobs, opt, &why);
   if (!fit) throw InputError(ds.dir.string(), 0, "mast", "mast calibration failed with " + std::to_string(mobs.size()) + " points: " + why);

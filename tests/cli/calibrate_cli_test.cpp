@@ -1,0 +1,132 @@
+// `mastsim calibrate cameras|mast` on small generated datasets (the Navcam pair: 8 camera-cal
+// items, 10 mast-cal items at two mast poses each, 8 spp), scored against their truth, and bad
+// datasets refused with exit 2.
+#include <nlohmann/json.hpp>
+
+#include "tests/cli/cli_util.hpp"
+
+namespace {
+
+using clitest::CliTest;
+using clitest::Result;
+namespace fs = clitest::fs;
+using clitest::fs::path;
+using nlohmann::json;
+
+const path kPlans = path(MASTSIM_SOURCE_DIR) / "tests" / "data" / "plans";
+
+json read_json(const path& p) { return json::parse(clitest::read_text(p)); }
+
+class CalibrateCli : public CliTest {
+ protected:
+  // A command that must succeed (the dataset command reports on stderr).
+  void must(const std::vector<std::string>& args) {
+    const Result r = run(args);
+    ASSERT_EQ(r.status, 0) << r.err;
+  }
+  // Generates the two small datasets with the given noise and calibrates cameras, then the mast
+  // with 6 and with 4 parameters.
+  void calibrate(const std::string& noise) {
+    const path cal_ds = dir_ / "cal", mast_ds = dir_ / "mast";
+    must({"dataset", "--plan", (kPlans / "navcam-cal-small.json").string(), "--noise", noise, "--out", cal_ds.string()});
+    must({"dataset", "--plan", (kPlans / "navcam-mast-small.json").string(), "--noise", noise, "--out", mast_ds.string()});
+    const Result c = run({"calibrate", "cameras", cal_ds.string(), "--out", (dir_ / "CAL").string()});
+    ASSERT_EQ(c.status, 0) << c.err;
+    const Result m = run({"calibrate", "mast", mast_ds.string(), "--cameras", (dir_ / "CAL").string(), "--out", (dir_ / "CAL").string()});
+    ASSERT_EQ(m.status, 0) << m.err;
+    const Result m4 = run({"calibrate", "mast", mast_ds.string(), "--cameras", (dir_ / "CAL").string(), "--out",
+                           (dir_ / "CAL4").string(), "--params", "4"});
+    ASSERT_EQ(m4.status, 0) << m4.err;
+    cameras_ = read_json(dir_ / "CAL" / "cameras_report.json");
+    mast_ = read_json(dir_ / "CAL" / "mast_report.json");
+    mast4_ = read_json(dir_ / "CAL4" / "mast_report.json");
+    for (const char* f : {"cameras.json", "navcam_left.cahvor", "navcam_right.cahvor", "cameras_summary.md",
+                          "residuals_navcam_left.png", "mast.json", "masthead/navcam_left.cahvor", "mast_summary.md",
+                          "mast_residuals_navcam_right.png"}) {
+      EXPECT_TRUE(fs::is_regular_file(dir_ / "CAL" / f)) << f;
+    }
+  }
+  json cameras_, mast_, mast4_;
+};
+
+TEST_F(CalibrateCli, NoiseFreeRecoversTheMastAndTheModels) {
+  ASSERT_NO_FATAL_FAILURE(calibrate("off"));
+  for (const char* cam : {"navcam_left", "navcam_right"}) {
+    const json& t = cameras_["cameras"][cam]["truth"];
+    // Noise-free images: detection errors of ~0.01 px (tests/calib) are all that is left, so the
+    // model projects like the truth to a few hundredths of a pixel over 1-20 m.
+    EXPECT_LT(t["projection_rms_px"].get<double>(), 0.05) << cam;
+    // The mast projection over the whole pan/tilt range (issue 5: below 0.05 px).
+    EXPECT_LT(mast_["truth"]["projection_rms_px"][cam].get<double>(), 0.05) << cam;
+  }
+  // Issue 5: mast parameters within 0.2 mm and 0.05 mrad of truth.
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_LT(std::abs(mast_["truth"]["translation_error_mm"][i].get<double>()), 0.2) << i;
+    EXPECT_LT(std::abs(mast_["truth"]["rotation_error_mrad"][i].get<double>()), 0.05) << i;
+  }
+}
+
+TEST_F(CalibrateCli, DefaultNoiseGivesTableVInForm) {
+  ASSERT_NO_FATAL_FAILURE(calibrate("default"));
+  for (const char* cam : {"navcam_left", "navcam_right"}) {
+    const json& c = cameras_["cameras"][cam];
+    // Issue 5: frame-aligned projection rms below 0.3 px once the prism frame's error is removed.
+    EXPECT_LT(c["truth"]["projection_rms_px_aligned"].get<double>(), 0.3) << cam;
+    // Without the alignment the prism frame's error (2 mm over 0.5 m: milliradians) dominates.
+    EXPECT_GT(c["truth"]["projection_rms_px"].get<double>(), c["truth"]["projection_rms_px_aligned"].get<double>()) << cam;
+    // The peer ran on the same detections and was scored the same way.
+    EXPECT_TRUE(c["opencv"]["truth"].contains("projection_rms_px_aligned")) << cam;
+    // Table V: six-parameter residuals about a pixel or less, four-parameter ones several times larger.
+    const double r6 = std::hypot(mast_["residual_rms_px"][cam][0].get<double>(), mast_["residual_rms_px"][cam][1].get<double>());
+    const double r4 = std::hypot(mast4_["residual_rms_px"][cam][0].get<double>(), mast4_["residual_rms_px"][cam][1].get<double>());
+    EXPECT_LT(r6, 1.6) << cam;
+    EXPECT_GT(r4, 3 * r6) << cam;
+  }
+  // The error budget names every source, and the board survey dominates the fixed-point error.
+  for (const char* s : {"total_station", "prism_frame", "image", "all"}) {
+    EXPECT_TRUE(cameras_["error_budget"]["sources"].contains(s)) << s;
+  }
+  EXPECT_TRUE(mast_["truth"].contains("rover_frame_error"));
+}
+
+TEST_F(CalibrateCli, BadDatasetsAreRefused) {
+  const path ds = dir_ / "tiny";
+  // Two Navcam items: a calibration needs more boards than that (coplanar, too few detections).
+  clitest::write_text(dir_ / "tiny.json", R"({"mastsim_plan": 1, "name": "tiny", "spp": 4, "items": [
+    {"id": "a", "cameras": ["navcam_left"], "pan_rad": 0, "tilt_rad": -0.1745, "boards": [{"position_m": [3.0, -0.1, -0.6]}]}]})");
+  must({"dataset", "--plan", (dir_ / "tiny.json").string(), "--out", ds.string()});
+  const path out = dir_ / "out";
+  Result r = run({"calibrate", "cameras", ds.string(), "--out", out.string()});
+  EXPECT_EQ(r.status, 2) << r.err;
+  EXPECT_NE(r.err.find("navcam_left: calibration failed"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(out / "cameras_report.json"));
+
+  // A board placed behind the rover is never seen.
+  clitest::write_text(dir_ / "unseen.json", R"({"mastsim_plan": 1, "name": "unseen", "spp": 1, "items": [
+    {"id": "a", "cameras": ["navcam_left"], "pan_rad": 0, "tilt_rad": -0.1745, "boards": [{"position_m": [-4.0, 0, -0.6]}]}]})");
+  must({"dataset", "--plan", (dir_ / "unseen.json").string(), "--out", (dir_ / "unseen").string()});
+  r = run({"calibrate", "cameras", (dir_ / "unseen").string(), "--out", out.string()});
+  clitest::expect_input_error(r, (dir_ / "unseen").string(), 0, "items/a.json", false);
+  EXPECT_NE(r.err.find("never seen"), std::string::npos) << r.err;
+
+  // A corrupted joint log names its line and field.
+  const std::string joints = clitest::read_text(ds / "joints.csv");
+  clitest::write_text(ds / "joints.csv", "item,camera,pan_rad,tilt_rad\na,navcam_left,zero,-0.17\n");
+  r = run({"calibrate", "cameras", ds.string(), "--out", out.string()});
+  clitest::expect_input_error(r, (ds / "joints.csv").string(), 2, "pan_rad", false);
+  clitest::write_text(ds / "joints.csv", joints);
+
+  // A missing image.
+  fs::remove(ds / "images" / "a" / "navcam_left.png");
+  r = run({"calibrate", "cameras", ds.string(), "--out", out.string()});
+  clitest::expect_input_error(r, (ds / "images" / "a" / "navcam_left.png").string(), 0, "image", false);
+
+  // Not a dataset; a mast calibration without a camera calibration.
+  r = run({"calibrate", "cameras", dir_.string(), "--out", out.string()});
+  EXPECT_EQ(r.status, 2);
+  r = run({"calibrate", "mast", ds.string(), "--cameras", (dir_ / "nowhere").string(), "--out", out.string()});
+  EXPECT_EQ(r.status, 2);
+  EXPECT_FALSE(fs::exists(out / "mast_report.json"));
+}
+
+}  // namespace
