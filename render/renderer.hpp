@@ -2,7 +2,7 @@
 // Renders one frame of a World through an exact camera model.
 //
 // Every sample's primary ray comes from the camera model itself (through its RayTable, exact to
-// 1e-11 px). Each pixel takes `spp` stratified, jittered samples, traced by Embree as coherent
+// 2e-9 px measured, 1e-6 px stated and tested). Each pixel takes `spp` stratified, jittered samples, traced by Embree as coherent
 // 16-wide packets; where they disagree (an edge: different objects, or a radiance spread), the
 // pixel gets (2k)² more samples on a finer grid (k = ceil(√spp); at most 32 × 32). Shading: a sun with shadow
 // rays, sky ambient, Lambertian albedo; reflective tape (on boards and bricks) and prisms are
