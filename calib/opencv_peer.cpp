@@ -85,21 +85,46 @@ std::optional<OpenCvCalibration> opencv_calibrate(const io::Dataset& ds, const D
     return fail(std::string("calibrateCamera failed: ") + e.what());
   }
   if (!std::isfinite(out.rms_px)) return fail("calibrateCamera gave a non-finite result");
-  out.k = cv::Matx33d(k);
-  for (int i = 0; i < 5; ++i) out.dist[i] = dist.at<double>(i);
-  // The rover-frame pose: start from the first view (cam_from_board · board_from_rover), then
-  // solvePnP on every dot with the intrinsics held.
+  // The rover-frame model: all the camera's dots as one non-planar view (OpenCV's path for a 3-D
+  // calibration object, which needs an intrinsic guess: the planar views' result), so intrinsics
+  // and pose are refined together on exactly the points the CAHVOR fit uses. The pose starts from
+  // the first view (cam_from_board · board_from_rover).
   const Rigid3 cam_from_board = from_rvec(cv::Vec3d(rvecs[0]), cv::Vec3d(tvecs[0]));
   const Rigid3 start = cam_from_board * rover_from_board[0].inverse();
   cv::Vec3d rvec, tvec(start.translation.x(), start.translation.y(), start.translation.z());
   cv::Rodrigues(to_cv(start.rotation), rvec);
   try {
     cv::solvePnP(all_p, all_q, k, dist, rvec, tvec, true, cv::SOLVEPNP_ITERATIVE);
-    cv::solvePnPRefineLM(all_p, all_q, k, dist, rvec, tvec,
-                         cv::TermCriteria(cv::TermCriteria::COUNT + cv::TermCriteria::EPS, 100, 1e-12));
+    std::vector<std::vector<cv::Point3f>> obj3(1);
+    std::vector<std::vector<cv::Point2f>> img3(1);
+    for (size_t i = 0; i < all_p.size(); ++i) {
+      obj3[0].emplace_back(static_cast<float>(all_p[i].x), static_cast<float>(all_p[i].y), static_cast<float>(all_p[i].z));
+      img3[0].emplace_back(static_cast<float>(all_q[i].x), static_cast<float>(all_q[i].y));
+    }
+    // Float object points lose precision far from the origin: express them about their centroid.
+    cv::Point3d centre(0, 0, 0);
+    for (const auto& p3 : all_p) centre += p3;
+    centre *= 1.0 / static_cast<double>(all_p.size());
+    for (size_t i = 0; i < all_p.size(); ++i) {
+      obj3[0][i] = cv::Point3f(static_cast<float>(all_p[i].x - centre.x), static_cast<float>(all_p[i].y - centre.y),
+                               static_cast<float>(all_p[i].z - centre.z));
+    }
+    // t' = t + R·centre for the shifted points.
+    cv::Matx33d r;
+    cv::Rodrigues(rvec, r);
+    const cv::Vec3d shift = r * cv::Vec3d(centre.x, centre.y, centre.z);
+    std::vector<cv::Mat> rv{cv::Mat(rvec)}, tv{cv::Mat(tvec + shift)};
+    out.rms_px = cv::calibrateCamera(obj3, img3, cv::Size(cal.spec.width, cal.spec.height), k, dist, rv, tv,
+                                     cv::CALIB_USE_INTRINSIC_GUESS,
+                                     cv::TermCriteria(cv::TermCriteria::COUNT + cv::TermCriteria::EPS, 200, 1e-12));
+    rvec = cv::Vec3d(rv[0]);
+    cv::Rodrigues(rvec, r);
+    tvec = cv::Vec3d(tv[0]) - r * cv::Vec3d(centre.x, centre.y, centre.z);
   } catch (const cv::Exception& e) {
-    return fail(std::string("solvePnP failed: ") + e.what());
+    return fail(std::string("OpenCV failed: ") + e.what());
   }
+  out.k = cv::Matx33d(k);
+  for (int i = 0; i < 5; ++i) out.dist[i] = dist.at<double>(i);
   out.cam_from_rover = from_rvec(rvec, tvec);
   double sum = 0;
   int n = 0;
