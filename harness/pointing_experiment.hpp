@@ -103,7 +103,7 @@ struct GreyWindow {
 struct MatchOptions {
   int half = 20;                // template half-side: (2·half+1)² pixels
   double min_ncc = 0.5;         // below this the coarse peak is rejected
-  double max_refine_px = 2.5;   // the refined position may move at most this far from the coarse peak
+  double max_refine_px = 4;     // the refined position may move at most this far from the coarse peak
   int max_iterations = 50;
   // What the refinement estimates besides the translation: the 2×2 part of the affine warp
   // (otherwise it stays the predicted one), and a gain and bias (otherwise intensities are taken
