@@ -1006,12 +1006,17 @@ class Experiment {
         }
         p.series.push_back(std::move(s));
       }
-      if (n > 0 && s2 > 0) p.circles.push_back({{0, 0}, std::sqrt(s2 / n), "rms " + fmt("%.3g", std::sqrt(s2 / n)) + " px"});
+      if (n > 0 && s2 > 0) {
+        // The rms circle; its value goes into the title (a label beside the circle could fall
+        // outside the plot area).
+        p.circles.push_back({{0, 0}, std::sqrt(s2 / n), ""});
+        p.title += " (rms " + fmt("%.3g", std::sqrt(s2 / n)) + " px)";
+      }
       return plot::render_scatter(p);
     };
-    const plot::Image top = plot::hconcat({panel("first pointing: exact landing", first), panel("second pointing: exact landing", second)});
-    const plot::Image bottom = plot::hconcat({panel("first pointing: detected landing", first_det),
-                                              panel("second pointing: detected landing", second_det)});
+    const plot::Image top = plot::hconcat({panel("first pointing, exact", first), panel("second pointing, exact", second)});
+    const plot::Image bottom = plot::hconcat({panel("first pointing, detected", first_det),
+                                              panel("second pointing, detected", second_det)});
     plot::Image both;
     both.width = std::max(top.width, bottom.width);
     both.height = top.height + bottom.height;
