@@ -73,7 +73,7 @@ foreach(f ${plan_files})
   string(APPEND builtin_plans "{\"${plan_name}\", R\"mastsim_plan(${plan_text})mastsim_plan\"},\n")
 endforeach()
 file(CONFIGURE OUTPUT ${PROJECT_BINARY_DIR}/generated/scenes/builtin_plans.inc CONTENT "${builtin_plans}" @ONLY)
-mastsim_library(scenes DEPS mastsim_rover nlohmann_json::nlohmann_json)
+mastsim_library(scenes DEPS mastsim_io nlohmann_json::nlohmann_json)
 # glTF I/O: tinygltf (with nlohmann json) and stb_image/stb_image_write, header-only; their
 # implementations are compiled once, in scenes/gltf.cpp. tiny_gltf.h includes <stb_image.h>.
 find_path(MASTSIM_TINYGLTF_INCLUDE_DIR tiny_gltf.h REQUIRED)

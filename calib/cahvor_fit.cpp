@@ -8,19 +8,7 @@
 
 #include <Eigen/Dense>
 
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wshadow"
-#pragma GCC diagnostic ignored "-Wpedantic"
-#include <ceres/autodiff_cost_function.h>
-#include <ceres/dynamic_autodiff_cost_function.h>
-#include <ceres/covariance.h>
-#include <ceres/loss_function.h>
-#include <ceres/manifold.h>
-#include <ceres/problem.h>
-#include <ceres/rotation.h>
-#include <ceres/solver.h>
-#include <ceres/sphere_manifold.h>
-#pragma GCC diagnostic pop
+#include "calib/ceres_util.hpp"
 
 namespace mastsim::calib {
 
@@ -142,6 +130,36 @@ struct StageOutcome {
   std::string message;
 };
 
+// Covariance of the model's parameter blocks (file order) from a solved problem, with any other
+// blocks (board poses) marginalised; NaN when Ceres cannot compute it.
+bool model_covariance(ceres::Problem& problem, State& s, Eigen::MatrixXd* covariance) {
+  ceres::Covariance::Options co;
+  co.algorithm_type = ceres::DENSE_SVD;
+  co.null_space_rank = -1;
+  co.min_reciprocal_condition_number = 1e-14;
+  co.num_threads = 1;
+  ceres::Covariance cov(co);
+  std::vector<std::pair<const double*, const double*>> pairs;
+  for (int i = 0; i < s.num_blocks(); ++i) {
+    for (int j = i; j < s.num_blocks(); ++j) pairs.emplace_back(s.block(i), s.block(j));
+  }
+  const int n = 3 * s.num_blocks();
+  covariance->setZero(n, n);
+  if (!cov.Compute(pairs, &problem)) {
+    covariance->setConstant(std::numeric_limits<double>::quiet_NaN());
+    return false;
+  }
+  for (int i = 0; i < s.num_blocks(); ++i) {
+    for (int j = i; j < s.num_blocks(); ++j) {
+      Eigen::Matrix<double, 3, 3, Eigen::RowMajor> blk;
+      cov.GetCovarianceBlock(s.block(i), s.block(j), blk.data());
+      covariance->block<3, 3>(3 * i, 3 * j) = blk;
+      covariance->block<3, 3>(3 * j, 3 * i) = blk.transpose();
+    }
+  }
+  return true;
+}
+
 // One Levenberg-Marquardt solve over the points in `use` with the blocks in `free` varied.
 StageOutcome solve_stage(State& s, const std::vector<Vec3d>& p, const std::vector<Vec2d>& q,
                          const std::vector<int>& use, const std::array<bool, kNumBlocks>& free,
@@ -178,15 +196,7 @@ StageOutcome solve_stage(State& s, const std::vector<Vec3d>& p, const std::vecto
     }
   }
 
-  ceres::Solver::Options so;
-  so.linear_solver_type = ceres::DENSE_QR;
-  so.max_num_iterations = opt.max_iterations;
-  so.function_tolerance = 1e-16;
-  so.gradient_tolerance = 1e-16;
-  so.parameter_tolerance = 1e-15;
-  so.logging_type = ceres::SILENT;
-  so.minimizer_progress_to_stdout = false;
-  so.num_threads = 1;
+  const ceres::Solver::Options so = detail::solver_options(opt.max_iterations, ceres::DENSE_QR);
   ceres::Solver::Summary summary;
   ceres::Solve(so, &problem, &summary);
 
@@ -199,31 +209,7 @@ StageOutcome solve_stage(State& s, const std::vector<Vec3d>& p, const std::vecto
   out.message = summary.message;
   if (!out.usable || !covariance) return out;
 
-  ceres::Covariance::Options co;
-  co.algorithm_type = ceres::DENSE_SVD;
-  co.null_space_rank = -1;
-  co.min_reciprocal_condition_number = 1e-14;
-  co.num_threads = 1;
-  ceres::Covariance cov(co);
-  std::vector<std::pair<const double*, const double*>> pairs;
-  for (int i = 0; i < s.num_blocks(); ++i) {
-    for (int j = i; j < s.num_blocks(); ++j) pairs.emplace_back(s.block(i), s.block(j));
-  }
-  const int n = 3 * s.num_blocks();
-  covariance->setZero(n, n);
-  if (!cov.Compute(pairs, &problem)) {
-    out.message = "covariance computation failed";
-    covariance->setConstant(std::numeric_limits<double>::quiet_NaN());
-    return out;
-  }
-  for (int i = 0; i < s.num_blocks(); ++i) {
-    for (int j = i; j < s.num_blocks(); ++j) {
-      Eigen::Matrix<double, 3, 3, Eigen::RowMajor> blk;
-      cov.GetCovarianceBlock(s.block(i), s.block(j), blk.data());
-      covariance->block<3, 3>(3 * i, 3 * j) = blk;
-      covariance->block<3, 3>(3 * j, 3 * i) = blk.transpose();
-    }
-  }
+  if (!model_covariance(problem, s, covariance)) out.message = "covariance computation failed";
   return out;
 }
 
@@ -567,14 +553,7 @@ std::optional<BoardFitResult> fit_model_with_boards(const std::vector<Vec3d>& do
     problem.SetManifold(s.block(kA), new ceres::SphereManifold<3>());
     problem.SetManifold(s.block(kO), new ceres::SphereManifold<3>());
     if (options.fix_rho0) problem.SetManifold(s.block(kR), new ceres::SubsetManifold(3, {0}));
-    ceres::Solver::Options so;
-    so.linear_solver_type = ceres::DENSE_SCHUR;
-    so.max_num_iterations = options.max_iterations;
-    so.function_tolerance = 1e-14;
-    so.gradient_tolerance = 1e-14;
-    so.parameter_tolerance = 1e-13;
-    so.logging_type = ceres::SILENT;
-    so.num_threads = 1;
+    const ceres::Solver::Options so = detail::solver_options(options.max_iterations, ceres::DENSE_SCHUR, 1e-14);
     ceres::Solver::Summary summary;
     ceres::Solve(so, &problem, &summary);
     iterations += static_cast<int>(summary.iterations.size());
@@ -604,29 +583,7 @@ std::optional<BoardFitResult> fit_model_with_boards(const std::vector<Vec3d>& do
     const bool settled = std::abs(new_sigma - sigma_px) < 0.05 * sigma_px;
     sigma_px = new_sigma;
     if (settled || pass == 2) {
-      ceres::Covariance::Options co;
-      co.algorithm_type = ceres::DENSE_SVD;
-      co.null_space_rank = -1;
-      co.min_reciprocal_condition_number = 1e-14;
-      ceres::Covariance c(co);
-      std::vector<std::pair<const double*, const double*>> pairs;
-      for (int i = 0; i < s.num_blocks(); ++i) {
-        for (int j = i; j < s.num_blocks(); ++j) pairs.emplace_back(s.block(i), s.block(j));
-      }
-      const int np = 3 * s.num_blocks();
-      cov.setZero(np, np);
-      if (c.Compute(pairs, &problem)) {
-        for (int i = 0; i < s.num_blocks(); ++i) {
-          for (int j = i; j < s.num_blocks(); ++j) {
-            Eigen::Matrix<double, 3, 3, Eigen::RowMajor> blk;
-            c.GetCovarianceBlock(s.block(i), s.block(j), blk.data());
-            cov.block<3, 3>(3 * i, 3 * j) = blk;
-            cov.block<3, 3>(3 * j, 3 * i) = blk.transpose();
-          }
-        }
-      } else {
-        cov.setConstant(std::numeric_limits<double>::quiet_NaN());
-      }
+      model_covariance(problem, s, &cov);
       break;
     }
   }

@@ -1,66 +1,30 @@
 #include "calib/calibration_files.hpp"
 
 #include <cmath>
-#include <fstream>
-#include <nlohmann/json.hpp>
-#include <sstream>
 
 #include "camera/model_file.hpp"
 #include "camera/move.hpp"
 #include "core/error.hpp"
+#include "io/json.hpp"
 
 namespace mastsim::calib {
 namespace fs = std::filesystem;
-using nlohmann::json;
+using io::json;
 
 namespace {
 
 constexpr int kFormat = 1;
 
-json vec_json(const Vec3d& v) { return {v.x(), v.y(), v.z()}; }
-
-json rigid_json(const Rigid3& t) {
-  json r = json::array();
-  for (int i = 0; i < 3; ++i) r.push_back({t.rotation(i, 0), t.rotation(i, 1), t.rotation(i, 2)});
-  return {{"rotation", r}, {"translation", vec_json(t.translation)}};
-}
+using io::JsonNode;
+using io::rigid_json;
+using io::vec_json;
 
 std::string mount_name(rover::Mount m) { return m == rover::Mount::masthead ? "masthead" : "body"; }
 
-json read_json(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  if (!in) throw InputError(p.string(), 0, p.filename().string(), "cannot be read (missing?)");
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  try {
-    return json::parse(ss.str());
-  } catch (const json::exception& e) {
-    throw InputError(p.string(), 0, "json", std::string("not valid JSON: ") + e.what());
-  }
-}
-
-double number(const json& j, const fs::path& file, const std::string& path) {
-  if (!j.is_number() || !std::isfinite(j.get<double>())) throw InputError(file.string(), 0, path, "must be a finite number");
-  return j.get<double>();
-}
-
-const json& member(const json& j, const std::string& key, const fs::path& file, const std::string& path) {
-  if (!j.is_object() || !j.contains(key)) throw InputError(file.string(), 0, path.empty() ? key : path + "." + key, "missing");
-  return j.at(key);
-}
-
-Vec3d vec3(const json& j, const fs::path& file, const std::string& path) {
-  if (!j.is_array() || j.size() != 3) throw InputError(file.string(), 0, path, "must be [x, y, z]");
-  return {number(j[0], file, path), number(j[1], file, path), number(j[2], file, path)};
-}
-
 // A model file named in a JSON file, relative to the calibration folder, kept inside it.
-camera::CameraModel model_at(const fs::path& dir, const json& j, const fs::path& file, const std::string& path) {
-  if (!j.is_string()) throw InputError(file.string(), 0, path, "must be a model file name");
-  const fs::path rel(j.get<std::string>());
-  if (rel.is_absolute() || rel.lexically_normal().string().rfind("..", 0) == 0) {
-    throw InputError(file.string(), 0, path, "must be a path inside the calibration folder");
-  }
+camera::CameraModel model_at(const fs::path& dir, const JsonNode& n) {
+  const fs::path rel(n.string());
+  if (rel.is_absolute() || rel.lexically_normal().string().rfind("..", 0) == 0) n.fail("must be a path inside the calibration folder");
   return camera::read_model_file(dir / rel);
 }
 
@@ -124,68 +88,61 @@ std::map<std::string, std::string> mast_calibration_files(const CalibratedMast& 
 }
 
 std::vector<CalibratedCamera> read_camera_calibration(const fs::path& dir) {
-  const fs::path file = dir / "cameras.json";
-  const json j = read_json(file);
-  if (!member(j, "mastsim_calibration", file, "").is_number_integer() || j["mastsim_calibration"].get<int>() != kFormat) {
-    throw InputError(file.string(), 0, "mastsim_calibration", "not a calibration file of this format version");
+  const std::string file = (dir / "cameras.json").string();
+  const json j = io::read_json_file(file);
+  const JsonNode root(j, "", file);
+  root.require_object();
+  if (root.at("mastsim_calibration").integer(0, 1000) != kFormat) {
+    root.at("mastsim_calibration").fail("not a calibration file of this format version");
   }
-  const json& cams = member(j, "cameras", file, "");
-  if (!cams.is_object() || cams.empty()) throw InputError(file.string(), 0, "cameras", "must name at least one camera");
+  const JsonNode cams = root.at("cameras");
+  cams.require_object();
+  if (cams.size() == 0) cams.fail("must name at least one camera");
+  const JsonNode frames = root.at("rover_frames");
+  frames.require_array();
   std::vector<CalibratedCamera> out;
-  for (auto it = cams.begin(); it != cams.end(); ++it) {
-    const std::string path = "cameras." + it.key();
-    CalibratedCamera c;
-    c.name = it.key();
-    const json& mount = member(it.value(), "mount", file, path);
-    if (mount != "masthead" && mount != "body") throw InputError(file.string(), 0, path + ".mount", "must be 'masthead' or 'body'");
-    c.mount = mount == "masthead" ? rover::Mount::masthead : rover::Mount::body;
-    c.pan = number(member(it.value(), "pan_rad", file, path), file, path + ".pan_rad");
-    c.tilt = number(member(it.value(), "tilt_rad", file, path), file, path + ".tilt_rad");
-    c.model_in_rover = model_at(dir, member(it.value(), "model", file, path), file, path + ".model");
-    const json& f = member(it.value(), "rover_frame", file, path);
-    const json& frames = member(j, "rover_frames", file, "");
-    if (!f.is_number_integer() || !frames.is_array() || f.get<int>() < 0 || f.get<size_t>() >= frames.size()) {
-      throw InputError(file.string(), 0, path + ".rover_frame", "must index rover_frames");
-    }
-    const std::string fp = "rover_frames[" + std::to_string(f.get<int>()) + "].rover_from_station";
-    const json& t = member(frames[f.get<size_t>()], "rover_from_station", file, "rover_frames");
-    const json& rot = member(t, "rotation", file, fp);
-    if (!rot.is_array() || rot.size() != 3) throw InputError(file.string(), 0, fp + ".rotation", "must be 3x3");
-    for (int r = 0; r < 3; ++r) {
-      const Vec3d row = vec3(rot[static_cast<size_t>(r)], file, fp + ".rotation");
-      c.rover_from_station.rotation.row(r) = row.transpose();
-    }
-    c.rover_from_station.translation = vec3(member(t, "translation", file, fp), file, fp + ".translation");
-    out.push_back(std::move(c));
+  for (auto it = cams.raw().begin(); it != cams.raw().end(); ++it) {
+    const JsonNode c = cams.at(it.key().c_str());
+    CalibratedCamera cc;
+    cc.name = it.key();
+    const std::string mount = c.at("mount").string();
+    if (mount != "masthead" && mount != "body") c.at("mount").fail("must be 'masthead' or 'body'");
+    cc.mount = mount == "masthead" ? rover::Mount::masthead : rover::Mount::body;
+    cc.pan = c.at("pan_rad").number();
+    cc.tilt = c.at("tilt_rad").number();
+    cc.model_in_rover = model_at(dir, c.at("model"));
+    const int f = c.at("rover_frame").integer(0, static_cast<int>(frames.size()) - 1);
+    cc.rover_from_station = frames.at(static_cast<size_t>(f)).at("rover_from_station").rigid();
+    out.push_back(std::move(cc));
   }
   return out;
 }
 
 CalibratedMast read_mast_calibration(const fs::path& dir) {
-  const fs::path file = dir / "mast.json";
-  const json j = read_json(file);
-  if (!member(j, "mastsim_mast", file, "").is_number_integer() || j["mastsim_mast"].get<int>() != kFormat) {
-    throw InputError(file.string(), 0, "mastsim_mast", "not a mast calibration file of this format version");
-  }
+  const std::string file = (dir / "mast.json").string();
+  const json j = io::read_json_file(file);
+  const JsonNode root(j, "", file);
+  root.require_object();
+  if (root.at("mastsim_mast").integer(0, 1000) != kFormat) root.at("mastsim_mast").fail("not a mast calibration file of this format version");
   CalibratedMast m;
-  const json& params = member(j, "params", file, "");
-  if (params != 6 && params != 4) throw InputError(file.string(), 0, "params", "must be 6 or 4");
-  m.params = params.get<int>();
-  m.mast.translation = vec3(member(j, "translation_m", file, ""), file, "translation_m");
-  m.mast.rotation = vec3(member(j, "rotation_rad", file, ""), file, "rotation_rad");
-  m.mast.pan_offset = number(member(j, "pan_offset_rad", file, ""), file, "pan_offset_rad");
-  m.mast.tilt_offset = number(member(j, "tilt_offset_rad", file, ""), file, "tilt_offset_rad");
-  const json& cov = member(j, "covariance", file, "");
-  if (!cov.is_array() || cov.size() != 6) throw InputError(file.string(), 0, "covariance", "must be 6x6");
-  for (int r = 0; r < 6; ++r) {
-    if (!cov[static_cast<size_t>(r)].is_array() || cov[static_cast<size_t>(r)].size() != 6) {
-      throw InputError(file.string(), 0, "covariance", "must be 6x6");
-    }
-    for (int c = 0; c < 6; ++c) m.covariance(r, c) = number(cov[static_cast<size_t>(r)][static_cast<size_t>(c)], file, "covariance");
+  m.params = root.at("params").integer(4, 6);
+  if (m.params == 5) root.at("params").fail("must be 6 or 4");
+  m.mast.translation = root.at("translation_m").vec3();
+  m.mast.rotation = root.at("rotation_rad").vec3();
+  m.mast.pan_offset = root.at("pan_offset_rad").number();
+  m.mast.tilt_offset = root.at("tilt_offset_rad").number();
+  const JsonNode cov = root.at("covariance");
+  cov.require_array();
+  if (cov.size() != 6) cov.fail("must be 6x6");
+  for (size_t r = 0; r < 6; ++r) {
+    const JsonNode row = cov.at(r);
+    row.require_array();
+    if (row.size() != 6) row.fail("must be 6 numbers");
+    for (size_t c = 0; c < 6; ++c) m.covariance(static_cast<int>(r), static_cast<int>(c)) = row.at(c).number();
   }
-  const json& cams = member(j, "cameras", file, "");
-  if (!cams.is_object()) throw InputError(file.string(), 0, "cameras", "must be an object");
-  for (auto it = cams.begin(); it != cams.end(); ++it) m.model_in_masthead[it.key()] = model_at(dir, it.value(), file, "cameras." + it.key());
+  const JsonNode cams = root.at("cameras");
+  cams.require_object();
+  for (auto it = cams.raw().begin(); it != cams.raw().end(); ++it) m.model_in_masthead[it.key()] = model_at(dir, cams.at(it.key().c_str()));
   return m;
 }
 

@@ -161,26 +161,20 @@ CameraCalibration calibrate_camera(const io::Dataset& ds, const DatasetObservati
     for (const auto& d : im.dots) {
       auto b = index.find(d.board);
       if (b == index.end()) {
-        const io::BoardDrawing& drawing = *std::find_if(it.boards.begin(), it.boards.end(),
-                                                        [&](const io::BoardDrawing& x) { return x.name == d.board; });
         BoardPrior prior;
         prior.rover_from_board = obs.boards[im.item].at(d.board).rover_from_board;
         prior.sigma_m = std::max(ds.station_noise_m, 1e-4);  // a noise-free survey still rounds: 0.1 mm floor
-        for (const auto& s : it.shots) {
-          const auto t = drawing.tapes_in_board.find(s.target);
-          if (t == drawing.tapes_in_board.end()) continue;
-          prior.tapes_in_board.push_back(t->second);
-          prior.tapes_in_rover.push_back(rover_from_station * s.xyz_in_station);
+        for (const auto& [in_board, in_station] : measured_tapes(it.board(d.board), it.shots)) {
+          prior.tapes_in_board.push_back(in_board);
+          prior.tapes_in_rover.push_back(rover_from_station * in_station);
         }
         b = index.emplace(d.board, static_cast<int>(cal.boards.size())).first;
         cal.boards.push_back(std::move(prior));
         cal.board_ids.emplace_back(im.item, d.board);
       }
-      const io::BoardDrawing& drawing = *std::find_if(it.boards.begin(), it.boards.end(),
-                                                      [&](const io::BoardDrawing& x) { return x.name == d.board; });
       cal.p.push_back(d.p_in_rover);
       cal.q.push_back(d.uv);
-      cal.dots_in_board.push_back(drawing.dot_in_board(d.row, d.col));
+      cal.dots_in_board.push_back(it.board(d.board).dot_in_board(d.row, d.col));
       cal.board_of.push_back(b->second);
       cal.dot_ids.push_back(d.board + "/dot/" + std::to_string(d.row) + "/" + std::to_string(d.col));
     }

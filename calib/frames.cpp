@@ -8,7 +8,6 @@
 
 namespace mastsim::calib {
 
-using geometry::Vec3d;
 
 namespace {
 
@@ -90,14 +89,21 @@ RoverFrames rover_frames(const io::Dataset& ds) {
   return out;
 }
 
+std::vector<std::pair<Vec3d, Vec3d>> measured_tapes(const io::BoardDrawing& board, const std::vector<io::StationShot>& shots) {
+  std::vector<std::pair<Vec3d, Vec3d>> out;
+  for (const auto& s : shots) {
+    const auto t = board.tapes_in_board.find(s.target);
+    if (t != board.tapes_in_board.end()) out.emplace_back(t->second, s.xyz_in_station);
+  }
+  return out;
+}
+
 std::optional<BoardPose> board_pose(const io::BoardDrawing& board, const std::vector<io::StationShot>& shots,
                                     const Rigid3& rover_from_station, std::string* why) {
   std::vector<Vec3d> in_board, in_rover;
-  for (const auto& s : shots) {
-    const auto t = board.tapes_in_board.find(s.target);
-    if (t == board.tapes_in_board.end()) continue;
-    in_board.push_back(t->second);
-    in_rover.push_back(rover_from_station * s.xyz_in_station);
+  for (const auto& [b, st] : measured_tapes(board, shots)) {
+    in_board.push_back(b);
+    in_rover.push_back(rover_from_station * st);
   }
   if (in_board.size() < 3) {
     if (why) *why = "board " + board.name + ": " + std::to_string(in_board.size()) + " of its tapes measured, needs 3";

@@ -20,6 +20,7 @@
 namespace mastsim::calib {
 
 using geometry::Rigid3;
+using geometry::Vec3d;
 
 inline constexpr double kSameStationFactor = 7.0;
 
@@ -44,6 +45,10 @@ struct BoardPose {
   double rms_residual_m = 0;  // tape fit residual
   int tapes = 0;
 };
+
+// The board's tapes that the station measured: (position in the board frame, measured position in
+// the station frame), in the order of the shots.
+std::vector<std::pair<Vec3d, Vec3d>> measured_tapes(const io::BoardDrawing& board, const std::vector<io::StationShot>& shots);
 
 // The board's pose from its measured tapes. No value (reason in *why) with fewer than three tapes
 // measured (the others were out of the station's sight) or collinear ones.

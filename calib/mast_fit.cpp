@@ -15,18 +15,7 @@
 #include "camera/internal.hpp"
 #include "camera/move.hpp"
 
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wshadow"
-#pragma GCC diagnostic ignored "-Wpedantic"
-#include <ceres/autodiff_cost_function.h>
-#include <ceres/covariance.h>
-#include <ceres/crs_matrix.h>
-#include <ceres/jet.h>
-#include <ceres/loss_function.h>
-#include <ceres/manifold.h>
-#include <ceres/problem.h>
-#include <ceres/solver.h>
-#pragma GCC diagnostic pop
+#include "calib/ceres_util.hpp"
 
 namespace mastsim::calib {
 
@@ -266,15 +255,7 @@ StageOutcome solve_stage(Psi& psi, const std::vector<MastCost>& costs, const std
   }
   if (opt.params == 4) problem.SetManifold(psi.data(), new ceres::SubsetManifold(6, {3, 4}));
 
-  ceres::Solver::Options so;
-  so.linear_solver_type = ceres::DENSE_QR;
-  so.max_num_iterations = opt.max_iterations;
-  so.function_tolerance = 1e-16;
-  so.gradient_tolerance = 1e-16;
-  so.parameter_tolerance = 1e-15;
-  so.logging_type = ceres::SILENT;
-  so.minimizer_progress_to_stdout = false;
-  so.num_threads = 1;
+  ceres::Solver::Options so = detail::solver_options(opt.max_iterations, ceres::DENSE_QR);
   so.max_num_consecutive_invalid_steps = 20;
   ceres::Solver::Summary summary;
   ceres::Solve(so, &problem, &summary);

@@ -44,7 +44,6 @@ std::optional<OpenCvCalibration> opencv_calibrate(const io::Dataset& ds, const D
   for (const size_t k : cal.images) {
     const ImageObservations& im = obs.images[k];
     std::map<std::string, size_t> view_of;
-    std::vector<size_t> views;
     for (const auto& d : im.dots) {
       auto v = view_of.find(d.board);
       if (v == view_of.end()) {
@@ -52,13 +51,8 @@ std::optional<OpenCvCalibration> opencv_calibrate(const io::Dataset& ds, const D
         object.emplace_back();
         image.emplace_back();
         rover_from_board.push_back(obs.boards[im.item].at(d.board).rover_from_board);
-        views.push_back(v->second);
       }
-      const io::BoardDrawing* drawing = nullptr;
-      for (const auto& b : ds.items[im.item].boards) {
-        if (b.name == d.board) drawing = &b;
-      }
-      const Vec3d pb = drawing->dot_in_board(d.row, d.col);
+      const Vec3d pb = ds.items[im.item].board(d.board).dot_in_board(d.row, d.col);
       object[v->second].emplace_back(static_cast<float>(pb.x()), static_cast<float>(pb.y()), 0.f);
       image[v->second].emplace_back(static_cast<float>(d.uv.x()), static_cast<float>(d.uv.y()));
       all_p.emplace_back(d.p_in_rover.x(), d.p_in_rover.y(), d.p_in_rover.z());

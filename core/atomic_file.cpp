@@ -8,6 +8,7 @@
 #include <cstring>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 namespace mastsim {
 
@@ -47,6 +48,27 @@ void write_file_atomic(const std::filesystem::path& path, std::string_view conte
     ::unlink(tmpl.c_str());
     throw std::runtime_error(path.string() + ": rename failed: " + reason);
   }
+}
+
+bool is_atomic_temporary(const std::filesystem::path& path) {
+  const std::string name = path.filename().string();
+  const size_t tag = name.rfind(".tmp.");
+  if (name.size() < 2 || name[0] != '.' || tag == std::string::npos || tag < 2) return false;
+  // mkstemp's six characters follow the tag (then the image writers' extension, if any).
+  const std::string rest = name.substr(tag + 5);
+  return rest.size() >= 6 && (rest.size() == 6 || rest[6] == '.');
+}
+
+int remove_atomic_temporaries(const std::filesystem::path& dir) {
+  int removed = 0;
+  std::error_code ec;
+  std::vector<std::filesystem::path> found;
+  for (auto it = std::filesystem::recursive_directory_iterator(dir, ec); !ec && it != std::filesystem::recursive_directory_iterator();
+       it.increment(ec)) {
+    if (it->is_regular_file(ec) && is_atomic_temporary(it->path())) found.push_back(it->path());
+  }
+  for (const auto& p : found) removed += std::filesystem::remove(p, ec) ? 1 : 0;
+  return removed;
 }
 
 }  // namespace mastsim

@@ -10,4 +10,11 @@ namespace mastsim {
 // and leaves no temporary file behind.
 void write_file_atomic(const std::filesystem::path& path, std::string_view contents);
 
+// A temporary file of an atomic write, named ".<target>.tmp.XXXXXX[.ext]" in the target's folder
+// (write_file_atomic, and io's image writers); one is left only when the process was killed.
+bool is_atomic_temporary(const std::filesystem::path& path);
+// Removes every such leftover under `dir` (recursively); returns how many. Only for a folder no
+// other process is writing into.
+int remove_atomic_temporaries(const std::filesystem::path& dir);
+
 }  // namespace mastsim

@@ -1,9 +1,6 @@
 #include "harness/calib_scoring.hpp"
 
 #include <cmath>
-#include <fstream>
-#include <nlohmann/json.hpp>
-#include <sstream>
 
 #include <Eigen/Geometry>
 
@@ -17,37 +14,13 @@
 #include "camera/model_file.hpp"
 #include "camera/move.hpp"
 #include "core/error.hpp"
+#include "io/json.hpp"
 
 namespace mastsim::harness {
 namespace fs = std::filesystem;
-using nlohmann::json;
+using io::json;
 
 namespace {
-
-// Reads a truth JSON file; any missing or mistyped field becomes an InputError naming the file.
-template <class F>
-auto with_json(const fs::path& p, F f) {
-  std::ifstream in(p, std::ios::binary);
-  if (!in) throw InputError(p.string(), 0, p.filename().string(), "cannot be read (missing?)");
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  try {
-    return f(json::parse(ss.str()));
-  } catch (const json::exception& e) {
-    throw InputError(p.string(), 0, "json", e.what());
-  }
-}
-
-Vec3d vec3(const json& j) { return {j.at(0).get<double>(), j.at(1).get<double>(), j.at(2).get<double>()}; }
-
-Rigid3 rigid(const json& j) {
-  Rigid3 t;
-  for (int r = 0; r < 3; ++r) {
-    for (int c = 0; c < 3; ++c) t.rotation(r, c) = j.at("rotation").at(static_cast<size_t>(r)).at(static_cast<size_t>(c)).get<double>();
-  }
-  t.translation = vec3(j.at("translation"));
-  return t;
-}
 
 // Residual of one grid point under the alignment (angle-axis, translation).
 struct AlignCost {
@@ -76,39 +49,46 @@ camera::CameraModel DatasetTruth::model_in_rover(const io::Dataset& ds, const st
 
 std::map<std::string, DatasetTruth::Dot> DatasetTruth::dots(const io::Dataset& ds, size_t item,
                                                            const std::string& camera) const {
-  const fs::path p = ds.dir / "truth" / ds.items[item].id / (camera + ".json");
+  const std::string file = (ds.dir / "truth" / ds.items[item].id / (camera + ".json")).string();
+  const json j = io::read_json_file(file);
+  const io::JsonNode features = io::JsonNode(j, "", file).at("features");
   const Rigid3 rover_from_site = items[item].site_from_rover.inverse();
-  return with_json(p, [&](const json& j) {
-    std::map<std::string, Dot> out;
-    for (const auto& f : j.at("features")) {
-      if (f.at("kind") != "dot" || !f.at("visible").get<bool>() || !f.at("in_frame").get<bool>() || f.at("uv").is_null()) continue;
-      out[f.at("id").get<std::string>()] = {Vec2d(f.at("uv").at(0).get<double>(), f.at("uv").at(1).get<double>()),
-                                            rover_from_site * vec3(f.at("xyz"))};
+  std::map<std::string, Dot> out;
+  for (size_t k = 0; k < features.size(); ++k) {
+    const io::JsonNode f = features.at(k);
+    if (f.at("kind").string() != "dot" || !f.boolean("visible", false) || !f.boolean("in_frame", false) ||
+        f.at("uv").raw().is_null()) {
+      continue;
     }
-    return out;
-  });
+    const io::JsonNode uv = f.at("uv");
+    out[f.at("id").string()] = {Vec2d(uv.at(size_t{0}).number(), uv.at(size_t{1}).number()), rover_from_site * f.at("xyz").vec3()};
+  }
+  return out;
 }
 
 DatasetTruth read_truth(const io::Dataset& ds) {
   DatasetTruth t;
-  const fs::path rig = ds.dir / "truth" / "rig.json";
-  with_json(rig, [&](const json& j) {
-    const json& m = j.at("mast");
-    t.mast.translation = vec3(m.at("translation_m"));
-    t.mast.rotation = vec3(m.at("rotation_rad"));
-    t.mast.pan_offset = m.at("pan_offset_rad").get<double>();
-    t.mast.tilt_offset = m.at("tilt_offset_rad").get<double>();
-    for (const auto& p : j.at("prisms_in_rover_m")) t.prisms_in_rover.push_back(vec3(p));
-    t.site_from_station = rigid(j.at("site_from_station"));
-    for (auto it = j.at("models").begin(); it != j.at("models").end(); ++it) {
-      t.model_in_mount[it.key()] = camera::read_model_file(ds.dir / "truth" / it.value().get<std::string>());
-    }
-    return 0;
-  });
+  const std::string rig = (ds.dir / "truth" / "rig.json").string();
+  const json j = io::read_json_file(rig);
+  const io::JsonNode root(j, "", rig);
+  const io::JsonNode m = root.at("mast");
+  t.mast.translation = m.at("translation_m").vec3();
+  t.mast.rotation = m.at("rotation_rad").vec3();
+  t.mast.pan_offset = m.at("pan_offset_rad").number();
+  t.mast.tilt_offset = m.at("tilt_offset_rad").number();
+  const io::JsonNode prisms = root.at("prisms_in_rover_m");
+  for (size_t k = 0; k < prisms.size(); ++k) t.prisms_in_rover.push_back(prisms.at(k).vec3());
+  t.site_from_station = root.at("site_from_station").rigid();
+  const io::JsonNode models = root.at("models");
+  models.require_object();
+  for (auto it = models.raw().begin(); it != models.raw().end(); ++it) {
+    t.model_in_mount[it.key()] = camera::read_model_file(ds.dir / "truth" / models.at(it.key().c_str()).string());
+  }
   for (const auto& it : ds.items) {
-    t.items.push_back(with_json(ds.dir / "truth" / it.id / "item.json", [&](const json& j) {
-      return DatasetTruth::Item{rigid(j.at("site_from_rover")), j.at("pan_rad").get<double>(), j.at("tilt_rad").get<double>()};
-    }));
+    const std::string file = (ds.dir / "truth" / it.id / "item.json").string();
+    const json ij = io::read_json_file(file);
+    const io::JsonNode n(ij, "", file);
+    t.items.push_back({n.at("site_from_rover").rigid(), n.at("pan_rad").number(), n.at("tilt_rad").number()});
   }
   return t;
 }

@@ -1,7 +1,5 @@
 #include "harness/calibration.hpp"
 
-#include <unistd.h>
-
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -19,6 +17,8 @@
 #include "harness/calib_scoring.hpp"
 #include "geometry/triangulate.hpp"
 #include "harness/plot.hpp"
+#include "harness/progress.hpp"
+#include "io/json.hpp"
 
 namespace mastsim::harness {
 namespace fs = std::filesystem;
@@ -28,21 +28,14 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
-
 json vec_json(const Eigen::Vector2d& v) { return {v.x(), v.y()}; }
-json vec_json(const Vec3d& v) { return {v.x(), v.y(), v.z()}; }
+using io::vec_json;
 
-// A progress bar on stderr when it is a terminal.
-std::function<void(int, int)> progress_bar(bool enabled, const std::string& label) {
-  if (!enabled || !::isatty(STDERR_FILENO)) return {};
-  return [label](int done, int total) {
-    const int width = 30, filled = width * done / std::max(1, total);
-    std::fprintf(stderr, "\r%s [%s%s] %d/%d", label.c_str(), std::string(static_cast<size_t>(filled), '#').c_str(),
-                 std::string(static_cast<size_t>(width - filled), ' ').c_str(), done, total);
-    if (done == total) std::fprintf(stderr, "\n");
-    std::fflush(stderr);
-  };
+// Detection progress (images done of total) as a bar on a terminal.
+std::function<void(int, int)> detection_progress(bool enabled) {
+  const auto bar = enabled ? progress_bar("detect") : std::function<void(double)>();
+  if (!bar) return {};
+  return [bar](int done, int total) { bar(static_cast<double>(done) / std::max(1, total)); };
 }
 
 void prepare_out(const fs::path& out) {
@@ -118,7 +111,7 @@ json calibrate_cameras(const CalibrateCamerasRequest& req) {
   const auto t0 = Clock::now();
   prepare_out(req.out);
   const io::Dataset ds = io::read_dataset(req.dataset);
-  const calib::DatasetObservations obs = calib::observe_dataset(ds, req.threads, progress_bar(req.progress, "detect"));
+  const calib::DatasetObservations obs = calib::observe_dataset(ds, req.threads, detection_progress(req.progress));
   const double t_detect = seconds_since(t0);
 
   // The cameras to calibrate, in rig order; a board no image of its item shows is an error.
@@ -204,6 +197,13 @@ json calibrate_cameras(const CalibrateCamerasRequest& req) {
   json budget;
   if (ds.has_truth()) {
     const DatasetTruth truth = read_truth(ds);
+    // Each image's true dots, read once for the detection error and the budget.
+    std::map<std::pair<size_t, std::string>, std::map<std::string, DatasetTruth::Dot>> true_dots;
+    auto dots_of = [&](size_t item, const std::string& cam) -> const std::map<std::string, DatasetTruth::Dot>& {
+      auto it = true_dots.find({item, cam});
+      if (it == true_dots.end()) it = true_dots.emplace(std::make_pair(item, cam), truth.dots(ds, item, cam)).first;
+      return it->second;
+    };
     std::vector<std::vector<GridPoint>> grids;
     std::vector<int> frame;
     std::vector<Projector> ours, theirs;
@@ -227,7 +227,7 @@ json calibrate_cameras(const CalibrateCamerasRequest& req) {
       double sum = 0;
       int n = 0;
       for (const size_t k : c.images) {
-        const auto dots = truth.dots(ds, obs.images[k].item, c.name);
+        const auto& dots = dots_of(obs.images[k].item, c.name);
         for (const auto& d : obs.images[k].dots) {
           const auto t = dots.find(d.board + "/dot/" + std::to_string(d.row) + "/" + std::to_string(d.col));
           if (t == dots.end()) continue;
@@ -283,53 +283,56 @@ json calibrate_cameras(const CalibrateCamerasRequest& req) {
           {"total_station", "board tapes measured by the total station (noise), rover frame and image points exact"},
           {"prism_frame", "rover frame from the measured prisms (station noise, CAD error), board points and image points exact"},
           {"image", "detected image points (sensor noise and detection error), 3-D points exact"}};
+      // Every board's true pose (from its true dots), per camera.
+      std::vector<std::vector<std::optional<Rigid3>>> true_board(cals.size());
+      for (size_t ci = 0; ci < cals.size(); ++ci) {
+        for (const auto& [item, name] : cals[ci].board_ids) {
+          const io::BoardDrawing& drawing = ds.items[item].board(name);
+          const auto& dots = dots_of(item, cals[ci].name);
+          std::vector<Vec3d> in_board, in_rover;
+          for (int r = 0; r < drawing.rows; ++r) {
+            for (int col = 0; col < drawing.cols; ++col) {
+              const auto t = dots.find(name + "/dot/" + std::to_string(r) + "/" + std::to_string(col));
+              if (t == dots.end()) continue;
+              in_board.push_back(drawing.dot_in_board(r, col));
+              in_rover.push_back(t->second.p_in_rover);
+            }
+          }
+          const auto pose = geometry::absolute_orientation(in_board, in_rover);
+          true_board[ci].push_back(pose ? std::optional<Rigid3>(pose->to_from_from) : std::nullopt);
+        }
+      }
       json runs = json::object();
       for (const auto& v : variants) {
         std::vector<Projector> models;
         json per = json::object();
-        for (const auto& c : cals) {
+        for (size_t ci = 0; ci < cals.size(); ++ci) {
+          const auto& c = cals[ci];
           // The camera's inputs with every source but v's exact: tapes in the rover frame and dots.
           std::vector<calib::BoardPrior> boards = c.boards;
-          std::vector<Vec2d> q = c.q;
-          std::map<size_t, std::map<std::string, DatasetTruth::Dot>> dots;  // per item
-          for (const auto& [item, name] : c.board_ids) {
-            if (!dots.count(item)) dots[item] = truth.dots(ds, item, c.name);
-          }
           for (size_t b = 0; b < boards.size(); ++b) {
+            if (!true_board[ci][b]) continue;
+            const Rigid3& true_pose = *true_board[ci][b];
             const auto& [item, name] = c.board_ids[b];
-            const auto& drawing = *std::find_if(ds.items[item].boards.begin(), ds.items[item].boards.end(),
-                                                [&](const io::BoardDrawing& x) { return x.name == name; });
-            // The board's true pose, from its true dots.
-            std::vector<Vec3d> in_board, in_rover;
-            for (int r = 0; r < drawing.rows; ++r) {
-              for (int col = 0; col < drawing.cols; ++col) {
-                const auto t = dots[item].find(name + "/dot/" + std::to_string(r) + "/" + std::to_string(col));
-                if (t == dots[item].end()) continue;
-                in_board.push_back(drawing.dot_in_board(r, col));
-                in_rover.push_back(t->second.p_in_rover);
-              }
-            }
-            const auto true_pose = geometry::absolute_orientation(in_board, in_rover);
-            if (!true_pose) continue;
             const Rigid3 true_rs = truth.rover_from_station(item);
             const Rigid3 est_from_true =
                 obs.frames.frames[static_cast<size_t>(obs.frames.item_frame[item])].rover_from_station * true_rs.inverse();
-            size_t k = 0;
-            for (const auto& shot : ds.items[item].shots) {
-              const auto t = drawing.tapes_in_board.find(shot.target);
-              if (t == drawing.tapes_in_board.end() || k >= boards[b].tapes_in_rover.size()) continue;
-              const Vec3d exact = true_pose->to_from_from * t->second;
-              boards[b].tapes_in_rover[k++] = v.name == "total_station" ? true_rs * shot.xyz_in_station
-                                              : v.name == "prism_frame" ? est_from_true * exact
-                                                                        : exact;
+            // Same tapes, same order as calibrate_camera put them in the prior.
+            const auto tapes = calib::measured_tapes(ds.items[item].board(name), ds.items[item].shots);
+            for (size_t k = 0; k < tapes.size(); ++k) {
+              const Vec3d exact = true_pose * tapes[k].first;
+              boards[b].tapes_in_rover[k] = v.name == "total_station" ? true_rs * tapes[k].second
+                                            : v.name == "prism_frame" ? est_from_true * exact
+                                                                      : exact;
             }
-            boards[b].rover_from_board = v.name == "prism_frame" ? est_from_true * true_pose->to_from_from : true_pose->to_from_from;
+            boards[b].rover_from_board = v.name == "prism_frame" ? est_from_true * true_pose : true_pose;
           }
+          std::vector<Vec2d> q = c.q;
           if (v.name != "image") {
             for (size_t i = 0; i < q.size(); ++i) {
-              const size_t item = c.board_ids[static_cast<size_t>(c.board_of[i])].first;
-              const auto t = dots[item].find(c.dot_ids[i]);
-              if (t != dots[item].end()) q[i] = t->second.uv;
+              const auto& dots = dots_of(c.board_ids[static_cast<size_t>(c.board_of[i])].first, c.name);
+              const auto t = dots.find(c.dot_ids[i]);
+              if (t != dots.end()) q[i] = t->second.uv;
             }
           }
           calib::FitOptions opt;
@@ -414,7 +417,7 @@ json calibrate_mast(const CalibrateMastRequest& req) {
   if (req.params != 4 && req.params != 6) throw InputError("--params", 0, std::to_string(req.params), "must be 6 or 4");
   const io::Dataset ds = io::read_dataset(req.dataset);
   const std::vector<calib::CalibratedCamera> cal = calib::read_camera_calibration(req.cameras);
-  calib::DatasetObservations obs = calib::observe_dataset(ds, req.threads, progress_bar(req.progress, "detect"));
+  calib::DatasetObservations obs = calib::observe_dataset(ds, req.threads, detection_progress(req.progress));
   const double t_detect = seconds_since(t0);
 
   // The mast cameras with a calibration and images here.
@@ -458,9 +461,7 @@ json calibrate_mast(const CalibrateMastRequest& req) {
     }
     for (auto& im : obs.images) {
       for (auto& d : im.dots) {
-        const auto& b = *std::find_if(ds.items[im.item].boards.begin(), ds.items[im.item].boards.end(),
-                                      [&](const io::BoardDrawing& x) { return x.name == d.board; });
-        d.p_in_rover = obs.boards[im.item].at(d.board).rover_from_board * b.dot_in_board(d.row, d.col);
+        d.p_in_rover = obs.boards[im.item].at(d.board).rover_from_board * ds.items[im.item].board(d.board).dot_in_board(d.row, d.col);
       }
     }
   }

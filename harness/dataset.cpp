@@ -4,10 +4,8 @@
 
 #include <chrono>
 #include <cstdio>
-#include <fstream>
 #include <map>
 #include <nlohmann/json.hpp>
-#include <sstream>
 
 #include "camera/model_file.hpp"
 #include "core/atomic_file.hpp"
@@ -17,6 +15,7 @@
 #include "harness/render_job.hpp"
 #include "harness/rig_tools.hpp"
 #include "io/image_io.hpp"
+#include "io/json.hpp"
 #include "scenes/plan.hpp"
 
 namespace mastsim::harness {
@@ -28,20 +27,10 @@ namespace {
 constexpr int kDatasetVersion = 1;
 using camera::kPixelConvention;
 
-std::string read_file(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
+using io::rigid_json;
+using io::vec_json;
 
-json vec_json(const geometry::Vec3d& v) { return {v.x(), v.y(), v.z()}; }
-
-json rigid_json(const geometry::Rigid3& t) {
-  json r = json::array();
-  for (int i = 0; i < 3; ++i) r.push_back({t.rotation(i, 0), t.rotation(i, 1), t.rotation(i, 2)});
-  return {{"rotation", r}, {"translation", vec_json(t.translation)}};
-}
+std::string read_file(const fs::path& p) { return io::read_text_file(p, p.filename().string()); }
 
 std::string dump(const json& j) { return j.dump(1) + "\n"; }
 
@@ -229,6 +218,9 @@ std::string csv_number(double x) {
 
 // Joint log, total-station measurements and the manifest, from the item records.
 void finish(const fs::path& dir, const json& ident) {
+  // No other run writes into the folder now (a full run, or merge after every shard): a temporary
+  // file left by a killed write is stale.
+  remove_atomic_temporaries(dir);
   std::string joints = "item,camera,pan_rad,tilt_rad\n";
   std::string ts = "item,target,kind,x_m,y_m,z_m\n";
   json items = json::array();
@@ -300,7 +292,13 @@ DatasetSummary generate_dataset(const DatasetRequest& req) {
   std::error_code ec;
   if (fs::exists(req.out, ec)) {
     if (!fs::is_directory(req.out, ec)) throw InputError(req.out.string(), 0, "--out", "is not a folder");
-    if (!fs::is_empty(req.out, ec)) {
+    // A run killed before it wrote dataset.json leaves at most temporaries: that folder is empty.
+    bool empty = true;
+    for (auto it = fs::recursive_directory_iterator(req.out, ec); empty && !ec && it != fs::recursive_directory_iterator();
+         it.increment(ec)) {
+      empty = it->is_directory(ec) || is_atomic_temporary(it->path());
+    }
+    if (!empty) {
       const fs::path id_file = req.out / "dataset.json";
       if (!fs::is_regular_file(id_file, ec)) {
         throw InputError(req.out.string(), 0, "--out", "is not empty and holds no mastsim dataset: choose another folder");

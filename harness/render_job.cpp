@@ -1,13 +1,12 @@
 #include "harness/render_job.hpp"
 
-#include <unistd.h>
 
 #include <chrono>
-#include <cstdio>
 
 #include "camera/model_file.hpp"
 #include "core/atomic_file.hpp"
 #include "core/version.hpp"
+#include "harness/progress.hpp"
 #include "harness/rig_tools.hpp"
 #include "io/image_io.hpp"
 
@@ -15,22 +14,6 @@ namespace mastsim::harness {
 namespace {
 
 using camera::kPixelConvention;
-
-double seconds_since(std::chrono::steady_clock::time_point t0) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-}
-
-// A one-line progress bar on stderr, drawn only when stderr is a terminal.
-std::function<void(double)> progress_bar(const std::string& label) {
-  if (!::isatty(STDERR_FILENO)) return {};
-  return [label](double fraction) {
-    const int width = 30, filled = static_cast<int>(fraction * width + 0.5);
-    std::fprintf(stderr, "\r%s [%s%s] %3d%%", label.c_str(), std::string(static_cast<size_t>(filled), '#').c_str(),
-                 std::string(static_cast<size_t>(width - filled), ' ').c_str(), static_cast<int>(fraction * 100 + 0.5));
-    if (fraction >= 1) std::fprintf(stderr, "\n");
-    std::fflush(stderr);
-  };
-}
 
 // The model as it will be read back from its file: the written text is exact, so this is the
 // same model, but taking it from the text makes the guarantee hold by construction.

@@ -49,6 +49,10 @@ struct DatasetItem {
   double pan = 0, tilt = 0;  // encoder readings (joints.csv)
   std::vector<StationShot> shots;
   std::vector<BoardDrawing> boards;
+
+  // The board drawing named `name`; std::out_of_range when the item has none (callers look up
+  // boards they found in the item).
+  const BoardDrawing& board(const std::string& name) const;
 };
 
 struct Dataset {

@@ -82,7 +82,7 @@ TEST_F(CalibrateCli, DefaultNoiseGivesTableVInForm) {
     EXPECT_LT(r6, 1.6) << cam;
     EXPECT_GT(r4, 3 * r6) << cam;
   }
-  // The error budget names every source, and the board survey dominates the fixed-point error.
+  // The error budget names every source.
   for (const char* s : {"total_station", "prism_frame", "image", "all"}) {
     EXPECT_TRUE(cameras_["error_budget"]["sources"].contains(s)) << s;
   }

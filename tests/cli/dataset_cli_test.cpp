@@ -63,6 +63,13 @@ TEST_F(DatasetCli, ShardsMergedAndResumedRunsEqualOneFullRun) {
   for (const auto& a : args(resumed)) cmd += " " + sh_quote(a);
   cmd += " >/dev/null 2>&1";
   (void)std::system(cmd.c_str());
+  // A kill during a write leaves that write's temporary file; plant two, in case this kill did not
+  // (and one for dataset.json, which a kill at start-up would leave alone in the folder).
+  fs::create_directories(resumed / "images" / "outer_0_0");
+  fs::create_directories(resumed / "items");
+  write_text(resumed / ".dataset.json.tmp.Qq99Rr", "partial");
+  write_text(resumed / "images" / "outer_0_0" / ".pancam_left.png.tmp.Ab12Cd.png", "partial");
+  write_text(resumed / "items" / ".outer_0_0.json.tmp.Xy34Zw", "partial");
   ASSERT_EQ(run(args(resumed, {"--resume"})).status, 0);
   expect_same(reference, snapshot(resumed), "killed and resumed");
 }

@@ -35,6 +35,29 @@ TEST(AtomicFile, ReplacesWholeAndLeavesNoTemporary) {
   std::filesystem::remove_all(dir);
 }
 
+TEST(AtomicFile, StaleTemporariesAreRecognisedAndRemoved) {
+  // The names write_file_atomic and the image writers use, and near misses that must stay.
+  EXPECT_TRUE(is_atomic_temporary(".joints.csv.tmp.a1B2c3"));
+  EXPECT_TRUE(is_atomic_temporary("images/x/.navcam_left.png.tmp.Zz9Yy8.png"));
+  EXPECT_FALSE(is_atomic_temporary("joints.csv"));
+  EXPECT_FALSE(is_atomic_temporary(".hidden"));
+  EXPECT_FALSE(is_atomic_temporary("a.tmp.abcdef"));         // not hidden: not ours
+  EXPECT_FALSE(is_atomic_temporary(".a.csv.tmp.abc"));       // too short for mkstemp's six
+  EXPECT_FALSE(is_atomic_temporary(".a.csv.tmp.abcdefgh"));  // seven or more without an extension dot
+  const auto dir = std::filesystem::temp_directory_path() / "mastsim_atomic_stale_test";
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir / "sub");
+  write_file_atomic(dir / "keep.txt", "kept");
+  write_file_atomic(dir / "sub" / ".keep", "kept");
+  write_file_atomic(dir / "sub" / ".x.png.tmp.AbCdEf.png", "stale");
+  write_file_atomic(dir / ".y.json.tmp.123456", "stale");
+  EXPECT_EQ(remove_atomic_temporaries(dir), 2);
+  EXPECT_TRUE(std::filesystem::exists(dir / "keep.txt"));
+  EXPECT_TRUE(std::filesystem::exists(dir / "sub" / ".keep"));
+  EXPECT_FALSE(std::filesystem::exists(dir / ".y.json.tmp.123456"));
+  std::filesystem::remove_all(dir);
+}
+
 }  // namespace
 }  // namespace mastsim
 
