@@ -486,18 +486,23 @@ geometry::Rigid3 pose_of(const std::array<double, 6>& x) {
 
 }  // namespace
 
-std::optional<BoardFitResult> fit_model_with_boards(const std::vector<Vec3d>& dots_in_board, const std::vector<int>& board_of,
-                                                    const std::vector<Vec2d>& q, const std::vector<BoardPrior>& boards,
-                                                    int width, int height, const FitOptions& options, std::string* error) {
-  const size_t n = dots_in_board.size();
-  if (board_of.size() != n || q.size() != n) {
-    set_error(error, "point counts differ");
+std::optional<std::vector<BoardFitResult>> fit_models_with_boards(const std::vector<BoardFitCamera>& cameras,
+                                                                   const std::vector<BoardPrior>& boards, std::string* error) {
+  if (cameras.empty()) {
+    set_error(error, "no camera to fit");
     return std::nullopt;
   }
-  for (const int b : board_of) {
-    if (b < 0 || b >= static_cast<int>(boards.size())) {
-      set_error(error, "a point's board index is out of range");
+  for (const auto& c : cameras) {
+    const size_t n = c.dots_in_board.size();
+    if (c.board_of.size() != n || c.q.size() != n) {
+      set_error(error, "point counts differ");
       return std::nullopt;
+    }
+    for (const int b : c.board_of) {
+      if (b < 0 || b >= static_cast<int>(boards.size())) {
+        set_error(error, "a point's board index is out of range");
+        return std::nullopt;
+      }
     }
   }
   for (const auto& b : boards) {
@@ -506,41 +511,60 @@ std::optional<BoardFitResult> fit_model_with_boards(const std::vector<Vec3d>& do
       return std::nullopt;
     }
   }
-  // Start: the fixed-point fit on the tape-fitted poses.
-  std::vector<Vec3d> p(n);
-  for (size_t i = 0; i < n; ++i) p[i] = boards[static_cast<size_t>(board_of[i])].rover_from_board * dots_in_board[i];
-  std::optional<FitResult> start = fit_model(p, q, width, height, options, error);
-  if (!start) return std::nullopt;
-  State s;
-  s.kind = options.kind == ModelKind::cahvore ? ModelKind::cahvore : ModelKind::cahvor;
-  s.type = options.cahvore_type;
-  s.parameter = options.cahvore_parameter;
-  std::visit([&](const auto& m) { m.to_params(s.x.data()); }, start->model.params);
+  const size_t nc = cameras.size();
+  // Start: each camera's fixed-point fit on the tape-fitted poses.
+  std::vector<State> s(nc);
+  std::vector<std::set<int>> outliers(nc);
+  std::vector<double> sigma_px(nc);
+  int iterations = 0;
+  for (size_t c = 0; c < nc; ++c) {
+    const BoardFitCamera& cam = cameras[c];
+    std::vector<Vec3d> p(cam.dots_in_board.size());
+    for (size_t i = 0; i < p.size(); ++i) p[i] = boards[static_cast<size_t>(cam.board_of[i])].rover_from_board * cam.dots_in_board[i];
+    std::optional<FitResult> start = fit_model(p, cam.q, cam.width, cam.height, cam.options, error);
+    if (!start) return std::nullopt;
+    s[c].kind = cam.options.kind == ModelKind::cahvore ? ModelKind::cahvore : ModelKind::cahvor;
+    s[c].type = cam.options.cahvore_type;
+    s[c].parameter = cam.options.cahvore_parameter;
+    std::visit([&](const auto& m) { m.to_params(s[c].x.data()); }, start->model.params);
+    outliers[c].insert(start->outliers.begin(), start->outliers.end());
+    // Image σ: first guess from the start's residuals (an upper bound: they also carry the
+    // poses' errors), then from the joint solve's own image residuals.
+    sigma_px[c] = std::max(0.01, start->residual_rms_px.norm() / std::sqrt(2.0));
+    iterations += start->iterations;
+  }
   std::vector<std::array<double, 6>> poses;
   for (const auto& b : boards) poses.push_back(pose_params(b.rover_from_board));
-  std::set<int> outliers(start->outliers.begin(), start->outliers.end());
 
-  // Image σ: first guess from the start's residuals (an upper bound: they also carry the poses'
-  // errors), then from the joint solve's own image residuals.
-  double sigma_px = std::max(0.01, start->residual_rms_px.norm() / std::sqrt(2.0));
-  Eigen::MatrixXd cov;
-  int iterations = start->iterations;
+  std::vector<Eigen::MatrixXd> cov(nc);
   bool converged = false;
   for (int pass = 0; pass < 3; ++pass) {
     ceres::Problem problem;
-    ceres::LossFunction* loss = new ceres::HuberLoss(options.huber_px / sigma_px);
-    std::vector<double*> cam;
-    for (int b = 0; b < s.num_blocks(); ++b) cam.push_back(s.block(b));
-    for (size_t i = 0; i < n; ++i) {
-      if (outliers.count(static_cast<int>(i))) continue;
-      auto* f = new ceres::DynamicAutoDiffCostFunction<BoardDotCost, 8>(
-          new BoardDotCost{dots_in_board[i], q[i], 1.0 / sigma_px, s.type, s.parameter, s.kind == ModelKind::cahvore});
-      f->AddParameterBlock(6);
-      for (int b = 0; b < s.num_blocks(); ++b) f->AddParameterBlock(3);
-      f->SetNumResiduals(2);
-      std::vector<double*> blocks{poses[static_cast<size_t>(board_of[i])].data()};
-      blocks.insert(blocks.end(), cam.begin(), cam.end());
-      problem.AddResidualBlock(f, loss, blocks);
+    for (size_t c = 0; c < nc; ++c) {
+      const BoardFitCamera& cam = cameras[c];
+      State& sc = s[c];
+      std::vector<double*> camera_blocks;
+      for (int b = 0; b < sc.num_blocks(); ++b) camera_blocks.push_back(sc.block(b));
+      ceres::LossFunction* loss = nullptr;  // one per camera, shared by its residuals, owned by the problem
+      for (size_t i = 0; i < cam.q.size(); ++i) {
+        if (outliers[c].count(static_cast<int>(i))) continue;
+        if (!loss) loss = new ceres::HuberLoss(cam.options.huber_px / sigma_px[c]);
+        auto* f = new ceres::DynamicAutoDiffCostFunction<BoardDotCost, 8>(new BoardDotCost{
+            cam.dots_in_board[i], cam.q[i], 1.0 / sigma_px[c], sc.type, sc.parameter, sc.kind == ModelKind::cahvore});
+        f->AddParameterBlock(6);
+        for (int b = 0; b < sc.num_blocks(); ++b) f->AddParameterBlock(3);
+        f->SetNumResiduals(2);
+        std::vector<double*> blocks{poses[static_cast<size_t>(cam.board_of[i])].data()};
+        blocks.insert(blocks.end(), camera_blocks.begin(), camera_blocks.end());
+        problem.AddResidualBlock(f, loss, blocks);
+      }
+      if (!loss) {
+        set_error(error, "a camera has no inlier points in the joint board solve");
+        return std::nullopt;
+      }
+      problem.SetManifold(sc.block(kA), new ceres::SphereManifold<3>());
+      problem.SetManifold(sc.block(kO), new ceres::SphereManifold<3>());
+      if (cam.options.fix_rho0) problem.SetManifold(sc.block(kR), new ceres::SubsetManifold(3, {0}));
     }
     for (size_t b = 0; b < boards.size(); ++b) {
       if (!problem.HasParameterBlock(poses[b].data())) continue;  // a board with no inlier dots
@@ -550,78 +574,95 @@ std::optional<BoardFitResult> fit_model_with_boards(const std::vector<Vec3d>& do
                                  nullptr, poses[b].data());
       }
     }
-    problem.SetManifold(s.block(kA), new ceres::SphereManifold<3>());
-    problem.SetManifold(s.block(kO), new ceres::SphereManifold<3>());
-    if (options.fix_rho0) problem.SetManifold(s.block(kR), new ceres::SubsetManifold(3, {0}));
-    const ceres::Solver::Options so = detail::solver_options(options.max_iterations, ceres::DENSE_SCHUR, 1e-14);
+    const ceres::Solver::Options so = detail::solver_options(cameras.front().options.max_iterations, ceres::DENSE_SCHUR, 1e-14);
     ceres::Solver::Summary summary;
     ceres::Solve(so, &problem, &summary);
     iterations += static_cast<int>(summary.iterations.size());
     converged = summary.termination_type == ceres::CONVERGENCE;
-    if (!summary.IsSolutionUsable() || !std::all_of(s.x.begin(), s.x.end(), [](double v) { return std::isfinite(v); })) {
+    bool finite = true;
+    for (const State& sc : s) finite = finite && std::all_of(sc.x.begin(), sc.x.end(), [](double v) { return std::isfinite(v); });
+    if (!summary.IsSolutionUsable() || !finite) {
       set_error(error, "joint board solve failed: " + summary.message);
       return std::nullopt;
     }
-    // New σ from the inlier image residuals; new outliers beyond 3 huber_px.
-    double sum = 0;
-    int m = 0;
-    outliers.clear();
-    for (size_t i = 0; i < n; ++i) {
-      const auto x = s.project(pose_of(poses[static_cast<size_t>(board_of[i])]) * dots_in_board[i]);
-      if (!x || (*x - q[i]).norm() > 3 * options.huber_px) {
-        outliers.insert(static_cast<int>(i));
-        continue;
+    // New σ per camera from its inlier image residuals; new outliers beyond 3 huber_px.
+    bool settled = true;
+    for (size_t c = 0; c < nc; ++c) {
+      const BoardFitCamera& cam = cameras[c];
+      double sum = 0;
+      int m = 0;
+      outliers[c].clear();
+      for (size_t i = 0; i < cam.q.size(); ++i) {
+        const auto x = s[c].project(pose_of(poses[static_cast<size_t>(cam.board_of[i])]) * cam.dots_in_board[i]);
+        if (!x || (*x - cam.q[i]).norm() > 3 * cam.options.huber_px) {
+          outliers[c].insert(static_cast<int>(i));
+          continue;
+        }
+        sum += (*x - cam.q[i]).squaredNorm();
+        ++m;
       }
-      sum += (*x - q[i]).squaredNorm();
-      ++m;
+      if (m < 10) {
+        set_error(error, "too few inliers in the joint board solve");
+        return std::nullopt;
+      }
+      const double new_sigma = std::max(1e-4, std::sqrt(sum / (2.0 * m)));
+      settled = settled && std::abs(new_sigma - sigma_px[c]) < 0.05 * sigma_px[c];
+      sigma_px[c] = new_sigma;
     }
-    if (m < 10) {
-      set_error(error, "too few inliers in the joint board solve");
-      return std::nullopt;
-    }
-    const double new_sigma = std::max(1e-4, std::sqrt(sum / (2.0 * m)));
-    const bool settled = std::abs(new_sigma - sigma_px) < 0.05 * sigma_px;
-    sigma_px = new_sigma;
     if (settled || pass == 2) {
-      model_covariance(problem, s, &cov);
+      for (size_t c = 0; c < nc; ++c) model_covariance(problem, s[c], &cov[c]);
       break;
     }
   }
-  for (const int b : {1, 4}) Eigen::Map<Vec3d>(s.block(b)).normalize();
 
-  BoardFitResult out;
-  out.sigma_px = sigma_px;
-  for (const auto& x : poses) out.rover_from_board.push_back(pose_of(x));
-  FitResult& r = out.fit;
-  r.iterations = iterations;
-  r.converged = converged;
-  r.outliers.assign(outliers.begin(), outliers.end());
-  Eigen::Vector2d sum2 = Eigen::Vector2d::Zero();
-  int m = 0;
-  for (size_t i = 0; i < n; ++i) {
-    if (outliers.count(static_cast<int>(i))) continue;
-    const auto x = s.project(out.rover_from_board[static_cast<size_t>(board_of[i])] * dots_in_board[i]);
-    const Vec2d d = *x - q[i];
-    sum2 += d.cwiseProduct(d);
-    r.max_residual_px = std::max(r.max_residual_px, d.norm());
-    ++m;
-  }
-  r.residual_rms_px = (sum2 / m).cwiseSqrt();
+  std::vector<geometry::Rigid3> rover_from_board;
+  for (const auto& x : poses) rover_from_board.push_back(pose_of(x));
   double tape2 = 0;
   int nt = 0;
   for (size_t b = 0; b < boards.size(); ++b) {
     for (size_t k = 0; k < boards[b].tapes_in_board.size(); ++k) {
-      tape2 += (out.rover_from_board[b] * boards[b].tapes_in_board[k] - boards[b].tapes_in_rover[k]).squaredNorm();
+      tape2 += (rover_from_board[b] * boards[b].tapes_in_board[k] - boards[b].tapes_in_rover[k]).squaredNorm();
       ++nt;
     }
   }
-  out.tape_rms_residual_m = nt ? std::sqrt(tape2 / nt) : 0;
-  r.covariance = cov;
-  r.model.params = s.params();
-  r.model.width = width;
-  r.model.height = height;
-  r.model.covariance = cov;
+  std::vector<BoardFitResult> out(nc);
+  for (size_t c = 0; c < nc; ++c) {
+    const BoardFitCamera& cam = cameras[c];
+    for (const int b : {kA, kO}) Eigen::Map<Vec3d>(s[c].block(b)).normalize();
+    BoardFitResult& o = out[c];
+    o.sigma_px = sigma_px[c];
+    o.rover_from_board = rover_from_board;
+    o.tape_rms_residual_m = nt ? std::sqrt(tape2 / nt) : 0;
+    FitResult& r = o.fit;
+    r.iterations = iterations;
+    r.converged = converged;
+    r.outliers.assign(outliers[c].begin(), outliers[c].end());
+    Eigen::Vector2d sum2 = Eigen::Vector2d::Zero();
+    int m = 0;
+    for (size_t i = 0; i < cam.q.size(); ++i) {
+      if (outliers[c].count(static_cast<int>(i))) continue;
+      const auto x = s[c].project(rover_from_board[static_cast<size_t>(cam.board_of[i])] * cam.dots_in_board[i]);
+      const Vec2d d = *x - cam.q[i];
+      sum2 += d.cwiseProduct(d);
+      r.max_residual_px = std::max(r.max_residual_px, d.norm());
+      ++m;
+    }
+    r.residual_rms_px = (sum2 / m).cwiseSqrt();
+    r.covariance = cov[c];
+    r.model.params = s[c].params();
+    r.model.width = cam.width;
+    r.model.height = cam.height;
+    r.model.covariance = cov[c];
+  }
   return out;
+}
+
+std::optional<BoardFitResult> fit_model_with_boards(const std::vector<Vec3d>& dots_in_board, const std::vector<int>& board_of,
+                                                    const std::vector<Vec2d>& q, const std::vector<BoardPrior>& boards,
+                                                    int width, int height, const FitOptions& options, std::string* error) {
+  auto fit = fit_models_with_boards({{dots_in_board, board_of, q, width, height, options}}, boards, error);
+  if (!fit) return std::nullopt;
+  return std::move(fit->front());
 }
 
 }  // namespace mastsim::calib

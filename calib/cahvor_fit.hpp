@@ -94,4 +94,21 @@ std::optional<BoardFitResult> fit_model_with_boards(const std::vector<Vec3d>& do
                                                     int height, const FitOptions& options = {},
                                                     std::string* error = nullptr);
 
+// Joint fit of several cameras and the boards they saw: a board seen by two cameras (the two
+// cameras of a stereo pair, or a Pancam and a Navcam at one mast pose) has one pose, held to its
+// tapes once and to the images of every camera that saw it, so the cameras' relative poses come
+// from the images rather than from the survey. Each camera keeps its own σ_px (estimated as above)
+// and options; the result is one BoardFitResult per camera, in order, with the shared board poses
+// in each and each camera's covariance with the board poses and the other cameras marginalised.
+struct BoardFitCamera {
+  std::vector<Vec3d> dots_in_board;
+  std::vector<int> board_of;  // index into the shared boards
+  std::vector<Vec2d> q;
+  int width = 0, height = 0;
+  FitOptions options;
+};
+std::optional<std::vector<BoardFitResult>> fit_models_with_boards(const std::vector<BoardFitCamera>& cameras,
+                                                                   const std::vector<BoardPrior>& boards,
+                                                                   std::string* error = nullptr);
+
 }  // namespace mastsim::calib

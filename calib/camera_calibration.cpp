@@ -135,8 +135,7 @@ DatasetObservations observe_dataset(const io::Dataset& ds, int threads, const st
   return obs;
 }
 
-CameraCalibration calibrate_camera(const io::Dataset& ds, const DatasetObservations& obs, const std::string& camera,
-                                   const FitOptions& base, bool refine_boards) {
+CameraCalibration collect_camera(const io::Dataset& ds, const DatasetObservations& obs, const std::string& camera) {
   CameraCalibration cal;
   cal.name = camera;
   cal.spec = ds.camera(camera);
@@ -187,32 +186,74 @@ CameraCalibration calibrate_camera(const io::Dataset& ds, const DatasetObservati
   cal.frame = frame;
   cal.pan = pan_sum / static_cast<double>(cal.images.size());
   cal.tilt = tilt_sum / static_cast<double>(cal.images.size());
-  FitOptions opt = base;
-  opt.kind = cal.spec.kind == camera::ModelKind::cahvore ? camera::ModelKind::cahvore : camera::ModelKind::cahvor;
-  opt.cahvore_type = cal.spec.cahvore_type;
-  opt.cahvore_parameter = cal.spec.cahvore_parameter;
-  std::string why;
-  auto failed = [&] {
-    return InputError(where, 0, camera, "calibration failed with " + std::to_string(cal.p.size()) + " points in " +
-                                            std::to_string(cal.images.size()) + " images: " + why);
-  };
-  if (refine_boards) {
-    const auto fit = fit_model_with_boards(cal.dots_in_board, cal.board_of, cal.q, cal.boards, cal.spec.width,
-                                           cal.spec.height, opt, &why);
-    if (!fit) throw failed();
-    cal.fit = fit->fit;
-    cal.boards_refined = true;
-    cal.sigma_px = fit->sigma_px;
-    cal.tape_rms_residual_m = fit->tape_rms_residual_m;
-    for (size_t i = 0; i < cal.p.size(); ++i) {
-      cal.p[i] = fit->rover_from_board[static_cast<size_t>(cal.board_of[i])] * cal.dots_in_board[i];
-    }
-    return cal;
-  }
-  const auto fit = fit_model(cal.p, cal.q, cal.spec.width, cal.spec.height, opt, &why);
-  if (!fit) throw failed();
-  cal.fit = *fit;
   return cal;
+}
+
+void fit_cameras(std::vector<CameraCalibration>& cals, const std::string& where, const FitOptions& base, bool refine_boards) {
+  auto options_of = [&](const CameraCalibration& cal) {
+    FitOptions opt = base;
+    opt.kind = cal.spec.kind == camera::ModelKind::cahvore ? camera::ModelKind::cahvore : camera::ModelKind::cahvor;
+    opt.cahvore_type = cal.spec.cahvore_type;
+    opt.cahvore_parameter = cal.spec.cahvore_parameter;
+    return opt;
+  };
+  auto points = [](const std::vector<CameraCalibration*>& group) {
+    std::string s;
+    for (const auto* c : group) s += (s.empty() ? "" : ", ") + c->name + " " + std::to_string(c->p.size()) + " points in " +
+                                     std::to_string(c->images.size()) + " images";
+    return s;
+  };
+  std::map<int, std::vector<CameraCalibration*>> frames;
+  for (auto& c : cals) frames[c.frame].push_back(&c);
+  for (auto& [frame, group] : frames) {
+    std::string why;
+    if (!refine_boards) {
+      for (CameraCalibration* c : group) {
+        const auto fit = fit_model(c->p, c->q, c->spec.width, c->spec.height, options_of(*c), &why);
+        if (!fit) throw InputError(where, 0, c->name, "calibration failed with " + points({c}) + ": " + why);
+        c->fit = *fit;
+      }
+      continue;
+    }
+    // One problem per rover frame: a board one item shows to several cameras is one pose.
+    std::map<std::pair<size_t, std::string>, int> shared;
+    std::vector<BoardPrior> boards;
+    std::vector<BoardFitCamera> in;
+    for (const CameraCalibration* c : group) {
+      BoardFitCamera bc{c->dots_in_board, {}, c->q, c->spec.width, c->spec.height, options_of(*c)};
+      std::vector<int> index;
+      for (size_t b = 0; b < c->boards.size(); ++b) {
+        const auto [it, fresh] = shared.emplace(c->board_ids[b], static_cast<int>(boards.size()));
+        if (fresh) boards.push_back(c->boards[b]);
+        index.push_back(it->second);
+      }
+      for (const int b : c->board_of) bc.board_of.push_back(index[static_cast<size_t>(b)]);
+      in.push_back(std::move(bc));
+    }
+    const auto fit = fit_models_with_boards(in, boards, &why);
+    if (!fit) {
+      throw InputError(where, 0, group.size() == 1 ? group.front()->name : "rover frame " + std::to_string(frame),
+                       "calibration failed with " + points(group) + ": " + why);
+    }
+    for (size_t k = 0; k < group.size(); ++k) {
+      CameraCalibration& c = *group[k];
+      const BoardFitResult& r = (*fit)[k];
+      c.fit = r.fit;
+      c.boards_refined = true;
+      c.sigma_px = r.sigma_px;
+      c.tape_rms_residual_m = r.tape_rms_residual_m;
+      for (size_t i = 0; i < c.p.size(); ++i) c.p[i] = r.rover_from_board[static_cast<size_t>(in[k].board_of[i])] * c.dots_in_board[i];
+    }
+  }
+}
+
+std::vector<CameraCalibration> calibrate_cameras(const io::Dataset& ds, const DatasetObservations& obs,
+                                                 const std::vector<std::string>& cameras, const FitOptions& base,
+                                                 bool refine_boards) {
+  std::vector<CameraCalibration> cals;
+  for (const auto& c : cameras) cals.push_back(collect_camera(ds, obs, c));
+  fit_cameras(cals, ds.dir.string(), base, refine_boards);
+  return cals;
 }
 
 }  // namespace mastsim::calib

@@ -6,8 +6,9 @@
 //   4. per camera, a CAHVOR (CAHVORE for a CAHVORE camera, of the type rig.json gives) fit to all
 //      its dots (calib/cahvor_fit.hpp), at its calibration joints (masthead cameras: the mean of
 //      the encoder readings of its images, which must all show one mast pose); by default jointly
-//      with the poses of the boards it saw, each held to its surveyed tapes by the survey σ
-//      (fit_model_with_boards), since 2 mm on three tapes tilts a board by milliradians.
+//      with the poses of the boards it saw, each held to its surveyed tapes by the survey σ, since
+//      2 mm on three tapes tilts a board by milliradians, and jointly with the other cameras of
+//      its rover frame that saw the same boards (fit_models_with_boards).
 // Reads only what a lab records; never truth/.
 #include <functional>
 #include <map>
@@ -74,9 +75,22 @@ struct CameraCalibration {
 // they count as different mast poses: a few encoder steps of noise and quantisation.
 inline constexpr double kSamePoseTolerance = 2e-3;
 
-// Fits one camera from its observations. Throws InputError naming the dataset when the camera has
-// too few detections, its images show several mast poses or rover frames, or the fit fails.
-CameraCalibration calibrate_camera(const io::Dataset& ds, const DatasetObservations& obs, const std::string& camera,
-                                   const FitOptions& base = {}, bool refine_boards = true);
+// One camera's observations gathered for fitting (points, boards with their tape priors,
+// calibration joints and rover frame); no fit yet. Throws InputError naming the dataset when the
+// camera has no detections, or its images show several mast poses or rover frames.
+CameraCalibration collect_camera(const io::Dataset& ds, const DatasetObservations& obs, const std::string& camera);
+
+// Fits the collected cameras. With refine_boards, the cameras of one rover frame are fitted
+// together (fit_models_with_boards): a board an item showed to several cameras has one pose, so
+// a stereo pair, or a Pancam and a Navcam at one mast pose, are tied by their images and not only
+// by the survey. Without it, each camera is fitted to its tape-fitted points alone. Throws
+// InputError naming `where` when a fit fails.
+void fit_cameras(std::vector<CameraCalibration>& cals, const std::string& where, const FitOptions& base = {},
+                 bool refine_boards = true);
+
+// collect_camera for each named camera, then fit_cameras.
+std::vector<CameraCalibration> calibrate_cameras(const io::Dataset& ds, const DatasetObservations& obs,
+                                                 const std::vector<std::string>& cameras, const FitOptions& base = {},
+                                                 bool refine_boards = true);
 
 }  // namespace mastsim::calib

@@ -12,6 +12,7 @@
 #include <ceres/jet.h>
 #include <ceres/loss_function.h>
 #include <ceres/manifold.h>
+#include <ceres/numeric_diff_cost_function.h>
 #include <ceres/problem.h>
 #include <ceres/rotation.h>
 #include <ceres/solver.h>

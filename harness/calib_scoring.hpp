@@ -1,8 +1,6 @@
 #pragma once
-// Scoring calibrations against a dataset's truth/ (docs/calibration.md): errors in pixels over a
-// dense grid of 3-D points covering each camera's whole image at 1–20 m, before and after
-// removing one rigid rover-frame error shared by the cameras calibrated in one rover frame; mast
-// parameter errors in mm and mrad; the rover frame's own error.
+// Scoring calibrations against a dataset's truth/ (docs/calibration.md): what truth/ holds, read
+// with errors naming file and field; the pixel and rigid-error measures are calib/scoring.hpp.
 #include <filesystem>
 #include <functional>
 #include <map>
@@ -10,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "calib/scoring.hpp"
 #include "camera/camera_model.hpp"
 #include "geometry/rigid.hpp"
 #include "io/dataset_reader.hpp"
@@ -47,36 +46,14 @@ struct DatasetTruth {
 
 DatasetTruth read_truth(const io::Dataset& ds);
 
-// Maps a rover-frame point to a pixel; no value where the model has no image of it.
-using Projector = std::function<std::optional<Vec2d>(const Vec3d&)>;
-Projector projector(const camera::CameraModel& m);
-
-// Points covering a true camera's image: the rays of a grid of pixels (corners and edges
-// included) at ranges 1, 1.5, 2, 3, 5, 7, 10, 14, 20 m, with their exact pixels.
-struct GridPoint {
-  Vec3d p;
-  Vec2d q;
-};
-std::vector<GridPoint> truth_grid(const camera::CameraModel& truth, int nx = 17, int ny = 13);
-
-struct ProjectionScore {
-  double rms_px = 0, max_px = 0;
-  int points = 0;
-  int failed = 0;  // grid points the calibrated model could not project
-};
-// rms and max of |projector(T·p) − q| over the grid.
-ProjectionScore score_projection(const Projector& calibrated, const std::vector<GridPoint>& grid,
-                                 const Rigid3& estimated_from_true = Rigid3::identity());
-
-// The one rigid transform (calibrated rover frame from true rover frame) that best aligns several
-// calibrated cameras with their truth (least squares over all their grid points; Ceres).
-Rigid3 align_frames(const std::vector<Projector>& calibrated, const std::vector<std::vector<GridPoint>>& grids);
-
-// A transform's size: translation in mm and rotation vector in mrad.
-struct RigidError {
-  Vec3d translation_mm{0, 0, 0};
-  Vec3d rotation_mrad{0, 0, 0};
-};
-RigidError rigid_error(const Rigid3& t);
+using calib::align_frames;
+using calib::GridPoint;
+using calib::Projector;
+using calib::ProjectionScore;
+using calib::projector;
+using calib::rigid_error;
+using calib::RigidError;
+using calib::score_projection;
+using calib::truth_grid;
 
 }  // namespace mastsim::harness

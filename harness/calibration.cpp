@@ -137,8 +137,7 @@ json calibrate_cameras(const CalibrateCamerasRequest& req) {
       }
     }
   }
-  std::vector<calib::CameraCalibration> cals;
-  for (const auto& c : cams) cals.push_back(calib::calibrate_camera(ds, obs, c));
+  std::vector<calib::CameraCalibration> cals = calib::calibrate_cameras(ds, obs, cams);
   const double t_fit = seconds_since(t0) - t_detect;
 
   json report = {{"mastsim_report", "cameras"},
@@ -169,6 +168,16 @@ json calibrate_cameras(const CalibrateCamerasRequest& req) {
                   {"residual_max_px", c.fit.max_residual_px},
                   {"iterations", c.fit.iterations},
                   {"converged", c.fit.converged}};
+    if (c.boards_refined) {
+      cj[c.name]["image_sigma_px"] = c.sigma_px;
+      cj[c.name]["tape_rms_residual_mm"] = c.tape_rms_residual_m * 1e3;
+    }
+    json notes = json::array();  // boards missed or unusable, per image
+    for (const auto& im : obs.images) {
+      if (im.camera != c.name) continue;
+      for (const auto& n : im.notes) notes.push_back(ds.items[im.item].id + ": " + n);
+    }
+    cj[c.name]["notes"] = notes;
     plots["residuals_" + c.name + ".png"] =
         residual_image(c.name + " calibration residuals (model - measured)", c.spec.width, c.spec.height, c.fit.model, c.p,
                        c.q, outliers);
@@ -304,12 +313,12 @@ json calibrate_cameras(const CalibrateCamerasRequest& req) {
       }
       json runs = json::object();
       for (const auto& v : variants) {
-        std::vector<Projector> models;
         json per = json::object();
+        std::vector<calib::CameraCalibration> again = cals;
         for (size_t ci = 0; ci < cals.size(); ++ci) {
-          const auto& c = cals[ci];
+          auto& c = again[ci];
           // The camera's inputs with every source but v's exact: tapes in the rover frame and dots.
-          std::vector<calib::BoardPrior> boards = c.boards;
+          std::vector<calib::BoardPrior>& boards = c.boards;
           for (size_t b = 0; b < boards.size(); ++b) {
             if (!true_board[ci][b]) continue;
             const Rigid3& true_pose = *true_board[ci][b];
@@ -317,7 +326,7 @@ json calibrate_cameras(const CalibrateCamerasRequest& req) {
             const Rigid3 true_rs = truth.rover_from_station(item);
             const Rigid3 est_from_true =
                 obs.frames.frames[static_cast<size_t>(obs.frames.item_frame[item])].rover_from_station * true_rs.inverse();
-            // Same tapes, same order as calibrate_camera put them in the prior.
+            // Same tapes, same order as collect_camera put them in the prior.
             const auto tapes = calib::measured_tapes(ds.items[item].board(name), ds.items[item].shots);
             for (size_t k = 0; k < tapes.size(); ++k) {
               const Vec3d exact = true_pose * tapes[k].first;
@@ -327,7 +336,7 @@ json calibrate_cameras(const CalibrateCamerasRequest& req) {
             }
             boards[b].rover_from_board = v.name == "prism_frame" ? est_from_true * true_pose : true_pose;
           }
-          std::vector<Vec2d> q = c.q;
+          std::vector<Vec2d>& q = c.q;
           if (v.name != "image") {
             for (size_t i = 0; i < q.size(); ++i) {
               const auto& dots = dots_of(c.board_ids[static_cast<size_t>(c.board_of[i])].first, c.name);
@@ -335,13 +344,13 @@ json calibrate_cameras(const CalibrateCamerasRequest& req) {
               if (t != dots.end()) q[i] = t->second.uv;
             }
           }
-          calib::FitOptions opt;
-          opt.kind = c.fit.model.kind();
-          opt.cahvore_type = c.spec.cahvore_type;
-          opt.cahvore_parameter = c.spec.cahvore_parameter;
-          std::string why;
-          const auto fit = calib::fit_model_with_boards(c.dots_in_board, c.board_of, q, boards, c.spec.width, c.spec.height, opt, &why);
-          models.push_back(fit ? projector(fit->fit.model) : Projector([](const Vec3d&) { return std::optional<Vec2d>(); }));
+        }
+        std::vector<Projector> models;
+        try {
+          calib::fit_cameras(again, ds.dir.string());
+          for (const auto& c : again) models.push_back(projector(c.fit.model));
+        } catch (const InputError&) {
+          models.assign(again.size(), Projector([](const Vec3d&) { return std::optional<Vec2d>(); }));
         }
         const auto s = score_models(models, grids, frame);
         for (size_t i = 0; i < cals.size(); ++i) {

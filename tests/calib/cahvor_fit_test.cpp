@@ -12,7 +12,11 @@
 #include <random>
 #include <set>
 
+#include "camera/internal.hpp"
+#include "camera/move.hpp"
 #include "camera/random_model.hpp"
+#include "calib/scoring.hpp"
+#include "geometry/triangulate.hpp"
 
 namespace mastsim::calib {
 namespace {
@@ -367,6 +371,129 @@ TEST(CahvorFit, CovarianceMatchesScatter) {
     EXPECT_GT(predicted, 0.5 * observed) << i;
     EXPECT_LT(predicted, 2.0 * observed) << i;
   }
+}
+
+// A stereo pair (0.3 m baseline) sees nine shared boards at 3-8 m; each board's three tapes are
+// surveyed with 2 mm noise per axis, its dots are seen with 0.02 px noise. Fitted one camera at a
+// time, each camera inherits the tape errors of its own estimates of the board poses, so the
+// pair's relative pose is off by about a millimetre; fitted jointly, a shared board has one pose
+// and the relative pose comes from the images.
+struct StereoBoards {
+  CameraModel left, right;
+  std::vector<BoardPrior> boards;
+  BoardFitCamera cam[2];
+};
+
+// The linear part's pose (ρ0 = 0 gauge): camera_from_world as (R, t).
+std::pair<camera::Mat3d, Vec3d> pose_of_model(const CameraModel& m) {
+  const auto c = std::get<camera::Cahvor<double>>(with_rho0(m, 0).params);
+  const camera::PinholeKRt krt = camera::krt_from_cahv(camera::Cahv<double>{c.c, c.a, c.h, c.v});
+  return {krt.r, krt.t};
+}
+
+// The pair's frame-aligned projection error: one rigid transform fitted to both cameras' grids
+// (as if the whole rig were off by one frame error), then each camera's rms over its grid.
+std::pair<double, double> aligned_rms(const CameraModel& fl, const CameraModel& fr, const CameraModel& tl,
+                                      const CameraModel& tr) {
+  const std::vector<Projector> fitted = {projector(fl), projector(fr)};
+  const std::vector<std::vector<GridPoint>> grids = {truth_grid(tl), truth_grid(tr)};
+  const Rigid3 t = align_frames(fitted, grids);
+  return {score_projection(fitted[0], grids[0], t).rms_px, score_projection(fitted[1], grids[1], t).rms_px};
+}
+
+StereoBoards stereo_boards(uint64_t seed) {
+  StereoBoards s;
+  std::mt19937_64 rng(seed);
+  camera::RandomModelSpec spec;
+  spec.kind = ModelKind::cahvor;
+  spec.skew = false;
+  spec.width = 1024;
+  spec.max_offset_m = 1.0;
+  s.left = camera::random_model(rng, spec);
+  // right: left moved 0.3 m along its own x axis and turned 2 mrad about its own y axis.
+  const camera::Mat3d r_left = pose_of_model(s.left).first;
+  const Vec3d c_left = std::get<camera::Cahvor<double>>(s.left.params).c;
+  const camera::Mat3d turn = Eigen::AngleAxisd(2e-3, r_left.transpose() * Vec3d(0, 1, 0)).toRotationMatrix();
+  s.right = camera::move_model(s.left, geometry::Rigid3(turn, c_left + r_left.transpose() * Vec3d(0.3, 0, 0) - turn * c_left));
+  std::uniform_real_distribution<double> u01(0, 1);
+  std::normal_distribution<double> survey(0, 0.002), pixel(0, 0.02);
+  for (auto& c : s.cam) {
+    c.width = s.left.width, c.height = s.left.height;
+    c.options = options_for(ModelKind::cahvor);
+  }
+  for (int b = 0; b < 9; ++b) {
+    const Vec2d centre((0.2 + 0.3 * (b % 3)) * (s.left.width - 1), (0.2 + 0.3 * (b / 3)) * (s.left.height - 1));
+    const auto ray = camera::unproject(s.left, centre);
+    if (!ray) continue;
+    const double range = 3 + 5 * u01(rng);
+    // Board frame: z toward the camera, tilted up to 30°; origin at the board's centre. Its size
+    // is set so it covers about a quarter of the image's width at that range.
+    const Vec3d axis = Vec3d(u01(rng) - 0.5, u01(rng) - 0.5, u01(rng) - 0.5).cross(ray->direction).normalized();
+    const Vec3d z = Eigen::AngleAxisd(0.52 * u01(rng), axis) * (-ray->direction);
+    const Vec3d x = z.cross(Vec3d(0, 0, 1)).normalized(), y = z.cross(x);
+    geometry::Rigid3 pose;
+    pose.rotation.col(0) = x, pose.rotation.col(1) = y, pose.rotation.col(2) = z;
+    pose.translation = ray->origin + range * ray->direction;
+    const auto hv = camera::internal_params(std::get<camera::Cahvor<double>>(s.left.params).a,
+                                            std::get<camera::Cahvor<double>>(s.left.params).h,
+                                            std::get<camera::Cahvor<double>>(s.left.params).v);
+    const double pitch = 0.25 * s.left.width * range / hv.hs / 9;
+    BoardPrior prior;
+    prior.sigma_m = 0.002;
+    for (const Vec3d& t : {Vec3d(-5.5, -5.5, 0), Vec3d(5.5, -5.5, 0), Vec3d(-5.5, 5.5, 0)}) {
+      prior.tapes_in_board.push_back(pitch * t);
+      prior.tapes_in_rover.push_back(pose * (pitch * t) + Vec3d(survey(rng), survey(rng), survey(rng)));
+    }
+    prior.rover_from_board = geometry::absolute_orientation(prior.tapes_in_board, prior.tapes_in_rover)->to_from_from;
+    s.boards.push_back(prior);
+    for (int i = 0; i < 10; ++i) {
+      for (int j = 0; j < 10; ++j) {
+        const Vec3d dot = pitch * Vec3d(i - 4.5, j - 4.5, 0);
+        for (int c = 0; c < 2; ++c) {
+          const auto q = camera::project(c ? s.right : s.left, pose * dot);
+          if (!q || !inside(s.left, *q)) continue;
+          s.cam[c].dots_in_board.push_back(dot);
+          s.cam[c].board_of.push_back(static_cast<int>(s.boards.size()) - 1);
+          s.cam[c].q.push_back(*q + Vec2d(pixel(rng), pixel(rng)));
+        }
+      }
+    }
+  }
+  return s;
+}
+
+TEST(BoardFit, JointFitTiesAStereoPairByItsImages) {
+  double sum_apart = 0, sum_joint = 0;
+  for (const uint64_t seed : {11, 12, 13}) {
+    const StereoBoards s = stereo_boards(seed);
+    ASSERT_GE(s.boards.size(), 8u);
+    std::string why;
+    const auto left = fit_model_with_boards(s.cam[0].dots_in_board, s.cam[0].board_of, s.cam[0].q, s.boards, s.left.width,
+                                            s.left.height, s.cam[0].options, &why);
+    const auto right = fit_model_with_boards(s.cam[1].dots_in_board, s.cam[1].board_of, s.cam[1].q, s.boards, s.left.width,
+                                             s.left.height, s.cam[1].options, &why);
+    const auto joint = fit_models_with_boards({s.cam[0], s.cam[1]}, s.boards, &why);
+    ASSERT_TRUE(left && right && joint) << why;
+    ASSERT_EQ(joint->size(), 2u);
+    const auto apart = aligned_rms(left->fit.model, right->fit.model, s.left, s.right);
+    const auto together = aligned_rms((*joint)[0].fit.model, (*joint)[1].fit.model, s.left, s.right);
+    std::printf("[stereo] seed %d frame-aligned rms left, right (px): apart %.3f %.3f, joint %.3f %.3f\n",
+                static_cast<int>(seed), apart.first, apart.second, together.first, together.second);
+    // Both cameras' board poses are one set.
+    for (size_t b = 0; b < s.boards.size(); ++b) {
+      EXPECT_LT(((*joint)[0].rover_from_board[b].translation - (*joint)[1].rover_from_board[b].translation).norm(), 1e-15);
+    }
+    // Jointly, the pair is one rigid body to within what 0.02 px on ~900 dots per camera leaves
+    // (a few hundredths of a pixel over the 1-20 m grid); 0.08 px is twice the worst seen.
+    EXPECT_LT(std::max(together.first, together.second), 0.08);
+    sum_apart += apart.first + apart.second;
+    sum_joint += together.first + together.second;
+    // Each camera's own residuals stay at the pixel noise.
+    for (const auto& r : *joint) EXPECT_LT(r.fit.residual_rms_px.norm(), 0.02 * std::sqrt(2.0) * 1.2);
+  }
+  // Fitted apart, each camera's pose carries its own share of the 2 mm survey error, which no one
+  // frame transform removes: over the seeds, several times the joint error.
+  EXPECT_LT(sum_joint, 0.5 * sum_apart);
 }
 
 }  // namespace
