@@ -499,7 +499,7 @@ json calibrate_mast(const CalibrateMastRequest& req) {
   calib::CalibratedMast result;
   result.mast = fit->mast;
   result.params = req.params;
-  result.covariance = fit->covariance;
+  result.covariance = fit->covariance_total;  // what ψ is known to: image noise and the models' own errors
   for (size_t c = 0; c < cams.size(); ++c) result.model_in_masthead[cams[c].name] = fit->model_in_masthead[c];
 
   json report = {{"mastsim_report", "mast"},
@@ -513,11 +513,16 @@ json calibrate_mast(const CalibrateMastRequest& req) {
                  {"converged", fit->converged},
                  {"start", fit->start},
                  {"sigma0", fit->sigma0}};
-  const Eigen::Matrix<double, 6, 1> sd = fit->covariance.diagonal().cwiseMax(0).cwiseSqrt();
+  // σ of ψ: from the mast images alone, and with the camera models' own uncertainty (their
+  // calibration covariance) propagated, which is the one to compare errors with.
+  const Eigen::Matrix<double, 6, 1> sd = fit->covariance_total.diagonal().cwiseMax(0).cwiseSqrt();
+  const Eigen::Matrix<double, 6, 1> sd_image = fit->covariance.diagonal().cwiseMax(0).cwiseSqrt();
   report["mast"] = {{"translation_m", vec_json(fit->mast.translation)},
                     {"rotation_rad", vec_json(fit->mast.rotation)},
                     {"translation_sigma_mm", vec_json(Vec3d(sd.head<3>() * 1e3))},
-                    {"rotation_sigma_mrad", vec_json(Vec3d(sd.tail<3>() * 1e3))}};
+                    {"rotation_sigma_mrad", vec_json(Vec3d(sd.tail<3>() * 1e3))},
+                    {"translation_sigma_images_only_mm", vec_json(Vec3d(sd_image.head<3>() * 1e3))},
+                    {"rotation_sigma_images_only_mrad", vec_json(Vec3d(sd_image.tail<3>() * 1e3))}};
   json rms = json::object(), rmax = json::object();
   std::map<std::string, plot::Image> plots;
   const rover::Rig fitted = calib::fitted_rig(cams, *fit);
