@@ -1,5 +1,6 @@
 // mastsim: one binary, one subcommand table; handlers stay thin and call the harness.
 #include <CLI/CLI.hpp>
+#include <glog/logging.h>
 #include <filesystem>
 #include <functional>
 #include <iostream>
@@ -9,6 +10,11 @@
 #include "core/version.hpp"
 
 int main(int argc, char** argv) {
+  // Ceres logs through glog: keep its warnings (a trial step that left a point without an image,
+  // which the solver handles) off the user's terminal, and never write log files.
+  FLAGS_logtostderr = true;
+  FLAGS_minloglevel = google::GLOG_ERROR;
+  google::InitGoogleLogging(argv[0]);
   CLI::App app{
       "mastsim: a synthetic-image test harness for rover mast cameras.\n"
       "Example:\n  mastsim cmod info camera.cahvor\n  echo '0 0 5' | mastsim cmod project camera.cahvor",
