@@ -521,8 +521,12 @@ std::optional<std::vector<BoardFitResult>> fit_models_with_boards(const std::vec
     const BoardFitCamera& cam = cameras[c];
     std::vector<Vec3d> p(cam.dots_in_board.size());
     for (size_t i = 0; i < p.size(); ++i) p[i] = boards[static_cast<size_t>(cam.board_of[i])].rover_from_board * cam.dots_in_board[i];
-    std::optional<FitResult> start = fit_model(p, cam.q, cam.width, cam.height, cam.options, error);
-    if (!start) return std::nullopt;
+    std::string why;
+    std::optional<FitResult> start = fit_model(p, cam.q, cam.width, cam.height, cam.options, &why);
+    if (!start) {
+      set_error(error, (cam.name.empty() ? "" : cam.name + ": ") + why);
+      return std::nullopt;
+    }
     s[c].kind = cam.options.kind == ModelKind::cahvore ? ModelKind::cahvore : ModelKind::cahvor;
     s[c].type = cam.options.cahvore_type;
     s[c].parameter = cam.options.cahvore_parameter;
@@ -559,7 +563,7 @@ std::optional<std::vector<BoardFitResult>> fit_models_with_boards(const std::vec
         problem.AddResidualBlock(f, loss, blocks);
       }
       if (!loss) {
-        set_error(error, "a camera has no inlier points in the joint board solve");
+        set_error(error, (cam.name.empty() ? "a camera" : cam.name) + " has no inlier points in the joint board solve");
         return std::nullopt;
       }
       problem.SetManifold(sc.block(kA), new ceres::SphereManifold<3>());
@@ -602,7 +606,7 @@ std::optional<std::vector<BoardFitResult>> fit_models_with_boards(const std::vec
         ++m;
       }
       if (m < 10) {
-        set_error(error, "too few inliers in the joint board solve");
+        set_error(error, "too few inliers in the joint board solve" + (cam.name.empty() ? "" : " for " + cam.name));
         return std::nullopt;
       }
       const double new_sigma = std::max(1e-4, std::sqrt(sum / (2.0 * m)));
@@ -660,7 +664,7 @@ std::optional<std::vector<BoardFitResult>> fit_models_with_boards(const std::vec
 std::optional<BoardFitResult> fit_model_with_boards(const std::vector<Vec3d>& dots_in_board, const std::vector<int>& board_of,
                                                     const std::vector<Vec2d>& q, const std::vector<BoardPrior>& boards,
                                                     int width, int height, const FitOptions& options, std::string* error) {
-  auto fit = fit_models_with_boards({{dots_in_board, board_of, q, width, height, options}}, boards, error);
+  auto fit = fit_models_with_boards({{"", dots_in_board, board_of, q, width, height, options}}, boards, error);
   if (!fit) return std::nullopt;
   return std::move(fit->front());
 }

@@ -101,6 +101,7 @@ std::optional<BoardFitResult> fit_model_with_boards(const std::vector<Vec3d>& do
 // and options; the result is one BoardFitResult per camera, in order, with the shared board poses
 // in each and each camera's covariance with the board poses and the other cameras marginalised.
 struct BoardFitCamera {
+  std::string name;  // for error messages
   std::vector<Vec3d> dots_in_board;
   std::vector<int> board_of;  // index into the shared boards
   std::vector<Vec2d> q;

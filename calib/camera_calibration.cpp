@@ -220,7 +220,7 @@ void fit_cameras(std::vector<CameraCalibration>& cals, const std::string& where,
     std::vector<BoardPrior> boards;
     std::vector<BoardFitCamera> in;
     for (const CameraCalibration* c : group) {
-      BoardFitCamera bc{c->dots_in_board, {}, c->q, c->spec.width, c->spec.height, options_of(*c)};
+      BoardFitCamera bc{c->name, c->dots_in_board, {}, c->q, c->spec.width, c->spec.height, options_of(*c)};
       std::vector<int> index;
       for (size_t b = 0; b < c->boards.size(); ++b) {
         const auto [it, fresh] = shared.emplace(c->board_ids[b], static_cast<int>(boards.size()));
