@@ -27,7 +27,9 @@ using geometry::Rigid3;
 
 namespace {
 
-constexpr const char* kParamNames[6] = {"t_xm", "t_ym", "t_zm", "θ_xm", "θ_ym", "θ_zm"};
+// ψ, then the rig-pose correction (rotation vector w, translation τ; see MastFitOptions).
+constexpr const char* kParamNames[12] = {"t_xm", "t_ym", "t_zm", "θ_xm", "θ_ym", "θ_zm",
+                                         "rig w_x", "rig w_y", "rig w_z", "rig τ_x", "rig τ_y", "rig τ_z"};
 // Reciprocal condition number of the column-scaled Jacobian below which ψ counts as unobservable.
 // Structural degeneracies (one joint state, pan only) give ~1e-15; real data sets give > 1e-3.
 constexpr double kMinReciprocalCondition = 1e-8;
@@ -36,11 +38,11 @@ void set_error(std::string* error, const std::string& why) {
   if (error) *error = why;
 }
 
-using Psi = std::array<double, 6>;
+// ψ (6) and the rig-pose correction (6), one parameter block.
+using Psi = std::array<double, 12>;
 
 Psi psi_of(const rover::MastParams& m) {
-  return {m.translation[0], m.translation[1], m.translation[2],
-          m.rotation[0],    m.rotation[1],    m.rotation[2]};
+  return {m.translation[0], m.translation[1], m.translation[2], m.rotation[0], m.rotation[1], m.rotation[2], 0, 0, 0, 0, 0, 0};
 }
 
 rover::MastParams mast_of(const Psi& psi, const rover::MastParams& offsets) {
@@ -57,8 +59,9 @@ Mat3d joint_motion(const rover::MastParams& offsets, double cal_pan, double cal_
          offsets.mast_from_masthead(pan, tilt).rotation.transpose();
 }
 
-// The residual of one observation, (project(K_o, R_m G R_mᵀ (X - t) + t) - q) / σ, for the
-// parameter block ψ. The model pointer refers to the caller's camera, which outlives the solve.
+// The residual of one observation, (project(K_o, C · (R_m G R_mᵀ (X - t) + t)) - q) / σ, for the
+// parameter block (ψ, C) with C = (R(w), τ) the inverse of the rig-pose correction (identity
+// when it is held). The model pointer refers to the caller's camera, which outlives the solve.
 struct MastCost {
   const camera::ModelParams* model;
   Mat3d g;
@@ -66,12 +69,15 @@ struct MastCost {
   Vec2d q;
   double inv_sigma;
 
-  // X in the frame of K_o: R_m G R_mᵀ (X - t) + t.
+  // X in the frame of K_o: C · (R_m G R_mᵀ (X - t) + t).
   template <class T>
   Vec3<T> moved(const T* psi) const {
     const Vec3<T> t(psi[0], psi[1], psi[2]);
     const Mat3<T> rm = geometry::rot_x(psi[3]) * geometry::rot_y(psi[4]) * geometry::rot_z(psi[5]);
-    return rm * (g.cast<T>() * (rm.transpose() * (p.cast<T>() - t))) + t;
+    const Vec3<T> y = rm * (g.cast<T>() * (rm.transpose() * (p.cast<T>() - t))) + t;
+    Vec3<T> z;
+    ceres::AngleAxisRotatePoint(psi + 6, y.data(), z.data());
+    return z + Vec3<T>(psi[9], psi[10], psi[11]);
   }
   template <class T>
   bool operator()(const T* psi, T* res) const {
@@ -93,7 +99,7 @@ struct MastCost {
     return r;
   }
   static ceres::CostFunction* Create(const MastCost& c) {
-    return new ceres::AutoDiffCostFunction<MastCost, 2, 6>(new MastCost(c));
+    return new ceres::AutoDiffCostFunction<MastCost, 2, 12>(new MastCost(c));
   }
 };
 
@@ -171,7 +177,7 @@ Psi angles_of(const Mat3d& r) {
 }
 
 struct Final {
-  Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Zero();
+  Eigen::Matrix<double, 12, 12> covariance = Eigen::Matrix<double, 12, 12>::Zero();  // ambient, held rows zero
   Eigen::MatrixXd jacobian;  // whitened residuals (rows, in `use` order) by free parameters
   std::string degenerate;    // non-empty: ψ is not observable, and why
 };
@@ -183,9 +189,23 @@ struct StageOutcome {
   std::string message;
 };
 
-// Free parameter indices of ψ.
-std::vector<int> free_params(int params) {
-  return params == 4 ? std::vector<int>{0, 1, 2, 5} : std::vector<int>{0, 1, 2, 3, 4, 5};
+// Free parameter indices of (ψ, C), in order.
+std::vector<int> free_params(int params, bool rig) {
+  std::vector<int> out = params == 4 ? std::vector<int>{0, 1, 2, 5} : std::vector<int>{0, 1, 2, 3, 4, 5};
+  if (rig) {
+    for (int i = 6; i < 12; ++i) out.push_back(i);
+  }
+  return out;
+}
+
+// The held ones.
+std::vector<int> held_params(int params, bool rig) {
+  const std::vector<int> free = free_params(params, rig);
+  std::vector<int> out;
+  for (int i = 0; i < 12; ++i) {
+    if (std::find(free.begin(), free.end(), i) == free.end()) out.push_back(i);
+  }
+  return out;
 }
 
 // The Jacobian of the whitened residuals (no loss function) by the free parameters of ψ.
@@ -206,8 +226,8 @@ std::optional<Eigen::MatrixXd> jacobian_of(ceres::Problem& problem) {
 }
 
 // Observability of ψ from the Jacobian: empty when fine, else a description of the free direction.
-std::string observability(Eigen::MatrixXd j, int params) {
-  const std::vector<int> names = free_params(params);
+std::string observability(Eigen::MatrixXd j, int params, bool rig) {
+  const std::vector<int> names = free_params(params, rig);
   const int n = static_cast<int>(names.size());
   if (j.cols() != n) return "unexpected Jacobian size";
   const Eigen::VectorXd norms = j.colwise().norm().transpose();
@@ -253,7 +273,9 @@ StageOutcome solve_stage(Psi& psi, const std::vector<MastCost>& costs, const std
     if (!loss) loss = new ceres::HuberLoss(opt.huber_px * c.inv_sigma);
     problem.AddResidualBlock(MastCost::Create(c), loss, psi.data());
   }
-  if (opt.params == 4) problem.SetManifold(psi.data(), new ceres::SubsetManifold(6, {3, 4}));
+  if (const std::vector<int> held = held_params(opt.params, opt.refine_rig_pose); !held.empty()) {
+    problem.SetManifold(psi.data(), new ceres::SubsetManifold(12, held));
+  }
 
   ceres::Solver::Options so = detail::solver_options(opt.max_iterations, ceres::DENSE_QR);
   so.max_num_consecutive_invalid_steps = 20;
@@ -279,7 +301,7 @@ StageOutcome solve_stage(Psi& psi, const std::vector<MastCost>& costs, const std
     return out;
   }
   final->jacobian = *j;
-  final->degenerate = observability(*j, opt.params);
+  final->degenerate = observability(*j, opt.params, opt.refine_rig_pose);
   if (!final->degenerate.empty()) return out;
   ceres::Covariance::Options co;
   co.algorithm_type = ceres::DENSE_SVD;
@@ -291,7 +313,7 @@ StageOutcome solve_stage(Psi& psi, const std::vector<MastCost>& costs, const std
     final->degenerate = "covariance computation failed (rank-deficient problem)";
     return out;
   }
-  Eigen::Matrix<double, 6, 6, Eigen::RowMajor> c;
+  Eigen::Matrix<double, 12, 12, Eigen::RowMajor> c;
   cov.GetCovarianceBlock(psi.data(), psi.data(), c.data());
   final->covariance = c;
   return out;
@@ -483,7 +505,7 @@ std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
     return std::nullopt;
   }
   const rover::MastParams& offsets = options.start;
-  const int n_free = options.params;
+  const int n_free = options.params + (options.refine_rig_pose ? 6 : 0);
   const std::vector<MastCost> costs = make_costs(cameras, obs, offsets);
   const int n = static_cast<int>(obs.size());
   double largest_motion = 0;
@@ -498,6 +520,7 @@ std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
   MastFitResult res;
   Psi psi = psi_of(options.start);
   if (options.params == 4) psi[3] = psi[4] = 0;
+  for (int i = 6; i < 12; ++i) psi[static_cast<size_t>(i)] = 0;
   res.start = "given";
   if (options.closed_form_start) {
     if (const auto cf = mast_closed_form(cameras, obs, offsets, options.params)) {
@@ -581,11 +604,11 @@ std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
   }
   const double variance = white2 / static_cast<double>(2 * static_cast<int>(use.size()) - n_free);
   res.sigma0 = std::sqrt(variance);
-  res.covariance = variance * fin.covariance;
+  res.covariance = variance * fin.covariance.topLeftCorner<6, 6>();
   // K_o's own uncertainty, to first order: ψ moves by D δK with D = -(JᵀJ)⁻¹ JᵀJ_K per camera.
   res.covariance_total = res.covariance;
   {
-    const std::vector<int> idx = free_params(options.params);
+    const std::vector<int> idx = free_params(options.params, options.refine_rig_pose);
     const Eigen::MatrixXd& jp = fin.jacobian;
     const Eigen::MatrixXd ainv = (jp.transpose() * jp).inverse();
     Eigen::MatrixXd added = Eigen::MatrixXd::Zero(jp.cols(), jp.cols());
@@ -605,8 +628,8 @@ std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
       const Eigen::MatrixXd d = -ainv * b;
       added += d * *m.covariance * d.transpose();
     }
-    for (size_t a = 0; a < idx.size(); ++a) {
-      for (size_t c = 0; c < idx.size(); ++c) {
+    for (size_t a = 0; a < idx.size() && idx[a] < 6; ++a) {
+      for (size_t c = 0; c < idx.size() && idx[c] < 6; ++c) {
         res.covariance_total(idx[a], idx[c]) +=
             added(static_cast<Eigen::Index>(a), static_cast<Eigen::Index>(c));
       }
@@ -618,10 +641,16 @@ std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
   }
 
   res.mast = mast_of(psi, offsets);
+  {
+    Rigid3 c_inv;  // C = (R(w), τ): corrected rover frame <- ... ; the models move by C⁻¹
+    ceres::AngleAxisToRotationMatrix(psi.data() + 6, ceres::ColumnMajorAdapter3x3(c_inv.rotation.data()));
+    c_inv.translation = Vec3d(psi[9], psi[10], psi[11]);
+    res.rig_correction = c_inv.inverse();
+  }
   res.model_in_masthead.reserve(nc);
   for (const MastCamera& c : cameras) {
-    res.model_in_masthead.push_back(camera::move_model(
-        c.model_in_rover, res.mast.rover_from_masthead(c.cal_pan, c.cal_tilt).inverse()));
+    res.model_in_masthead.push_back(camera::move_model(camera::move_model(c.model_in_rover, res.rig_correction),
+                                                       res.mast.rover_from_masthead(c.cal_pan, c.cal_tilt).inverse()));
   }
   return res;
 }

@@ -60,6 +60,13 @@ struct MastFitOptions {
   bool closed_form_start = true;
   double huber_px = 1.0;     // Huber scale in pixels (σ only weights; it does not rescale this)
   int max_iterations = 200;  // per solve
+  // Also fit one rigid correction of the cameras' poses, shared by all of them (their calibrated
+  // models K_o move together by it; their relative poses and intrinsics stay as calibrated). The
+  // camera calibration places the group of cameras in the rover frame only as well as its board
+  // survey allows (millimetres, a milliradian), while their relative poses come from the images;
+  // that common error is not a rover-frame error the mast can absorb (it turns with the masthead),
+  // and the mast images at many joints determine it, as in hand-eye calibration.
+  bool refine_rig_pose = false;
 };
 
 struct MastFitResult {
@@ -76,6 +83,9 @@ struct MastFitResult {
   // covariance rotated into the masthead frame), and its inlier residual statistics in pixels
   // (zero when a camera has no inliers).
   std::vector<camera::CameraModel> model_in_masthead;
+  // The rig-pose correction (identity unless refine_rig_pose): the corrected K_o is
+  // camera::move_model(K_o, rig_correction); model_in_masthead is built from it.
+  geometry::Rigid3 rig_correction = geometry::Rigid3::identity();
   std::vector<Eigen::Vector2d> residual_rms_px;  // x, y
   std::vector<double> residual_max_px;           // largest residual norm
   std::vector<int> num_inliers;

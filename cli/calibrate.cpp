@@ -13,6 +13,7 @@ namespace {
 struct CalibrateArgs {
   std::string dataset, out, cameras, camera;
   int params = 6;
+  std::string rig_pose = "refined";
   int threads = 0;
   bool no_peer = false, no_budget = false;
 };
@@ -62,6 +63,10 @@ void register_calibrate(CLI::App& app, std::function<int()>& run) {
   mast->add_option("--cameras", a.cameras, "the folder `mastsim calibrate cameras` wrote")->required();
   mast->add_option("--out", a.out, "calibration folder (may be the --cameras folder)")->required();
   mast->add_option("--params", a.params, "6 (full), or 4 (theta_xm = theta_ym = 0)")->check(CLI::IsMember({4, 6}));
+  mast->add_option("--rig-pose", a.rig_pose,
+                   "refined (default): also fit one pose correction shared by the mast cameras, whose relative poses\n"
+                   "stay as calibrated; fixed: the cameras' calibrated poses as they are (the paper's eq. 9-10)")
+      ->check(CLI::IsMember({"refined", "fixed"}));
   mast->add_option("--threads", a.threads, "detection threads (0: all cores)")->check(CLI::NonNegativeNumber);
   mast->callback([&run, args] {
     run = [args] {
@@ -70,6 +75,7 @@ void register_calibrate(CLI::App& app, std::function<int()>& run) {
       r.cameras = args->cameras;
       r.out = args->out;
       r.params = args->params;
+      r.refine_rig_pose = args->rig_pose == "refined";
       r.threads = args->threads;
       r.progress = true;
       harness::calibrate_mast(r);

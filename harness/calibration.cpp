@@ -491,6 +491,7 @@ json calibrate_mast(const CalibrateMastRequest& req) {
   // outliers: a Huber scale of 2 px keeps them in. The four-parameter model's misfit is systematic
   // too (tens of pixels on a tilted mast), so it is plain least squares, as in the paper.
   opt.huber_px = req.params == 6 ? 2.0 : 1e4;
+  opt.refine_rig_pose = req.refine_rig_pose;
   std::string why;
   const auto fit = calib::fit_mast(cams, mobs, opt, &why);
   if (!fit) throw InputError(ds.dir.string(), 0, "mast", "mast calibration failed with " + std::to_string(mobs.size()) + " points: " + why);
@@ -513,6 +514,11 @@ json calibrate_mast(const CalibrateMastRequest& req) {
                  {"converged", fit->converged},
                  {"start", fit->start},
                  {"sigma0", fit->sigma0}};
+  {
+    const RigidError rc = rigid_error(fit->rig_correction);
+    report["rig_pose"] = {{"refined", req.refine_rig_pose},
+                          {"correction", {{"translation_mm", vec_json(rc.translation_mm)}, {"rotation_mrad", vec_json(rc.rotation_mrad)}}}};
+  }
   // σ of ψ: from the mast images alone, and with the camera models' own uncertainty (their
   // calibration covariance) propagated, which is the one to compare errors with.
   const Eigen::Matrix<double, 6, 1> sd = fit->covariance_total.diagonal().cwiseMax(0).cwiseSqrt();

@@ -29,6 +29,7 @@ struct CalibrateMastRequest {
   std::filesystem::path cameras;  // the folder `calibrate cameras` wrote
   std::filesystem::path out;
   int params = 6;  // 6, or 4 with θ_xm = θ_ym = 0
+  bool refine_rig_pose = true;  // calib::MastFitOptions::refine_rig_pose
   int threads = 0;
   bool progress = false;
 };

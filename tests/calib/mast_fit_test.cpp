@@ -640,5 +640,35 @@ TEST(MastFit, RejectsDegenerateInput) {
   rejects(pancam, at_cal, {}, "no information");
 }
 
+// The camera calibration places the cameras as one group, off by the survey's common error E (a
+// milliradian and millimetres) while their relative poses are exact. With the rig pose refined,
+// the mast fit finds ψ and the correction E⁻¹ exactly (noise-free); with it held, ψ has to absorb
+// E, which it cannot do at joints away from the calibration joints.
+TEST(MastFit, RigPoseCorrectionRemovesACommonCameraPoseError) {
+  Scenario s = make_scenario({});
+  const geometry::Rigid3 e(geometry::Mat3d(Eigen::AngleAxisd(1.2e-3, Vec3d(0.3, -0.8, 0.5).normalized())), Vec3d(2e-3, -1.5e-3, 1e-3));
+  for (MastCamera& c : s.cameras) c.model_in_rover = camera::move_model(c.model_in_rover, e);
+  std::string why;
+  MastFitOptions opt;
+  const auto held = fit_mast(s.cameras, s.obs, opt, &why);
+  ASSERT_TRUE(held) << why;
+  opt.refine_rig_pose = true;
+  const auto refined = fit_mast(s.cameras, s.obs, opt, &why);
+  ASSERT_TRUE(refined) << why;
+  print_fit("rig pose held", *held, s.truth.mast);
+  print_fit("rig pose refined", *refined, s.truth.mast);
+  const Eigen::Matrix<double, 6, 1> err = psi_error(refined->mast, s.truth.mast);
+  EXPECT_LT(err.cwiseAbs().maxCoeff(), kExactPsi);
+  const geometry::Rigid3 left = refined->rig_correction * e;  // identity when the correction is exact
+  EXPECT_LT(left.translation.norm(), kExactPsi);
+  EXPECT_LT(Eigen::AngleAxisd(left.rotation).angle(), kExactPsi);
+  EXPECT_LT(prediction_error(s, *refined).max, kExactPx);
+  for (size_t k = 0; k < s.cameras.size(); ++k) EXPECT_LT(refined->residual_rms_px[k].maxCoeff(), kExactPx) << k;
+  // Held, the same data leave ψ off and the predictions at new joints off by pixels.
+  EXPECT_GT(psi_error(held->mast, s.truth.mast).cwiseAbs().maxCoeff(), 100 * kExactPsi);
+  EXPECT_GT(prediction_error(s, *held).rms, 0.5);
+  EXPECT_TRUE(held->rig_correction.translation.isZero(0) && held->rig_correction.rotation.isIdentity(0));
+}
+
 }  // namespace
 }  // namespace mastsim::calib

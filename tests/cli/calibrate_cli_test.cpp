@@ -25,12 +25,15 @@ class CalibrateCli : public CliTest {
     ASSERT_EQ(r.status, 0) << r.err;
   }
   // Generates the two small datasets with the given noise and calibrates cameras, then the mast
-  // with 6 and with 4 parameters.
+  // with 6 and with 4 parameters. Noise-free, the error budget and the OpenCV peer are skipped
+  // (there is no error to split, and they cost time).
   void calibrate(const std::string& noise) {
     const path cal_ds = dir_ / "cal", mast_ds = dir_ / "mast";
-    must({"dataset", "--plan", (kPlans / "navcam-cal-small.json").string(), "--noise", noise, "--out", cal_ds.string()});
+    must({"dataset", "--plan", (kPlans / "mast-cameras-cal-small.json").string(), "--noise", noise, "--out", cal_ds.string()});
     must({"dataset", "--plan", (kPlans / "navcam-mast-small.json").string(), "--noise", noise, "--out", mast_ds.string()});
-    const Result c = run({"calibrate", "cameras", cal_ds.string(), "--out", (dir_ / "CAL").string()});
+    std::vector<std::string> cameras = {"calibrate", "cameras", cal_ds.string(), "--out", (dir_ / "CAL").string()};
+    if (noise == "off") cameras.insert(cameras.end(), {"--no-budget", "--no-opencv"});
+    const Result c = run(cameras);
     ASSERT_EQ(c.status, 0) << c.err;
     const Result m = run({"calibrate", "mast", mast_ds.string(), "--cameras", (dir_ / "CAL").string(), "--out", (dir_ / "CAL").string()});
     ASSERT_EQ(m.status, 0) << m.err;
@@ -51,11 +54,13 @@ class CalibrateCli : public CliTest {
 
 TEST_F(CalibrateCli, NoiseFreeRecoversTheMastAndTheModels) {
   ASSERT_NO_FATAL_FAILURE(calibrate("off"));
-  for (const char* cam : {"navcam_left", "navcam_right"}) {
+  for (const char* cam : {"pancam_left", "pancam_right", "navcam_left", "navcam_right"}) {
     const json& t = cameras_["cameras"][cam]["truth"];
     // Noise-free images: detection errors of ~0.01 px (tests/calib) are all that is left, so the
     // model projects like the truth to a few hundredths of a pixel over 1-20 m.
     EXPECT_LT(t["projection_rms_px"].get<double>(), 0.05) << cam;
+  }
+  for (const char* cam : {"navcam_left", "navcam_right"}) {
     // The mast projection over the whole pan/tilt range (issue 5: below 0.05 px).
     EXPECT_LT(mast_["truth"]["projection_rms_px"][cam].get<double>(), 0.05) << cam;
   }
@@ -68,14 +73,18 @@ TEST_F(CalibrateCli, NoiseFreeRecoversTheMastAndTheModels) {
 
 TEST_F(CalibrateCli, DefaultNoiseGivesTableVInForm) {
   ASSERT_NO_FATAL_FAILURE(calibrate("default"));
-  for (const char* cam : {"navcam_left", "navcam_right"}) {
+  for (const char* cam : {"pancam_left", "pancam_right", "navcam_left", "navcam_right"}) {
     const json& c = cameras_["cameras"][cam];
-    // Issue 5: frame-aligned projection rms below 0.3 px once the prism frame's error is removed.
+    // Issue 5: frame-aligned projection rms below 0.3 px once the rover frame's error is removed
+    // (the four cameras are fitted together, so the survey moves them as one body).
     EXPECT_LT(c["truth"]["projection_rms_px_aligned"].get<double>(), 0.3) << cam;
-    // Without the alignment the prism frame's error (2 mm over 0.5 m: milliradians) dominates.
+    // Without the alignment the frame's error (2 mm over 0.5 m: milliradians) dominates.
     EXPECT_GT(c["truth"]["projection_rms_px"].get<double>(), c["truth"]["projection_rms_px_aligned"].get<double>()) << cam;
     // The peer ran on the same detections and was scored the same way.
     EXPECT_TRUE(c["opencv"]["truth"].contains("projection_rms_px_aligned")) << cam;
+  }
+  EXPECT_TRUE(mast_["rig_pose"]["refined"].get<bool>());
+  for (const char* cam : {"navcam_left", "navcam_right"}) {
     // Table V: six-parameter residuals about a pixel or less, four-parameter ones several times larger.
     const double r6 = std::hypot(mast_["residual_rms_px"][cam][0].get<double>(), mast_["residual_rms_px"][cam][1].get<double>());
     const double r4 = std::hypot(mast4_["residual_rms_px"][cam][0].get<double>(), mast4_["residual_rms_px"][cam][1].get<double>());
