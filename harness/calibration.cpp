@@ -3,8 +3,10 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <exception>
 #include <map>
 #include <set>
+#include <thread>
 
 #include "calib/calibration_files.hpp"
 #include "calib/camera_calibration.hpp"
@@ -312,8 +314,10 @@ json calibrate_cameras(const CalibrateCamerasRequest& req) {
         }
       }
       json runs = json::object();
+      // Each variant's inputs (read from truth here, in order), then the variants' fits on their
+      // own threads (each fit is single-threaded and deterministic), then their scores.
+      std::vector<std::vector<calib::CameraCalibration>> inputs;
       for (const auto& v : variants) {
-        json per = json::object();
         std::vector<calib::CameraCalibration> again = cals;
         for (size_t ci = 0; ci < cals.size(); ++ci) {
           auto& c = again[ci];
@@ -345,14 +349,33 @@ json calibrate_cameras(const CalibrateCamerasRequest& req) {
             }
           }
         }
-        std::vector<Projector> models;
-        try {
-          calib::fit_cameras(again, ds.dir.string());
-          for (const auto& c : again) models.push_back(projector(c.fit.model));
-        } catch (const InputError&) {
-          models.assign(again.size(), Projector([](const Vec3d&) { return std::optional<Vec2d>(); }));
+        inputs.push_back(std::move(again));
+      }
+      std::vector<std::vector<Projector>> fitted(variants.size());
+      std::vector<std::exception_ptr> failures(variants.size());
+      {
+        std::vector<std::thread> pool;
+        for (size_t k = 0; k < variants.size(); ++k) {
+          pool.emplace_back([&, k] {
+            try {
+              calib::fit_cameras(inputs[k], ds.dir.string());
+              for (const auto& c : inputs[k]) fitted[k].push_back(projector(c.fit.model));
+            } catch (const InputError&) {
+              fitted[k].assign(inputs[k].size(), Projector([](const Vec3d&) { return std::optional<Vec2d>(); }));
+            } catch (...) {
+              failures[k] = std::current_exception();
+            }
+          });
         }
-        const auto s = score_models(models, grids, frame);
+        for (auto& t : pool) t.join();
+      }
+      for (const auto& f : failures) {
+        if (f) std::rethrow_exception(f);
+      }
+      for (size_t k = 0; k < variants.size(); ++k) {
+        const auto& v = variants[k];
+        json per = json::object();
+        const auto s = score_models(fitted[k], grids, frame);
         for (size_t i = 0; i < cals.size(); ++i) {
           per[cals[i].name] = {{"projection_rms_px", s[i].raw.rms_px}, {"projection_rms_px_aligned", s[i].aligned.rms_px}};
         }
