@@ -8,6 +8,7 @@
 
 #include <Eigen/Dense>
 
+#include "calib/board_pose.hpp"
 #include "calib/ceres_util.hpp"
 
 namespace mastsim::calib {
@@ -130,9 +131,12 @@ struct StageOutcome {
   std::string message;
 };
 
-// Covariance of the model's parameter blocks (file order) from a solved problem, with any other
-// blocks (board poses) marginalised; NaN when Ceres cannot compute it.
-bool model_covariance(ceres::Problem& problem, State& s, Eigen::MatrixXd* covariance) {
+// Covariance of the model's parameter blocks (file order; the blocks of 3 at x, x + 3, ...) from a
+// solved problem, with any other blocks (board poses) marginalised; NaN when Ceres cannot compute it.
+// Ceres orders a covariance's parameter blocks by their addresses, and that order sets the
+// rounding of its SVD: a problem's blocks must therefore lie in one buffer, in a fixed order, for
+// the result to be the same to the last bit in every run.
+bool model_covariance(ceres::Problem& problem, double* x, int num_blocks, Eigen::MatrixXd* covariance) {
   ceres::Covariance::Options co;
   co.algorithm_type = ceres::DENSE_SVD;
   co.null_space_rank = -1;
@@ -140,19 +144,19 @@ bool model_covariance(ceres::Problem& problem, State& s, Eigen::MatrixXd* covari
   co.num_threads = 1;
   ceres::Covariance cov(co);
   std::vector<std::pair<const double*, const double*>> pairs;
-  for (int i = 0; i < s.num_blocks(); ++i) {
-    for (int j = i; j < s.num_blocks(); ++j) pairs.emplace_back(s.block(i), s.block(j));
+  for (int i = 0; i < num_blocks; ++i) {
+    for (int j = i; j < num_blocks; ++j) pairs.emplace_back(x + 3 * i, x + 3 * j);
   }
-  const int n = 3 * s.num_blocks();
+  const int n = 3 * num_blocks;
   covariance->setZero(n, n);
   if (!cov.Compute(pairs, &problem)) {
     covariance->setConstant(std::numeric_limits<double>::quiet_NaN());
     return false;
   }
-  for (int i = 0; i < s.num_blocks(); ++i) {
-    for (int j = i; j < s.num_blocks(); ++j) {
+  for (int i = 0; i < num_blocks; ++i) {
+    for (int j = i; j < num_blocks; ++j) {
       Eigen::Matrix<double, 3, 3, Eigen::RowMajor> blk;
-      cov.GetCovarianceBlock(s.block(i), s.block(j), blk.data());
+      cov.GetCovarianceBlock(x + 3 * i, x + 3 * j, blk.data());
       covariance->block<3, 3>(3 * i, 3 * j) = blk;
       covariance->block<3, 3>(3 * j, 3 * i) = blk.transpose();
     }
@@ -209,7 +213,7 @@ StageOutcome solve_stage(State& s, const std::vector<Vec3d>& p, const std::vecto
   out.message = summary.message;
   if (!out.usable || !covariance) return out;
 
-  if (!model_covariance(problem, s, covariance)) out.message = "covariance computation failed";
+  if (!model_covariance(problem, s.x.data(), s.num_blocks(), covariance)) out.message = "covariance computation failed";
   return out;
 }
 
@@ -444,10 +448,7 @@ struct BoardDotCost {
   bool eore;
   template <class T>
   bool operator()(T const* const* x, T* res) const {
-    const T pbt[3] = {T(pb[0]), T(pb[1]), T(pb[2])};
-    T pr[3];
-    ceres::AngleAxisRotatePoint(x[0], pbt, pr);
-    const Vec3<T> p(pr[0] + x[0][3], pr[1] + x[0][4], pr[2] + x[0][5]);
+    const Vec3<T> p = detail::board_point(x[0], pb);
     const bool ok = eore ? image_residual(cahvore_of(x[1], x[2], x[3], x[4], x[5], x[6], x[7], type, parameter), p, q, res)
                          : image_residual(cahvor_of(x[1], x[2], x[3], x[4], x[5], x[6]), p, q, res);
     res[0] *= T(inv_sigma);
@@ -455,34 +456,6 @@ struct BoardDotCost {
     return ok;
   }
 };
-
-// A measured tape against the board's pose.
-struct TapeCost {
-  Vec3d tb, tr;
-  double inv_sigma;
-  template <class T>
-  bool operator()(const T* pose, T* res) const {
-    const T tbt[3] = {T(tb[0]), T(tb[1]), T(tb[2])};
-    T pr[3];
-    ceres::AngleAxisRotatePoint(pose, tbt, pr);
-    for (int i = 0; i < 3; ++i) res[i] = (pr[i] + pose[3 + i] - T(tr[i])) * T(inv_sigma);
-    return true;
-  }
-};
-
-std::array<double, 6> pose_params(const geometry::Rigid3& t) {
-  std::array<double, 6> x{};
-  ceres::RotationMatrixToAngleAxis(ceres::ColumnMajorAdapter3x3(t.rotation.data()), x.data());
-  for (int i = 0; i < 3; ++i) x[3 + static_cast<size_t>(i)] = t.translation[i];
-  return x;
-}
-
-geometry::Rigid3 pose_of(const std::array<double, 6>& x) {
-  geometry::Rigid3 t;
-  ceres::AngleAxisToRotationMatrix(x.data(), ceres::ColumnMajorAdapter3x3(t.rotation.data()));
-  t.translation = Vec3d(x[3], x[4], x[5]);
-  return t;
-}
 
 }  // namespace
 
@@ -537,8 +510,22 @@ std::optional<std::vector<BoardFitResult>> fit_models_with_boards(const std::vec
     sigma_px[c] = std::max(0.01, start->residual_rms_px.norm() / std::sqrt(2.0));
     iterations += start->iterations;
   }
-  std::vector<std::array<double, 6>> poses;
-  for (const auto& b : boards) poses.push_back(pose_params(b.rover_from_board));
+  // Every parameter block of the problem in one buffer, the cameras' (as State::x) and then the
+  // boards' poses, so that their addresses, by which Ceres orders the covariance, keep one order.
+  constexpr size_t kStateSize = std::tuple_size_v<decltype(State::x)>;
+  std::vector<double> blocks_store(kStateSize * nc + 6 * boards.size());
+  auto camera_x = [&](size_t c) { return blocks_store.data() + kStateSize * c; };
+  auto pose_x = [&](size_t b) { return blocks_store.data() + kStateSize * nc + 6 * b; };
+  for (size_t c = 0; c < nc; ++c) std::copy(s[c].x.begin(), s[c].x.end(), camera_x(c));
+  for (size_t b = 0; b < boards.size(); ++b) {
+    const detail::BoardPoseBlock x = detail::pose_params(boards[b].rover_from_board);
+    std::copy(x.begin(), x.end(), pose_x(b));
+  }
+  auto pose_at = [&](size_t b) {
+    detail::BoardPoseBlock x;
+    std::copy(pose_x(b), pose_x(b) + 6, x.begin());
+    return detail::pose_of(x);
+  };
 
   std::vector<Eigen::MatrixXd> cov(nc);
   bool converged = false;
@@ -546,9 +533,9 @@ std::optional<std::vector<BoardFitResult>> fit_models_with_boards(const std::vec
     ceres::Problem problem;
     for (size_t c = 0; c < nc; ++c) {
       const BoardFitCamera& cam = cameras[c];
-      State& sc = s[c];
+      const State& sc = s[c];
       std::vector<double*> camera_blocks;
-      for (int b = 0; b < sc.num_blocks(); ++b) camera_blocks.push_back(sc.block(b));
+      for (int b = 0; b < sc.num_blocks(); ++b) camera_blocks.push_back(camera_x(c) + 3 * b);
       ceres::LossFunction* loss = nullptr;  // one per camera, shared by its residuals, owned by the problem
       for (size_t i = 0; i < cam.q.size(); ++i) {
         if (outliers[c].count(static_cast<int>(i))) continue;
@@ -558,7 +545,7 @@ std::optional<std::vector<BoardFitResult>> fit_models_with_boards(const std::vec
         f->AddParameterBlock(6);
         for (int b = 0; b < sc.num_blocks(); ++b) f->AddParameterBlock(3);
         f->SetNumResiduals(2);
-        std::vector<double*> blocks{poses[static_cast<size_t>(cam.board_of[i])].data()};
+        std::vector<double*> blocks{pose_x(static_cast<size_t>(cam.board_of[i]))};
         blocks.insert(blocks.end(), camera_blocks.begin(), camera_blocks.end());
         problem.AddResidualBlock(f, loss, blocks);
       }
@@ -566,16 +553,15 @@ std::optional<std::vector<BoardFitResult>> fit_models_with_boards(const std::vec
         set_error(error, (cam.name.empty() ? "a camera" : cam.name) + " has no inlier points in the joint board solve");
         return std::nullopt;
       }
-      problem.SetManifold(sc.block(kA), new ceres::SphereManifold<3>());
-      problem.SetManifold(sc.block(kO), new ceres::SphereManifold<3>());
-      if (cam.options.fix_rho0) problem.SetManifold(sc.block(kR), new ceres::SubsetManifold(3, {0}));
+      problem.SetManifold(camera_x(c) + 3 * kA, new ceres::SphereManifold<3>());
+      problem.SetManifold(camera_x(c) + 3 * kO, new ceres::SphereManifold<3>());
+      if (cam.options.fix_rho0) problem.SetManifold(camera_x(c) + 3 * kR, new ceres::SubsetManifold(3, {0}));
     }
     for (size_t b = 0; b < boards.size(); ++b) {
-      if (!problem.HasParameterBlock(poses[b].data())) continue;  // a board with no inlier dots
+      if (!problem.HasParameterBlock(pose_x(b))) continue;  // a board with no inlier dots
       for (size_t k = 0; k < boards[b].tapes_in_board.size(); ++k) {
-        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<TapeCost, 3, 6>(
-                                     new TapeCost{boards[b].tapes_in_board[k], boards[b].tapes_in_rover[k], 1.0 / boards[b].sigma_m}),
-                                 nullptr, poses[b].data());
+        problem.AddResidualBlock(detail::TapeCost::Create(boards[b].tapes_in_board[k], boards[b].tapes_in_rover[k], boards[b].sigma_m),
+                                 nullptr, pose_x(b));
       }
     }
     const ceres::Solver::Options so = detail::solver_options(cameras.front().options.max_iterations, ceres::DENSE_SCHUR, 1e-14);
@@ -583,6 +569,7 @@ std::optional<std::vector<BoardFitResult>> fit_models_with_boards(const std::vec
     ceres::Solve(so, &problem, &summary);
     iterations += static_cast<int>(summary.iterations.size());
     converged = summary.termination_type == ceres::CONVERGENCE;
+    for (size_t c = 0; c < nc; ++c) std::copy(camera_x(c), camera_x(c) + kStateSize, s[c].x.begin());
     bool finite = true;
     for (const State& sc : s) finite = finite && std::all_of(sc.x.begin(), sc.x.end(), [](double v) { return std::isfinite(v); });
     if (!summary.IsSolutionUsable() || !finite) {
@@ -597,7 +584,7 @@ std::optional<std::vector<BoardFitResult>> fit_models_with_boards(const std::vec
       int m = 0;
       outliers[c].clear();
       for (size_t i = 0; i < cam.q.size(); ++i) {
-        const auto x = s[c].project(pose_of(poses[static_cast<size_t>(cam.board_of[i])]) * cam.dots_in_board[i]);
+        const auto x = s[c].project(pose_at(static_cast<size_t>(cam.board_of[i])) * cam.dots_in_board[i]);
         if (!x || (*x - cam.q[i]).norm() > 3 * cam.options.huber_px) {
           outliers[c].insert(static_cast<int>(i));
           continue;
@@ -614,13 +601,13 @@ std::optional<std::vector<BoardFitResult>> fit_models_with_boards(const std::vec
       sigma_px[c] = new_sigma;
     }
     if (settled || pass == 2) {
-      for (size_t c = 0; c < nc; ++c) model_covariance(problem, s[c], &cov[c]);
+      for (size_t c = 0; c < nc; ++c) model_covariance(problem, camera_x(c), s[c].num_blocks(), &cov[c]);
       break;
     }
   }
 
   std::vector<geometry::Rigid3> rover_from_board;
-  for (const auto& x : poses) rover_from_board.push_back(pose_of(x));
+  for (size_t b = 0; b < boards.size(); ++b) rover_from_board.push_back(pose_at(b));
   double tape2 = 0;
   int nt = 0;
   for (size_t b = 0; b < boards.size(); ++b) {

@@ -208,7 +208,7 @@ std::vector<int> held_params(int params, bool rig) {
   return out;
 }
 
-// The Jacobian of the whitened residuals (no loss function) by the free parameters of ψ.
+// The Jacobian of the whitened residuals (no loss function) by the free parameters of (ψ, C).
 std::optional<Eigen::MatrixXd> jacobian_of(ceres::Problem& problem) {
   ceres::Problem::EvaluateOptions eo;
   eo.apply_loss_function = false;
@@ -520,7 +520,6 @@ std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
   MastFitResult res;
   Psi psi = psi_of(options.start);
   if (options.params == 4) psi[3] = psi[4] = 0;
-  for (int i = 6; i < 12; ++i) psi[static_cast<size_t>(i)] = 0;
   res.start = "given";
   if (options.closed_form_start) {
     if (const auto cf = mast_closed_form(cameras, obs, offsets, options.params)) {
@@ -642,7 +641,7 @@ std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
 
   res.mast = mast_of(psi, offsets);
   {
-    Rigid3 c_inv;  // C = (R(w), τ): corrected rover frame <- ... ; the models move by C⁻¹
+    Rigid3 c_inv;  // C = (R(w), τ) maps points to the frame of K_o; the models move by C⁻¹
     ceres::AngleAxisToRotationMatrix(psi.data() + 6, ceres::ColumnMajorAdapter3x3(c_inv.rotation.data()));
     c_inv.translation = Vec3d(psi[9], psi[10], psi[11]);
     res.rig_correction = c_inv.inverse();

@@ -1,7 +1,10 @@
 // `mastsim calibrate cameras` and `mastsim calibrate mast`.
+#include <cstdio>
 #include <fstream>
 #include <iostream>
 #include <memory>
+
+#include <nlohmann/json.hpp>
 
 #include "cli/commands.hpp"
 #include "core/error.hpp"
@@ -18,9 +21,21 @@ struct CalibrateArgs {
   bool no_peer = false, no_budget = false;
 };
 
-void print_summary(const std::filesystem::path& md) {
+// The summary, then how long it took (from the timing file written beside it).
+void print_summary(const std::filesystem::path& md, const std::filesystem::path& timing) {
   std::ifstream in(md);
   std::cout << in.rdbuf();
+  std::ifstream t(timing);
+  const nlohmann::json j = nlohmann::json::parse(t, nullptr, false);
+  if (j.is_object()) {
+    std::cout << "\nTime:";
+    for (const auto& [k, v] : j.items()) {
+      char buf[64];
+      std::snprintf(buf, sizeof buf, " %s %.1f s", k.c_str(), v.get<double>());
+      std::cout << buf;
+    }
+    std::cout << " (" << timing.filename().string() << ")\n";
+  }
 }
 
 }  // namespace
@@ -51,7 +66,7 @@ void register_calibrate(CLI::App& app, std::function<int()>& run) {
       r.peer = !args->no_peer;
       r.budget = !args->no_budget;
       harness::calibrate_cameras(r);
-      print_summary(r.out / "cameras_summary.md");
+      print_summary(r.out / "cameras_summary.md", r.out / "cameras_timing.json");
       return 0;
     };
   });
@@ -79,7 +94,7 @@ void register_calibrate(CLI::App& app, std::function<int()>& run) {
       r.threads = args->threads;
       r.progress = true;
       harness::calibrate_mast(r);
-      print_summary(r.out / "mast_summary.md");
+      print_summary(r.out / "mast_summary.md", r.out / "mast_timing.json");
       return 0;
     };
   });

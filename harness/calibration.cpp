@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <exception>
 #include <map>
 #include <set>
@@ -101,6 +102,16 @@ std::vector<Scored> score_models(const std::vector<Projector>& models, const std
   return out;
 }
 
+// The OpenCV peer's figures to 8 significant digits. cv::calibrateCamera is reproducible only to
+// about 1e-9 relative: on the same detections its result moves with where the process's heap put
+// things (measured on the Hazcam, where the pinhole model fits badly and the minimum is flat: the
+// focal length moved 2e-9 relative between runs), so the digits beyond those are not the peer's.
+double peer_figure(double x) {
+  char buf[40];
+  std::snprintf(buf, sizeof buf, "%.8g", x);
+  return std::strtod(buf, nullptr);
+}
+
 std::string fmt(double x, int digits = 3) {
   char buf[64];
   std::snprintf(buf, sizeof buf, "%.*f", digits, x);
@@ -141,6 +152,7 @@ json calibrate_cameras(const CalibrateCamerasRequest& req) {
   }
   std::vector<calib::CameraCalibration> cals = calib::calibrate_cameras(ds, obs, cams);
   const double t_fit = seconds_since(t0) - t_detect;
+  double t_budget = 0;
 
   json report = {{"mastsim_report", "cameras"},
                  {"dataset", ds.dir.string()},
@@ -195,8 +207,9 @@ json calibrate_cameras(const CalibrateCamerasRequest& req) {
       if (peers[i]) {
         const auto& p = *peers[i];
         pj["views"] = p.views;
-        pj["residual_rms_px"] = p.pnp_rms_px;
-        pj["calibrate_camera_rms_px"] = p.rms_px;
+        pj["residual_rms_px"] = peer_figure(p.pnp_rms_px);
+        pj["calibrate_camera_rms_px"] = peer_figure(p.rms_px);
+        pj["significant_digits"] = 8;
       } else {
         pj["error"] = why;
       }
@@ -276,9 +289,9 @@ json calibrate_cameras(const CalibrateCamerasRequest& req) {
     if (!theirs.empty()) {
       const auto ps = score_models(theirs, peer_grids, peer_frame);
       for (size_t k = 0; k < peer_index.size(); ++k) {
-        cj[cals[peer_index[k]].name]["opencv"]["truth"] = {{"projection_rms_px", ps[k].raw.rms_px},
-                                                           {"projection_max_px", ps[k].raw.max_px},
-                                                           {"projection_rms_px_aligned", ps[k].aligned.rms_px},
+        cj[cals[peer_index[k]].name]["opencv"]["truth"] = {{"projection_rms_px", peer_figure(ps[k].raw.rms_px)},
+                                                           {"projection_max_px", peer_figure(ps[k].raw.max_px)},
+                                                           {"projection_rms_px_aligned", peer_figure(ps[k].aligned.rms_px)},
                                                            {"grid_failed", ps[k].raw.failed}};
       }
     }
@@ -353,20 +366,21 @@ json calibrate_cameras(const CalibrateCamerasRequest& req) {
       }
       std::vector<std::vector<Projector>> fitted(variants.size());
       std::vector<std::exception_ptr> failures(variants.size());
-      {
-        std::vector<std::thread> pool;
-        for (size_t k = 0; k < variants.size(); ++k) {
-          pool.emplace_back([&, k] {
-            try {
-              calib::fit_cameras(inputs[k], ds.dir.string());
-              for (const auto& c : inputs[k]) fitted[k].push_back(projector(c.fit.model));
-            } catch (const InputError&) {
-              fitted[k].assign(inputs[k].size(), Projector([](const Vec3d&) { return std::optional<Vec2d>(); }));
-            } catch (...) {
-              failures[k] = std::current_exception();
-            }
-          });
+      auto fit_variant = [&](size_t k) {
+        try {
+          calib::fit_cameras(inputs[k], ds.dir.string());
+          for (const auto& c : inputs[k]) fitted[k].push_back(projector(c.fit.model));
+        } catch (const InputError&) {
+          fitted[k].assign(inputs[k].size(), Projector([](const Vec3d&) { return std::optional<Vec2d>(); }));
+        } catch (...) {
+          failures[k] = std::current_exception();
         }
+      };
+      if (req.threads == 1) {
+        for (size_t k = 0; k < variants.size(); ++k) fit_variant(k);
+      } else {
+        std::vector<std::thread> pool;
+        for (size_t k = 0; k < variants.size(); ++k) pool.emplace_back(fit_variant, k);
         for (auto& t : pool) t.join();
       }
       for (const auto& f : failures) {
@@ -387,14 +401,15 @@ json calibrate_cameras(const CalibrateCamerasRequest& req) {
       }
       runs["all"] = {{"what", "every source, as calibrated"}, {"cameras", all}};
       budget = {{"method", "each source alone (the others exact, from truth), scored like the calibration"},
-                {"sources", runs},
-                {"seconds", seconds_since(tb)}};
+                {"sources", runs}};
+      t_budget = seconds_since(tb);
     }
   }
   report["rover_frames"] = frames;
   report["cameras"] = cj;
   if (!budget.is_null()) report["error_budget"] = budget;
-  report["seconds"] = {{"detection", t_detect}, {"fit", t_fit}, {"total", seconds_since(t0)}};
+  // Timings apart from the report, so that the report is the same bytes in every run.
+  const json timing = {{"detection", t_detect}, {"fit", t_fit}, {"error_budget", t_budget}, {"total", seconds_since(t0)}};
 
   // Markdown summary.
   std::string md = "# Camera calibration: " + ds.dir.filename().string() + "\n\n";
@@ -432,12 +447,12 @@ json calibrate_cameras(const CalibrateCamerasRequest& req) {
       md += "\n";
     }
   }
-  md += "\nDetection " + fmt(t_detect, 1) + " s, fits " + fmt(t_fit, 1) + " s.\n";
 
   // Everything is computed: write.
   fs::create_directories(req.out);
   write_files(req.out, calib::camera_calibration_files(cals, obs.frames));
   write_file_atomic(req.out / "cameras_report.json", report.dump(1) + "\n");
+  write_file_atomic(req.out / "cameras_timing.json", timing.dump(1) + "\n");
   write_file_atomic(req.out / "cameras_summary.md", md);
   for (const auto& [name, img] : plots) plot::write_png(req.out / name, img);
   return report;
@@ -627,7 +642,7 @@ json calibrate_mast(const CalibrateMastRequest& req) {
     t["rover_frame_error"] = {{"translation_mm", vec_json(fe.translation_mm)}, {"rotation_mrad", vec_json(fe.rotation_mrad)}};
     report["truth"] = t;
   }
-  report["seconds"] = {{"detection", t_detect}, {"fit", t_fit}, {"total", seconds_since(t0)}};
+  const json timing = {{"detection", t_detect}, {"fit", t_fit}, {"total", seconds_since(t0)}};
 
   // Markdown: Table V beside the paper's.
   static const std::map<std::string, std::pair<double, double>> paper6 = {{"pancam", {0.854, 1.102}}, {"navcam", {1.129, 1.002}}};
@@ -662,11 +677,11 @@ json calibrate_mast(const CalibrateMastRequest& req) {
           fmt(t["rover_frame_error"]["translation_mm"][2], 2) + ") mm, (" + fmt(t["rover_frame_error"]["rotation_mrad"][0], 3) + ", " +
           fmt(t["rover_frame_error"]["rotation_mrad"][1], 3) + ", " + fmt(t["rover_frame_error"]["rotation_mrad"][2], 3) + ") mrad.\n";
   }
-  md += "\nDetection " + fmt(t_detect, 1) + " s, fit " + fmt(t_fit, 1) + " s.\n";
 
   fs::create_directories(req.out);
   write_files(req.out, calib::mast_calibration_files(result));
   write_file_atomic(req.out / "mast_report.json", report.dump(1) + "\n");
+  write_file_atomic(req.out / "mast_timing.json", timing.dump(1) + "\n");
   write_file_atomic(req.out / "mast_summary.md", md);
   for (const auto& [name, img] : plots) plot::write_png(req.out / name, img);
   return report;

@@ -14,14 +14,17 @@ struct CalibrateCamerasRequest {
   std::filesystem::path dataset;
   std::filesystem::path out;
   std::optional<std::string> camera;  // only this camera (default: every camera with images)
+  // Detection threads (0: all cores); 1 also fits the error budget's variants one at a time
+  // (otherwise each on its own thread). The results are the same bytes either way.
   int threads = 0;
   bool progress = false;
   bool peer = true;    // the OpenCV comparison
   bool budget = true;  // the error budget (needs truth)
 };
 
-// Writes OUT/<camera>.<ext>, cameras.json, cameras_report.json, cameras_summary.md and
-// residuals_<camera>.png; returns the report. Everything is computed before anything is written.
+// Writes OUT/<camera>.<ext>, cameras.json, cameras_report.json, cameras_summary.md,
+// residuals_<camera>.png and cameras_timing.json (the only file whose bytes vary between runs);
+// returns the report. Everything is computed before anything is written.
 nlohmann::json calibrate_cameras(const CalibrateCamerasRequest& request);
 
 struct CalibrateMastRequest {
@@ -34,8 +37,8 @@ struct CalibrateMastRequest {
   bool progress = false;
 };
 
-// Writes OUT/mast.json, masthead/<camera>.<ext>, mast_report.json, mast_summary.md and
-// mast_residuals_<camera>.png; returns the report.
+// Writes OUT/mast.json, masthead/<camera>.<ext>, mast_report.json, mast_summary.md,
+// mast_residuals_<camera>.png and mast_timing.json; returns the report.
 nlohmann::json calibrate_mast(const CalibrateMastRequest& request);
 
 }  // namespace mastsim::harness

@@ -96,6 +96,29 @@ TEST_F(CalibrateCli, DefaultNoiseGivesTableVInForm) {
     EXPECT_TRUE(cameras_["error_budget"]["sources"].contains(s)) << s;
   }
   EXPECT_TRUE(mast_["truth"].contains("rover_frame_error"));
+
+  // Same inputs, same bytes out, whatever the thread count (the timing files aside): the whole
+  // calibration again on one thread, every output file compared with the first run's.
+  const path one = dir_ / "CAL1";
+  must({"calibrate", "cameras", (dir_ / "cal").string(), "--out", one.string(), "--threads", "1"});
+  must({"calibrate", "mast", (dir_ / "mast").string(), "--cameras", one.string(), "--out", one.string(), "--threads", "1"});
+  int compared = 0;
+  for (const auto& e : fs::recursive_directory_iterator(one)) {
+    if (!e.is_regular_file() || e.path().filename().string().find("_timing.json") != std::string::npos) continue;
+    const path rel = fs::relative(e.path(), one);
+    ASSERT_TRUE(fs::is_regular_file(dir_ / "CAL" / rel)) << rel;
+    if (rel == "mast_report.json") {  // it names its --cameras folder, which differs here
+      json a = read_json(e.path()), b = read_json(dir_ / "CAL" / rel);
+      EXPECT_EQ(a["cameras_calibration"], one.string());
+      a.erase("cameras_calibration");
+      b.erase("cameras_calibration");
+      EXPECT_TRUE(a.dump(1) == b.dump(1)) << rel << " differs";
+    } else {
+      EXPECT_TRUE(clitest::read_text(e.path()) == clitest::read_text(dir_ / "CAL" / rel)) << rel << " differs";
+    }
+    ++compared;
+  }
+  EXPECT_GT(compared, 10);
 }
 
 TEST_F(CalibrateCli, BadDatasetsAreRefused) {
