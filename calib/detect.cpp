@@ -61,7 +61,7 @@ struct TagHit {
   std::array<Vector2d, 4> p;
 };
 
-std::vector<TagHit> find_tags(const cv::Mat& u8, int max_hamming) {
+std::vector<TagHit> find_tags(const cv::Mat& u8, int max_hamming, double decimate) {
   // A view of a contiguous copy (the image_u8 helpers live in apriltag-utils, not libapriltag).
   cv::Mat copy = u8.clone();
   image_u8_t view{copy.cols, copy.rows, static_cast<int32_t>(copy.step[0]), copy.data};
@@ -69,7 +69,7 @@ std::vector<TagHit> find_tags(const cv::Mat& u8, int max_hamming) {
   apriltag_family_t* family = tag36h11_create();
   apriltag_detector_t* det = apriltag_detector_create();
   det->nthreads = 1;
-  det->quad_decimate = 1.0f;
+  det->quad_decimate = static_cast<float>(decimate);
   det->refine_edges = true;
   apriltag_detector_add_family(det, family);
   zarray_t* found = apriltag_detector_detect(det, im);
@@ -301,7 +301,7 @@ std::vector<BoardDetection> detect_boards(const cv::Mat& image, const BoardLayou
   const int n = layout.rows * layout.cols;
 
   std::vector<BoardDetection> out;
-  for (const TagHit& tag : find_tags(u8, opt.max_hamming)) {
+  for (const TagHit& tag : find_tags(u8, opt.max_hamming, opt.tag_decimate)) {
     BoardDetection bd;
     bd.tag_id = tag.id;
     bd.tag_corners = tag.p;

@@ -62,6 +62,9 @@ struct DetectOptions {
   double max_ring_spread = 0.2;    // (p90 − p10) of the light ring, and any pixel above L, / (L − D)
   double min_dot_diameter_px = 2.5;
   int max_hamming = 1;             // tag decoding
+  // libapriltag's quad_decimate: quads are found on an image this many times smaller (their edges
+  // are then refined on the full image). 2 is about twice as fast, but misses tags under ~12 px.
+  double tag_decimate = 1;
 };
 
 // One entry per AprilTag found (tag36h11); every tag is measured with the same `layout`, so a

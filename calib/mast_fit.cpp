@@ -15,6 +15,7 @@
 #include "camera/internal.hpp"
 #include "camera/move.hpp"
 
+#include "calib/board_pose.hpp"
 #include "calib/ceres_util.hpp"
 
 namespace mastsim::calib {
@@ -41,6 +42,35 @@ void set_error(std::string* error, const std::string& why) {
 // ψ (6) and the rig-pose correction (6), one parameter block.
 using Psi = std::array<double, 12>;
 
+// Every parameter of a solve in one buffer: (ψ, C), then the boards' poses. Ceres orders a
+// covariance's parameter blocks by their addresses, so one buffer keeps that order, and the
+// covariance to its last bit, the same in every run.
+struct Params {
+  std::vector<double> x;
+  Params(const Psi& psi, const std::vector<BoardPrior>& boards) : x(12 + 6 * boards.size()) {
+    set_psi(psi);
+    for (size_t b = 0; b < boards.size(); ++b) {
+      const detail::BoardPoseBlock p = detail::pose_params(boards[b].rover_from_board);
+      std::copy(p.begin(), p.end(), pose(b));
+    }
+  }
+  double* psi() { return x.data(); }
+  const double* psi() const { return x.data(); }
+  double* pose(size_t b) { return x.data() + 12 + 6 * b; }
+  const double* pose(size_t b) const { return x.data() + 12 + 6 * b; }
+  Psi psi_values() const {
+    Psi p;
+    std::copy(x.begin(), x.begin() + 12, p.begin());
+    return p;
+  }
+  void set_psi(const Psi& p) { std::copy(p.begin(), p.end(), x.begin()); }
+  Rigid3 board_pose(size_t b) const {
+    detail::BoardPoseBlock p;
+    std::copy(pose(b), pose(b) + 6, p.begin());
+    return detail::pose_of(p);
+  }
+};
+
 Psi psi_of(const rover::MastParams& m) {
   return {m.translation[0], m.translation[1], m.translation[2], m.rotation[0], m.rotation[1], m.rotation[2], 0, 0, 0, 0, 0, 0};
 }
@@ -61,47 +91,75 @@ Mat3d joint_motion(const rover::MastParams& offsets, double cal_pan, double cal_
 
 // The residual of one observation, (project(K_o, C · (R_m G R_mᵀ (X - t) + t)) - q) / σ, for the
 // parameter block (ψ, C) with C = (R(w), τ) the inverse of the rig-pose correction (identity
-// when it is held). The model pointer refers to the caller's camera, which outlives the solve.
+// when it is held); X is a fixed rover-frame point or a point on a board whose pose is a
+// parameter too. The model pointer refers to the caller's camera, which outlives the solve.
 struct MastCost {
   const camera::ModelParams* model;
   Mat3d g;
-  Vec3d p;
+  Vec3d p;  // the rover-frame point, or (board >= 0) the point in its board's frame
   Vec2d q;
   double inv_sigma;
+  int board = -1;
 
   // X in the frame of K_o: C · (R_m G R_mᵀ (X - t) + t).
   template <class T>
-  Vec3<T> moved(const T* psi) const {
+  Vec3<T> moved(const T* psi, const Vec3<T>& x) const {
     const Vec3<T> t(psi[0], psi[1], psi[2]);
     const Mat3<T> rm = geometry::rot_x(psi[3]) * geometry::rot_y(psi[4]) * geometry::rot_z(psi[5]);
-    const Vec3<T> y = rm * (g.cast<T>() * (rm.transpose() * (p.cast<T>() - t))) + t;
+    const Vec3<T> y = rm * (g.cast<T>() * (rm.transpose() * (x - t))) + t;
     Vec3<T> z;
     ceres::AngleAxisRotatePoint(psi + 6, y.data(), z.data());
     return z + Vec3<T>(psi[9], psi[10], psi[11]);
   }
   template <class T>
-  bool operator()(const T* psi, T* res) const {
-    const Vec3<T> y = moved(psi);
+  bool residual(const T* psi, const Vec3<T>& x, T* res) const {
+    const Vec3<T> y = moved(psi, x);
     return std::visit(
         [&](const auto& m) {
-          const std::optional<Vec2<T>> x = camera::project(m.template cast<T>(), y);
-          if (!x) return false;
-          res[0] = ((*x)[0] - T(q[0])) * T(inv_sigma);
-          res[1] = ((*x)[1] - T(q[1])) * T(inv_sigma);
+          const std::optional<Vec2<T>> r = camera::project(m.template cast<T>(), y);
+          if (!r) return false;
+          res[0] = ((*r)[0] - T(q[0])) * T(inv_sigma);
+          res[1] = ((*r)[1] - T(q[1])) * T(inv_sigma);
           return true;
         },
         *model);
   }
-  // The whitened residual at ψ, or no value when the point has no image.
-  std::optional<Vec2d> eval(const Psi& psi) const {
+  // X at the parameters x.
+  Vec3d point(const Params& x) const { return board < 0 ? p : detail::board_point(x.pose(static_cast<size_t>(board)), p); }
+  // The whitened residual at x, or no value when the point has no image.
+  std::optional<Vec2d> eval(const Params& x) const {
     Vec2d r;
-    if (!(*this)(psi.data(), r.data())) return std::nullopt;
+    if (!residual(x.psi(), point(x), r.data())) return std::nullopt;
     return r;
   }
-  static ceres::CostFunction* Create(const MastCost& c) {
-    return new ceres::AutoDiffCostFunction<MastCost, 2, 12>(new MastCost(c));
+  // Adds the residual to the problem: on (ψ, C), and on the board's pose for a board point.
+  ceres::ResidualBlockId add_to(ceres::Problem& problem, ceres::LossFunction* loss, Params& x) const;
+};
+
+struct FixedPointCost {
+  MastCost c;
+  template <class T>
+  bool operator()(const T* psi, T* res) const {
+    return c.residual(psi, Vec3<T>(c.p.cast<T>()), res);
   }
 };
+
+struct BoardPointCost {
+  MastCost c;
+  template <class T>
+  bool operator()(const T* psi, const T* pose, T* res) const {
+    return c.residual(psi, detail::board_point(pose, c.p), res);
+  }
+};
+
+ceres::ResidualBlockId MastCost::add_to(ceres::Problem& problem, ceres::LossFunction* loss, Params& x) const {
+  if (board < 0) {
+    return problem.AddResidualBlock(new ceres::AutoDiffCostFunction<FixedPointCost, 2, 12>(new FixedPointCost{*this}), loss,
+                                    x.psi());
+  }
+  return problem.AddResidualBlock(new ceres::AutoDiffCostFunction<BoardPointCost, 2, 12, 6>(new BoardPointCost{*this}), loss,
+                                  x.psi(), x.pose(static_cast<size_t>(board)));
+}
 
 std::vector<MastCost> make_costs(const std::vector<MastCamera>& cameras,
                                  const std::vector<MastObservation>& obs,
@@ -110,9 +168,8 @@ std::vector<MastCost> make_costs(const std::vector<MastCamera>& cameras,
   costs.reserve(obs.size());
   for (const MastObservation& o : obs) {
     const MastCamera& c = cameras[static_cast<size_t>(o.camera)];
-    costs.push_back({&c.model_in_rover.params,
-                     joint_motion(offsets, c.cal_pan, c.cal_tilt, o.pan, o.tilt), o.p_in_rover, o.q,
-                     1.0 / o.sigma_px});
+    costs.push_back({&c.model_in_rover.params, joint_motion(offsets, c.cal_pan, c.cal_tilt, o.pan, o.tilt),
+                     o.board >= 0 ? o.p_in_board : o.p_in_rover, o.q, 1.0 / o.sigma_px, o.board});
   }
   return costs;
 }
@@ -133,8 +190,8 @@ camera::Cahvore<T> with_params(const camera::Cahvore<double>& m, const T* k) {
 
 // d(whitened residual)/d(K_o parameters in file order) of one observation at ψ (2 x 12, 18 or 21);
 // no value when the point has no image.
-std::optional<Eigen::MatrixXd> residual_by_model(const MastCost& c, const Psi& psi) {
-  const Vec3d y = c.moved(psi.data());
+std::optional<Eigen::MatrixXd> residual_by_model(const MastCost& c, const Params& params) {
+  const Vec3d y = c.moved(params.psi(), c.point(params));
   return std::visit(
       [&](const auto& m) -> std::optional<Eigen::MatrixXd> {
         constexpr int n = std::decay_t<decltype(m)>::kNumParams;
@@ -154,12 +211,12 @@ std::optional<Eigen::MatrixXd> residual_by_model(const MastCost& c, const Psi& p
 }
 
 // Median whitened residual norm at ψ; points without an image count as infinitely far.
-double median_residual(const std::vector<MastCost>& costs, const Psi& psi) {
+double median_residual(const std::vector<MastCost>& costs, const Params& x) {
   std::vector<double> r;
   r.reserve(costs.size());
   for (const MastCost& c : costs) {
-    const std::optional<Vec2d> x = c.eval(psi);
-    r.push_back(x ? x->norm() : std::numeric_limits<double>::infinity());
+    const std::optional<Vec2d> e = c.eval(x);
+    r.push_back(e ? e->norm() : std::numeric_limits<double>::infinity());
   }
   if (r.empty()) return std::numeric_limits<double>::infinity();
   std::nth_element(r.begin(), r.begin() + static_cast<long>(r.size() / 2), r.end());
@@ -178,8 +235,13 @@ Psi angles_of(const Mat3d& r) {
 
 struct Final {
   Eigen::Matrix<double, 12, 12> covariance = Eigen::Matrix<double, 12, 12>::Zero();  // ambient, held rows zero
-  Eigen::MatrixXd jacobian;  // whitened residuals (rows, in `use` order) by free parameters
-  std::string degenerate;    // non-empty: ψ is not observable, and why
+  // Whitened residuals (the images' in `use` order, then the tapes') by free parameters ((ψ, C),
+  // then the poses of the boards in the problem, in index order).
+  Eigen::MatrixXd jacobian;
+  std::string degenerate;  // non-empty: ψ is not observable, and why
+  int boards = 0;          // board poses in the problem
+  int tapes = 0;           // tape residuals (3 each)
+  double tape2 = 0;        // their whitened sum of squares
 };
 
 struct StageOutcome {
@@ -208,10 +270,14 @@ std::vector<int> held_params(int params, bool rig) {
   return out;
 }
 
-// The Jacobian of the whitened residuals (no loss function) by the free parameters of (ψ, C).
-std::optional<Eigen::MatrixXd> jacobian_of(ceres::Problem& problem) {
+// The Jacobian of the whitened residuals (no loss function) by the free parameters of `blocks`,
+// rows in the order of `residuals`.
+std::optional<Eigen::MatrixXd> jacobian_of(ceres::Problem& problem, const std::vector<double*>& blocks,
+                                           const std::vector<ceres::ResidualBlockId>& residuals) {
   ceres::Problem::EvaluateOptions eo;
   eo.apply_loss_function = false;
+  eo.parameter_blocks = blocks;
+  eo.residual_blocks = residuals;
   ceres::CRSMatrix crs;
   double cost = 0;
   if (!problem.Evaluate(eo, &cost, nullptr, nullptr, &crs)) return std::nullopt;
@@ -225,9 +291,14 @@ std::optional<Eigen::MatrixXd> jacobian_of(ceres::Problem& problem) {
   return j;
 }
 
-// Observability of ψ from the Jacobian: empty when fine, else a description of the free direction.
-std::string observability(Eigen::MatrixXd j, int params, bool rig) {
-  const std::vector<int> names = free_params(params, rig);
+// Observability of ψ from the Jacobian (free parameters of (ψ, C), then `boards` board poses):
+// empty when fine, else a description of the free direction.
+std::string observability(Eigen::MatrixXd j, int params, bool rig, int boards) {
+  std::vector<std::string> names;
+  for (const int i : free_params(params, rig)) names.push_back(kParamNames[i]);
+  for (int b = 0; b < boards; ++b) {
+    for (const char* c : {"w_x", "w_y", "w_z", "t_x", "t_y", "t_z"}) names.push_back("board " + std::to_string(b) + " " + c);
+  }
   const int n = static_cast<int>(names.size());
   if (j.cols() != n) return "unexpected Jacobian size";
   const Eigen::VectorXd norms = j.colwise().norm().transpose();
@@ -238,7 +309,15 @@ std::string observability(Eigen::MatrixXd j, int params, bool rig) {
   for (int c = 0; c < n; ++c) {
     if (norms[c] > 0) j.col(c) /= norms[c];
   }
-  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(j, Eigen::ComputeThinV);
+  if (j.rows() < n) {
+    return "the mast parameters are not observable from these observations (" + std::to_string(j.rows()) +
+           " residuals for " + std::to_string(n) + " parameters)";
+  }
+  // J = Q R: R (n x n) has J's singular values and right singular vectors, at a fraction of the
+  // cost of an SVD of the tall J.
+  const Eigen::HouseholderQR<Eigen::MatrixXd> qr(j);
+  const Eigen::MatrixXd r = qr.matrixQR().topRows(n).triangularView<Eigen::Upper>();
+  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(r, Eigen::ComputeFullV);
   const Eigen::VectorXd sv = svd.singularValues();
   const double rcond = sv[n - 1] / sv[0];
   if (rcond >= kMinReciprocalCondition) return {};
@@ -248,7 +327,7 @@ std::string observability(Eigen::MatrixXd j, int params, bool rig) {
   const Eigen::VectorXd v = svd.matrixV().col(n - 1);
   for (int c = 0; c < n; ++c) {
     if (std::abs(v[c]) > 0.3) {
-      dir += (dir.empty() ? "" : ", ") + std::string(kParamNames[names[static_cast<size_t>(c)]]);
+      dir += (dir.empty() ? "" : ", ") + names[static_cast<size_t>(c)];
     }
   }
   char buf[64];
@@ -261,23 +340,37 @@ std::string observability(Eigen::MatrixXd j, int params, bool rig) {
 
 // One Levenberg-Marquardt solve of ψ over the observations in `use`. With `final`, also the
 // observability test and the (unscaled) covariance at the solution.
-StageOutcome solve_stage(Psi& psi, const std::vector<MastCost>& costs, const std::vector<int>& use,
-                         const MastFitOptions& opt, Final* final) {
+StageOutcome solve_stage(Params& x, const std::vector<MastCost>& costs, const std::vector<int>& use,
+                         const std::vector<BoardPrior>& boards, const MastFitOptions& opt, Final* final) {
   ceres::Problem problem;
   // Huber at huber_px pixels: huber_px/σ on the whitened residual. One loss per σ, shared; the
   // problem owns them.
   std::map<double, ceres::LossFunction*> losses;
+  std::vector<ceres::ResidualBlockId> ids;
   for (const int i : use) {
     const MastCost& c = costs[static_cast<size_t>(i)];
     ceres::LossFunction*& loss = losses[c.inv_sigma];
     if (!loss) loss = new ceres::HuberLoss(opt.huber_px * c.inv_sigma);
-    problem.AddResidualBlock(MastCost::Create(c), loss, psi.data());
+    ids.push_back(c.add_to(problem, loss, x));
+  }
+  // The survey's prior on every board that has points in the solve.
+  std::vector<double*> blocks{x.psi()};
+  int tapes = 0;
+  for (size_t b = 0; b < boards.size(); ++b) {
+    if (!problem.HasParameterBlock(x.pose(b))) continue;
+    blocks.push_back(x.pose(b));
+    for (size_t k = 0; k < boards[b].tapes_in_board.size(); ++k) {
+      ids.push_back(problem.AddResidualBlock(
+          detail::TapeCost::Create(boards[b].tapes_in_board[k], boards[b].tapes_in_rover[k], boards[b].sigma_m), nullptr, x.pose(b)));
+      ++tapes;
+    }
   }
   if (const std::vector<int> held = held_params(opt.params, opt.refine_rig_pose); !held.empty()) {
-    problem.SetManifold(psi.data(), new ceres::SubsetManifold(12, held));
+    problem.SetManifold(x.psi(), new ceres::SubsetManifold(12, held));
   }
 
-  ceres::Solver::Options so = detail::solver_options(opt.max_iterations, ceres::DENSE_QR);
+  ceres::Solver::Options so =
+      detail::solver_options(opt.max_iterations, blocks.size() > 1 ? ceres::DENSE_SCHUR : ceres::DENSE_QR);
   so.max_num_consecutive_invalid_steps = 20;
   ceres::Solver::Summary summary;
   ceres::Solve(so, &problem, &summary);
@@ -289,38 +382,49 @@ StageOutcome solve_stage(Psi& psi, const std::vector<MastCost>& costs, const std
   const bool stopped_at_invalid = summary.termination_type == ceres::FAILURE && summary.iterations.size() > 1 &&
                                   std::isfinite(summary.final_cost);
   out.usable = (summary.IsSolutionUsable() || stopped_at_invalid) &&
-               std::all_of(psi.begin(), psi.end(), [](double v) { return std::isfinite(v); });
+               std::all_of(x.x.begin(), x.x.end(), [](double v) { return std::isfinite(v); });
   out.converged = summary.termination_type == ceres::CONVERGENCE;
   out.iterations = static_cast<int>(summary.iterations.size());
   out.message = summary.message;
   if (!out.usable || !final) return out;
 
-  const std::optional<Eigen::MatrixXd> j = jacobian_of(problem);
+  const std::optional<Eigen::MatrixXd> j = jacobian_of(problem, blocks, ids);
   if (!j) {
     final->degenerate = "Jacobian evaluation failed";
     return out;
   }
   final->jacobian = *j;
-  final->degenerate = observability(*j, opt.params, opt.refine_rig_pose);
+  final->boards = static_cast<int>(blocks.size()) - 1;
+  final->tapes = tapes;
+  {
+    // The tapes' whitened sum of squares at the solution.
+    ceres::Problem::EvaluateOptions eo;
+    eo.apply_loss_function = false;
+    eo.residual_blocks.assign(ids.end() - tapes, ids.end());
+    double cost = 0;
+    if (tapes > 0 && problem.Evaluate(eo, &cost, nullptr, nullptr, nullptr)) final->tape2 = 2 * cost;
+  }
+  final->degenerate = observability(*j, opt.params, opt.refine_rig_pose, final->boards);
   if (!final->degenerate.empty()) return out;
   ceres::Covariance::Options co;
   co.algorithm_type = ceres::DENSE_SVD;
   co.apply_loss_function = false;  // the plain least-squares covariance of the inliers
   co.num_threads = 1;
   ceres::Covariance cov(co);
-  const std::vector<std::pair<const double*, const double*>> pairs{{psi.data(), psi.data()}};
+  const std::vector<std::pair<const double*, const double*>> pairs{{x.psi(), x.psi()}};
   if (!cov.Compute(pairs, &problem)) {
     final->degenerate = "covariance computation failed (rank-deficient problem)";
     return out;
   }
   Eigen::Matrix<double, 12, 12, Eigen::RowMajor> c;
-  cov.GetCovarianceBlock(psi.data(), psi.data(), c.data());
+  cov.GetCovarianceBlock(x.psi(), x.psi(), c.data());
   final->covariance = c;
   return out;
 }
 
-std::string check_input(const std::vector<MastCamera>& cameras,
-                        const std::vector<MastObservation>& obs) {
+// The input's checks; with `boards` null, the observations' board fields are not used and not checked.
+std::string check_input(const std::vector<MastCamera>& cameras, const std::vector<MastObservation>& obs,
+                        const std::vector<BoardPrior>* boards) {
   if (cameras.empty()) return "no cameras";
   if (obs.empty()) return "no observations";
   for (size_t k = 0; k < cameras.size(); ++k) {
@@ -341,6 +445,16 @@ std::string check_input(const std::vector<MastCamera>& cameras,
       return at + "non-finite value";
     }
     if (!(o.sigma_px > 0) || !std::isfinite(o.sigma_px)) return at + "sigma_px must be positive";
+    if (boards && o.board >= static_cast<int>(boards->size())) {
+      return at + "board index " + std::to_string(o.board) + " out of range (" + std::to_string(boards->size()) + " boards)";
+    }
+    if (boards && o.board >= 0 && !o.p_in_board.allFinite()) return at + "non-finite value";
+  }
+  for (size_t b = 0; boards && b < boards->size(); ++b) {
+    const BoardPrior& p = (*boards)[b];
+    if (p.tapes_in_board.size() != p.tapes_in_rover.size() || p.tapes_in_board.size() < 3 || !(p.sigma_m > 0)) {
+      return "board " + std::to_string(b) + ": needs three or more measured tapes and a positive survey sigma";
+    }
   }
   return {};
 }
@@ -351,7 +465,7 @@ std::optional<rover::MastParams> mast_closed_form(const std::vector<MastCamera>&
                                                   const std::vector<MastObservation>& obs,
                                                   const rover::MastParams& offsets, int params,
                                                   std::string* error) {
-  if (const std::string bad = check_input(cameras, obs); !bad.empty()) {
+  if (const std::string bad = check_input(cameras, obs, nullptr); !bad.empty()) {
     set_error(error, bad);
     return std::nullopt;
   }
@@ -487,7 +601,17 @@ std::optional<rover::MastParams> mast_closed_form(const std::vector<MastCamera>&
 std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
                                       const std::vector<MastObservation>& obs,
                                       const MastFitOptions& options, std::string* error) {
-  if (const std::string bad = check_input(cameras, obs); !bad.empty()) {
+  // Every point fixed where p_in_rover puts it: board indices, if any, are not used here.
+  std::vector<MastObservation> fixed = obs;
+  for (MastObservation& o : fixed) o.board = -1;
+  return fit_mast(cameras, fixed, {}, options, error);
+}
+
+std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
+                                      const std::vector<MastObservation>& obs,
+                                      const std::vector<BoardPrior>& boards,
+                                      const MastFitOptions& options, std::string* error) {
+  if (const std::string bad = check_input(cameras, obs, &boards); !bad.empty()) {
     set_error(error, bad);
     return std::nullopt;
   }
@@ -506,7 +630,7 @@ std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
   }
   const rover::MastParams& offsets = options.start;
   const int n_free = options.params + (options.refine_rig_pose ? 6 : 0);
-  const std::vector<MastCost> costs = make_costs(cameras, obs, offsets);
+  std::vector<MastCost> costs = make_costs(cameras, obs, offsets);
   const int n = static_cast<int>(obs.size());
   double largest_motion = 0;
   for (const MastCost& c : costs) largest_motion = std::max(largest_motion, Eigen::AngleAxisd(c.g).angle());
@@ -520,12 +644,14 @@ std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
   MastFitResult res;
   Psi psi = psi_of(options.start);
   if (options.params == 4) psi[3] = psi[4] = 0;
+  Params x(psi, boards);  // the boards at their surveyed poses
   res.start = "given";
   if (options.closed_form_start) {
     if (const auto cf = mast_closed_form(cameras, obs, offsets, options.params)) {
-      const Psi alt = psi_of(*cf);
-      if (median_residual(costs, alt) < median_residual(costs, psi)) {
-        psi = alt;
+      Params alt = x;
+      alt.set_psi(psi_of(*cf));
+      if (median_residual(costs, alt) < median_residual(costs, x)) {
+        x = alt;
         res.start = "closed-form";
       }
     }
@@ -534,40 +660,65 @@ std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
   // Robust solve over the observations that have an image at the start.
   std::vector<int> use;
   for (int i = 0; i < n; ++i) {
-    if (costs[static_cast<size_t>(i)].eval(psi)) use.push_back(i);
+    if (costs[static_cast<size_t>(i)].eval(x)) use.push_back(i);
   }
   if (2 * use.size() < static_cast<size_t>(n) || 2 * static_cast<int>(use.size()) <= n_free) {
     set_error(error, "the start leaves " + std::to_string(n - static_cast<int>(use.size())) +
                          " of " + std::to_string(n) + " points without an image");
     return std::nullopt;
   }
-  StageOutcome st = solve_stage(psi, costs, use, options, nullptr);
+  StageOutcome st = solve_stage(x, costs, use, boards, options, nullptr);
   res.iterations += st.iterations;
   if (!st.usable) {
     set_error(error, "solve failed: " + st.message);
     return std::nullopt;
   }
 
-  // Outliers of the robust fit; the inliers are solved again.
-  use.clear();
-  for (int i = 0; i < n; ++i) {
-    const std::optional<Vec2d> r = costs[static_cast<size_t>(i)].eval(psi);
-    if (!r || r->norm() * obs[static_cast<size_t>(i)].sigma_px > 3 * options.huber_px) {
-      res.outliers.push_back(i);
-    } else {
-      use.push_back(i);
-    }
-  }
-  if (2 * static_cast<int>(use.size()) <= n_free) {
-    set_error(error, "too few inliers: " + std::to_string(use.size()));
-    return std::nullopt;
-  }
+  // Outliers of the robust fit; the inliers are solved again. With boards, each camera's image σ
+  // is first estimated from its inliers (the given σ scaled by their whitened rms), and the
+  // outliers and σ are settled over three solves.
+  const size_t nc = cameras.size();
+  std::vector<double> sigma_scale(nc, 1.0);
+  const int passes = boards.empty() ? 1 : 3;
   Final fin;
-  st = solve_stage(psi, costs, use, options, &fin);
-  res.iterations += st.iterations;
-  if (!st.usable) {
-    set_error(error, "solve failed: " + st.message);
-    return std::nullopt;
+  for (int pass = 0; pass < passes; ++pass) {
+    use.clear();
+    res.outliers.clear();
+    std::vector<double> sum2(nc, 0.0);
+    std::vector<int> count(nc, 0);
+    for (int i = 0; i < n; ++i) {
+      const MastCost& c = costs[static_cast<size_t>(i)];
+      const std::optional<Vec2d> r = c.eval(x);
+      if (!r || r->norm() / c.inv_sigma > 3 * options.huber_px) {
+        res.outliers.push_back(i);
+      } else {
+        use.push_back(i);
+        const auto k = static_cast<size_t>(obs[static_cast<size_t>(i)].camera);
+        sum2[k] += r->squaredNorm();
+        ++count[k];
+      }
+    }
+    if (2 * static_cast<int>(use.size()) <= n_free) {
+      set_error(error, "too few inliers: " + std::to_string(use.size()));
+      return std::nullopt;
+    }
+    if (!boards.empty()) {
+      for (size_t k = 0; k < nc; ++k) {
+        if (count[k] == 0) continue;
+        // Floor: 1e-3 of the given σ, so that noise-free data cannot make the weights infinite.
+        const double scale = std::max(1e-3, std::sqrt(sum2[k] / (2.0 * count[k])));
+        sigma_scale[k] *= scale;
+        for (size_t i = 0; i < costs.size(); ++i) {
+          if (obs[i].camera == static_cast<int>(k)) costs[i].inv_sigma /= scale;
+        }
+      }
+    }
+    st = solve_stage(x, costs, use, boards, options, pass + 1 == passes ? &fin : nullptr);
+    res.iterations += st.iterations;
+    if (!st.usable) {
+      set_error(error, "solve failed: " + st.message);
+      return std::nullopt;
+    }
   }
   if (!fin.degenerate.empty()) {
     set_error(error, fin.degenerate);
@@ -576,19 +727,18 @@ std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
   res.converged = st.converged;
 
   // Residual statistics (pixels per camera; whitened for the variance factor).
-  const size_t nc = cameras.size();
   std::vector<Eigen::Vector2d> sum2(nc, Eigen::Vector2d::Zero());
   res.residual_max_px.assign(nc, 0.0);
   res.num_inliers.assign(nc, 0);
   double white2 = 0;
   for (const int i : use) {
     const MastObservation& o = obs[static_cast<size_t>(i)];
-    const std::optional<Vec2d> r = costs[static_cast<size_t>(i)].eval(psi);
+    const std::optional<Vec2d> r = costs[static_cast<size_t>(i)].eval(x);
     if (!r) {
       set_error(error, "an inlier has no image at the solution");
       return std::nullopt;
     }
-    const Vec2d px = *r * o.sigma_px;
+    const Vec2d px = *r / costs[static_cast<size_t>(i)].inv_sigma;
     const auto k = static_cast<size_t>(o.camera);
     sum2[k] += px.cwiseProduct(px);
     res.residual_max_px[k] = std::max(res.residual_max_px[k], px.norm());
@@ -601,7 +751,9 @@ std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
         res.num_inliers[k] > 0 ? Eigen::Vector2d((sum2[k] / res.num_inliers[k]).cwiseSqrt())
                                : Eigen::Vector2d::Zero();
   }
-  const double variance = white2 / static_cast<double>(2 * static_cast<int>(use.size()) - n_free);
+  // Degrees of freedom: image and tape residuals less (ψ, C) and the boards' poses.
+  const double variance = (white2 + fin.tape2) / static_cast<double>(2 * static_cast<int>(use.size()) + 3 * fin.tapes -
+                                                                    n_free - 6 * fin.boards);
   res.sigma0 = std::sqrt(variance);
   res.covariance = variance * fin.covariance.topLeftCorner<6, 6>();
   // K_o's own uncertainty, to first order: ψ moves by D δK with D = -(JᵀJ)⁻¹ JᵀJ_K per camera.
@@ -620,7 +772,7 @@ std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
       for (size_t row = 0; row < use.size(); ++row) {
         const size_t i = static_cast<size_t>(use[row]);
         if (obs[i].camera != static_cast<int>(k)) continue;
-        const std::optional<Eigen::MatrixXd> jk = residual_by_model(costs[i], psi);
+        const std::optional<Eigen::MatrixXd> jk = residual_by_model(costs[i], x);
         if (!jk) continue;
         b += jp.middleRows(static_cast<Eigen::Index>(2 * row), 2).transpose() * *jk;
       }
@@ -639,6 +791,7 @@ std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
     return std::nullopt;
   }
 
+  psi = x.psi_values();
   res.mast = mast_of(psi, offsets);
   {
     Rigid3 c_inv;  // C = (R(w), τ) maps points to the frame of K_o; the models move by C⁻¹
@@ -646,6 +799,21 @@ std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
     c_inv.translation = Vec3d(psi[9], psi[10], psi[11]);
     res.rig_correction = c_inv.inverse();
   }
+  res.sigma_px.resize(nc);
+  for (size_t k = 0; k < nc; ++k) {
+    const auto first = std::find_if(obs.begin(), obs.end(), [&](const MastObservation& o) { return o.camera == static_cast<int>(k); });
+    res.sigma_px[k] = first == obs.end() ? 0.0 : first->sigma_px * sigma_scale[k];
+  }
+  double tape2 = 0;
+  int tapes = 0;
+  for (size_t b = 0; b < boards.size(); ++b) {
+    res.rover_from_board.push_back(x.board_pose(b));
+    for (size_t k = 0; k < boards[b].tapes_in_board.size(); ++k) {
+      tape2 += (res.rover_from_board.back() * boards[b].tapes_in_board[k] - boards[b].tapes_in_rover[k]).squaredNorm();
+      ++tapes;
+    }
+  }
+  res.tape_rms_residual_m = tapes ? std::sqrt(tape2 / tapes) : 0;
   res.model_in_masthead.reserve(nc);
   for (const MastCamera& c : cameras) {
     res.model_in_masthead.push_back(camera::move_model(camera::move_model(c.model_in_rover, res.rig_correction),

@@ -29,6 +29,7 @@
 
 #include <Eigen/Core>
 
+#include "calib/cahvor_fit.hpp"
 #include "camera/camera_model.hpp"
 #include "rover/rig.hpp"
 
@@ -46,9 +47,14 @@ struct MastCamera {
 struct MastObservation {
   int camera = 0;            // index into the cameras
   double pan = 0, tilt = 0;  // joint readings of the image, radians
+  // The point in the rover frame: fixed, or (board >= 0) where its board's start pose puts it.
   Vec3d p_in_rover = Vec3d::Zero();
   Vec2d q = Vec2d::Zero();  // measured image point, pixels
   double sigma_px = 1;      // standard deviation of q (each axis); residuals are divided by it
+  // With boards (see fit_mast): the index of the point's board and the point in that board's
+  // frame; the point is then rover_from_board · p_in_board with the board's pose a parameter.
+  int board = -1;
+  Vec3d p_in_board = Vec3d::Zero();
 };
 
 struct MastFitOptions {
@@ -90,6 +96,12 @@ struct MastFitResult {
   std::vector<double> residual_max_px;           // largest residual norm
   std::vector<int> num_inliers;
   std::vector<int> outliers;  // observation indices: residual > 3 huber_px after the robust fit
+  // With boards: their fitted poses, the rms distance of their tapes from the survey, and each
+  // camera's image σ as estimated from its residuals (the given σ otherwise: sigma_px of its
+  // first observation).
+  std::vector<geometry::Rigid3> rover_from_board;
+  double tape_rms_residual_m = 0;
+  std::vector<double> sigma_px;
   int iterations = 0;         // total over the solves
   bool converged = false;     // the final solve reached Ceres' convergence test
   std::string start;          // "closed-form" or "given": where the solve began
@@ -102,6 +114,7 @@ struct MastFitResult {
 // so the rotation vectors satisfy r_E = R_m r_G (R_m by Kabsch) and t_E = (I - R_E) t (t by
 // linear least squares). No value, with the reason, when fewer than two independent joint motions
 // are usable. params = 4 zeroes θ_xm and θ_ym of the result. Offsets are taken from `offsets`.
+// The points are the observations' p_in_rover (their board fields are not used).
 std::optional<rover::MastParams> mast_closed_form(const std::vector<MastCamera>& cameras,
                                                   const std::vector<MastObservation>& observations,
                                                   const rover::MastParams& offsets = {},
@@ -115,8 +128,22 @@ std::optional<rover::MastParams> mast_closed_form(const std::vector<MastCamera>&
 // most points without an image, or when ψ is not observable from the observations (the Jacobian
 // at the solution, columns scaled to unit length, has a reciprocal condition number below 1e-8;
 // the message names the free direction).
+// Every point is fixed at its p_in_rover here (board and p_in_board are not used).
 std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
                                       const std::vector<MastObservation>& observations,
+                                      const MastFitOptions& options = {},
+                                      std::string* error = nullptr);
+
+// The same with the boards' poses as parameters too (observations with board >= 0), each held to
+// its surveyed tapes by their σ (a board seen at several joints is one pose, held to every
+// survey of it), as calib::fit_models_with_boards does for the cameras. The mast images then tie
+// the boards to each other through the joint motions, so the survey's millimetres no longer pass
+// into ψ and the rig-pose correction. Each camera's image σ is estimated from its residuals (a
+// first robust solve, then twice more), so that images and tapes are weighted by what they are
+// worth; the covariance is that of ψ with the board poses marginalised.
+std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
+                                      const std::vector<MastObservation>& observations,
+                                      const std::vector<BoardPrior>& boards,
                                       const MastFitOptions& options = {},
                                       std::string* error = nullptr);
 

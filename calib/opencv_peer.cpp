@@ -135,11 +135,14 @@ std::optional<OpenCvCalibration> opencv_calibrate(const io::Dataset& ds, const D
 std::optional<Vec2d> opencv_project(const OpenCvCalibration& c, const Vec3d& p_in_rover) {
   const Vec3d x = c.cam_from_rover * p_in_rover;
   if (!(x.z() > 0)) return std::nullopt;
-  // OpenCV's own projection of the camera-frame point (identity pose).
-  const std::vector<cv::Point3d> in{{x.x(), x.y(), x.z()}};
-  std::vector<cv::Point2d> out;
-  cv::projectPoints(in, cv::Vec3d(0, 0, 0), cv::Vec3d(0, 0, 0), c.k, c.dist, out);
-  return Vec2d(out[0].x, out[0].y);
+  // OpenCV's own projection of the camera-frame point (identity pose), on headers over the stack
+  // (the scoring calls this millions of times: no allocation per call).
+  cv::Point3d in(x.x(), x.y(), x.z());
+  cv::Point2d out;
+  const cv::Mat in_m(1, 1, CV_64FC3, &in);
+  cv::Mat out_m(1, 1, CV_64FC2, &out);
+  cv::projectPoints(in_m, cv::Vec3d(0, 0, 0), cv::Vec3d(0, 0, 0), c.k, c.dist, out_m);
+  return Vec2d(out.x, out.y);
 }
 
 }  // namespace mastsim::calib

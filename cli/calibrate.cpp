@@ -17,6 +17,7 @@ struct CalibrateArgs {
   std::string dataset, out, cameras, camera;
   int params = 6;
   std::string rig_pose = "refined";
+  std::string boards = "auto";
   int threads = 0;
   bool no_peer = false, no_budget = false;
 };
@@ -82,6 +83,12 @@ void register_calibrate(CLI::App& app, std::function<int()>& run) {
                    "refined (default): also fit one pose correction shared by the mast cameras, whose relative poses\n"
                    "stay as calibrated; fixed: the cameras' calibrated poses as they are (the paper's eq. 9-10)")
       ->check(CLI::IsMember({"refined", "fixed"}));
+  mast->add_option("--boards", a.boards,
+                   "refined: also fit the boards' poses, each held to its surveyed tapes, so that the images tie them\n"
+                   "together; fixed: the dots where the survey put them (the paper's way); auto (default): refined with\n"
+                   "--params 6, fixed with --params 4 (free boards would absorb much of the vertical-mast model's misfit,\n"
+                   "which Table V's four-parameter row is there to show)")
+      ->check(CLI::IsMember({"auto", "refined", "fixed"}));
   mast->add_option("--threads", a.threads, "detection threads (0: all cores)")->check(CLI::NonNegativeNumber);
   mast->callback([&run, args] {
     run = [args] {
@@ -91,6 +98,7 @@ void register_calibrate(CLI::App& app, std::function<int()>& run) {
       r.out = args->out;
       r.params = args->params;
       r.refine_rig_pose = args->rig_pose == "refined";
+      r.refine_boards = args->boards == "refined" || (args->boards == "auto" && args->params == 6);
       r.threads = args->threads;
       r.progress = true;
       harness::calibrate_mast(r);

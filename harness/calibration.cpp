@@ -512,14 +512,73 @@ json calibrate_mast(const CalibrateMastRequest& req) {
       }
     }
   }
+  // The physical boards, when their poses are fitted too: a board that several items show (the
+  // same name and drawing in the same rover frame, every tape the surveys share where both put it
+  // within the same-station tolerance) stayed put while the mast moved, so it is one pose, held
+  // to every survey of it.
+  std::vector<calib::BoardPrior> priors;
+  std::vector<std::pair<std::string, int>> prior_key;  // (board name, rover frame)
+  std::map<std::pair<size_t, std::string>, int> prior_of;  // (item, board) -> prior
+  int surveys = 0;
+  if (req.refine_boards) {
+    for (size_t i = 0; i < ds.items.size(); ++i) {
+      const int f = obs.frames.item_frame[i];
+      const Rigid3& rover_from_station = obs.frames.frames[static_cast<size_t>(f)].rover_from_station;
+      for (const auto& b : ds.items[i].boards) {
+        const auto pose = obs.boards[i].find(b.name);
+        if (pose == obs.boards[i].end()) continue;  // no pose from the survey: its dots are not used
+        std::vector<Vec3d> in_board, in_rover;
+        for (const auto& [pb, ps] : calib::measured_tapes(b, ds.items[i].shots)) {
+          in_board.push_back(pb);
+          in_rover.push_back(rover_from_station * ps);
+        }
+        int match = -1;
+        for (size_t k = 0; k < priors.size() && match < 0; ++k) {
+          if (prior_key[k] != std::make_pair(b.name, f)) continue;
+          bool same = true;
+          int common = 0;
+          for (size_t t = 0; t < in_board.size(); ++t) {
+            for (size_t u = 0; u < priors[k].tapes_in_board.size(); ++u) {
+              if ((priors[k].tapes_in_board[u] - in_board[t]).norm() > 1e-9) continue;
+              ++common;
+              same = same && (priors[k].tapes_in_rover[u] - in_rover[t]).norm() <= tol;
+            }
+          }
+          if (same && common >= 3) match = static_cast<int>(k);
+        }
+        if (match < 0) {
+          match = static_cast<int>(priors.size());
+          calib::BoardPrior prior;
+          prior.rover_from_board = pose->second.rover_from_board;
+          // The survey σ; a noise-free survey is exact (the floor only keeps the weights finite):
+          // a looser prior would let the boards drift to absorb the detections' last 0.01 px of bias.
+          prior.sigma_m = std::max(ds.station_noise_m, 1e-6);
+          priors.push_back(std::move(prior));
+          prior_key.emplace_back(b.name, f);
+        }
+        auto& prior = priors[static_cast<size_t>(match)];
+        prior.tapes_in_board.insert(prior.tapes_in_board.end(), in_board.begin(), in_board.end());
+        prior.tapes_in_rover.insert(prior.tapes_in_rover.end(), in_rover.begin(), in_rover.end());
+        prior_of[{i, b.name}] = match;
+        ++surveys;
+      }
+    }
+  }
   std::vector<calib::MastObservation> mobs;
   std::vector<std::vector<size_t>> per_cam(cams.size());
+  std::set<int> boards_seen;
   for (const auto& im : obs.images) {
     for (size_t c = 0; c < cams.size(); ++c) {
       if (cams[c].name != im.camera) continue;
       for (const auto& d : im.dots) {
         per_cam[c].push_back(mobs.size());
-        mobs.push_back({static_cast<int>(c), ds.items[im.item].pan, ds.items[im.item].tilt, d.p_in_rover, d.uv, 1.0});
+        calib::MastObservation o{static_cast<int>(c), ds.items[im.item].pan, ds.items[im.item].tilt, d.p_in_rover, d.uv, 1.0};
+        if (req.refine_boards) {
+          o.board = prior_of.at({im.item, d.board});
+          o.p_in_board = ds.items[im.item].board(d.board).dot_in_board(d.row, d.col);
+          boards_seen.insert(o.board);
+        }
+        mobs.push_back(o);
       }
     }
   }
@@ -531,7 +590,7 @@ json calibrate_mast(const CalibrateMastRequest& req) {
   opt.huber_px = req.params == 6 ? 2.0 : 1e4;
   opt.refine_rig_pose = req.refine_rig_pose;
   std::string why;
-  const auto fit = calib::fit_mast(cams, mobs, opt, &why);
+  const auto fit = calib::fit_mast(cams, mobs, priors, opt, &why);
   if (!fit) throw InputError(ds.dir.string(), 0, "mast", "mast calibration failed with " + std::to_string(mobs.size()) + " points: " + why);
   const double t_fit = seconds_since(t0) - t_detect;
 
@@ -556,6 +615,15 @@ json calibrate_mast(const CalibrateMastRequest& req) {
     const RigidError rc = rigid_error(fit->rig_correction);
     report["rig_pose"] = {{"refined", req.refine_rig_pose},
                           {"correction", {{"translation_mm", vec_json(rc.translation_mm)}, {"rotation_mrad", vec_json(rc.rotation_mrad)}}}};
+  }
+  report["boards"] = {{"refined", req.refine_boards}};
+  if (req.refine_boards) {
+    json sigma = json::object();
+    for (size_t c = 0; c < cams.size(); ++c) sigma[cams[c].name] = fit->sigma_px[c];
+    report["boards"]["physical"] = boards_seen.size();
+    report["boards"]["surveys"] = surveys;
+    report["boards"]["tape_rms_residual_mm"] = fit->tape_rms_residual_m * 1e3;
+    report["boards"]["image_sigma_px"] = sigma;
   }
   // σ of ψ: from the mast images alone, and with the camera models' own uncertainty (their
   // calibration covariance) propagated, which is the one to compare errors with.

@@ -33,6 +33,9 @@ struct CalibrateMastRequest {
   std::filesystem::path out;
   int params = 6;  // 6, or 4 with θ_xm = θ_ym = 0
   bool refine_rig_pose = true;  // calib::MastFitOptions::refine_rig_pose
+  // The boards' poses fitted too, held to their surveys (calib::fit_mast with boards); false: the
+  // dots at their surveyed positions, as the paper has them.
+  bool refine_boards = true;
   int threads = 0;
   bool progress = false;
 };

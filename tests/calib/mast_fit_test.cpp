@@ -16,6 +16,7 @@
 
 #include "calib/cahvor_fit.hpp"
 #include "camera/move.hpp"
+#include "geometry/triangulate.hpp"
 #include "core/random.hpp"
 
 namespace mastsim::calib {
@@ -43,8 +44,24 @@ Vec3d look(double pan, double tilt) {
   return {std::cos(tilt) * std::cos(pan), std::cos(tilt) * std::sin(pan), -std::sin(tilt)};
 }
 
-// 10x10 dots, `spacing` apart, on a board centred at `centre` facing `eye`, then turned by `yaw`
-// about the vertical and `pitch` about its horizontal axis.
+// The pose (rover_from_board) of a board centred at `centre` facing `eye`, then turned by `yaw`
+// about the vertical and `pitch` about its horizontal axis; its dots are 10x10, `spacing` apart.
+geometry::Rigid3 board_pose(const Vec3d& centre, const Vec3d& eye, double yaw, double pitch) {
+  const Vec3d n0 = (eye - centre).normalized();
+  const Vec3d u0 = Vec3d::UnitZ().cross(n0).normalized();
+  const Mat3d turn = Eigen::AngleAxisd(yaw, Vec3d::UnitZ()).toRotationMatrix() *
+                     Eigen::AngleAxisd(pitch, u0).toRotationMatrix();
+  geometry::Rigid3 t;
+  t.rotation.col(0) = turn * u0;
+  t.rotation.col(2) = turn * n0;
+  t.rotation.col(1) = t.rotation.col(2).cross(t.rotation.col(0));
+  t.translation = centre;
+  return t;
+}
+
+Vec3d dot_in_board(int k, double spacing) { return spacing * Vec3d(k % 10 - 4.5, k / 10 - 4.5, 0); }
+
+// The board's dots in the rover frame (board_pose · dot_in_board).
 std::vector<Vec3d> board_dots(const Vec3d& centre, const Vec3d& eye, double spacing, double yaw,
                               double pitch) {
   const Vec3d n0 = (eye - centre).normalized();
@@ -62,7 +79,8 @@ std::vector<Vec3d> board_dots(const Vec3d& centre, const Vec3d& eye, double spac
 struct Scenario {
   rover::Rig truth;
   std::vector<MastCamera> cameras;
-  std::vector<MastObservation> obs;
+  std::vector<MastObservation> obs;  // board and p_in_board set too (fit_mast without boards ignores them)
+  std::vector<geometry::Rigid3> boards;  // true poses
 };
 
 struct ScenarioSpec {
@@ -108,6 +126,7 @@ Scenario make_scenario(const ScenarioSpec& spec) {
   for (const Pose& b : poses) {
     const Vec3d centre = head + b.range * look(b.pan, b.tilt);
     const std::vector<Vec3d> dots = board_dots(centre, head, b.spacing, b.yaw, b.pitch);
+    s.boards.push_back(board_pose(centre, head, b.yaw, b.pitch));
     for (size_t k = 0; k < s.cameras.size(); ++k) {
       const rover::RigCamera& cam = s.truth.camera(s.cameras[k].name);
       const CameraModel& m = cam.model;
@@ -117,10 +136,11 @@ Scenario make_scenario(const ScenarioSpec& spec) {
       for (int shot = 0; shot < spec.shots_per_board; ++shot) {
         const double pan = b.pan + offsets[shot][0], tilt = b.tilt + offsets[shot][1];
         const CameraModel at = s.truth.model_in_rover(cam, pan, tilt);
-        for (const Vec3d& p : dots) {
-          const std::optional<Vec2d> q = camera::project(at, p);
+        for (size_t d = 0; d < dots.size(); ++d) {
+          const std::optional<Vec2d> q = camera::project(at, dots[d]);
           if (!q || !inside(at, *q)) continue;
-          s.obs.push_back({static_cast<int>(k), pan, tilt, p, *q, 1.0});
+          s.obs.push_back({static_cast<int>(k), pan, tilt, dots[d], *q, 1.0, static_cast<int>(s.boards.size()) - 1,
+                           dot_in_board(static_cast<int>(d), b.spacing)});
         }
       }
     }
@@ -668,6 +688,75 @@ TEST(MastFit, RigPoseCorrectionRemovesACommonCameraPoseError) {
   EXPECT_GT(psi_error(held->mast, s.truth.mast).cwiseAbs().maxCoeff(), 100 * kExactPsi);
   EXPECT_GT(prediction_error(s, *held).rms, 0.5);
   EXPECT_TRUE(held->rig_correction.translation.isZero(0) && held->rig_correction.rotation.isIdentity(0));
+}
+
+// Survey errors. Each board's three tapes are surveyed at σ = 2 mm, which puts a fixed board
+// milliradians off; its dots at the tape-fitted pose then carry that error into ψ. With the boards
+// as parameters, held to their tapes, the images at three joint states per board tie the boards to
+// each other and to the mast, and the predictions at new joints improve several times over.
+TEST(MastFit, BoardPosesAsParametersRemoveTheSurveyError) {
+  Scenario s = make_scenario({});
+  add_noise(s.obs, 0.1, 41);
+  constexpr double kSurveySigma = 0.002;  // total station, per axis (docs/dataset.md)
+  const std::vector<Vec3d> tapes_in_board = {{-0.3, -0.3, 0}, {0.3, -0.3, 0}, {0, 0.3, 0}};
+  std::vector<BoardPrior> boards;
+  for (size_t b = 0; b < s.boards.size(); ++b) {
+    BoardPrior prior;
+    prior.sigma_m = kSurveySigma;
+    prior.tapes_in_board = tapes_in_board;
+    std::vector<Vec3d> measured;
+    for (size_t k = 0; k < tapes_in_board.size(); ++k) {
+      const CounterRng rng(stream_key(7, b * 3 + k, "mast-fit-test:survey"));
+      measured.push_back(s.boards[b] * tapes_in_board[k] + kSurveySigma * Vec3d(rng.normal(0), rng.normal(1), rng.normal(2)));
+    }
+    prior.tapes_in_rover = measured;
+    const auto fit = geometry::absolute_orientation(tapes_in_board, measured);
+    ASSERT_TRUE(fit);
+    prior.rover_from_board = fit->to_from_from;
+    boards.push_back(prior);
+  }
+  // The fixed-point fit sees every dot where the survey put it.
+  std::vector<MastObservation> surveyed = s.obs;
+  for (MastObservation& o : surveyed) o.p_in_rover = boards[static_cast<size_t>(o.board)].rover_from_board * o.p_in_board;
+  std::string why;
+  MastFitOptions opt;
+  opt.huber_px = 2.0;
+  const auto fixed = fit_mast(s.cameras, surveyed, opt, &why);
+  ASSERT_TRUE(fixed) << why;
+  const auto refined = fit_mast(s.cameras, surveyed, boards, opt, &why);
+  ASSERT_TRUE(refined) << why;
+  print_fit("boards fixed", *fixed, s.truth.mast);
+  print_fit("boards refined", *refined, s.truth.mast);
+  const Score e_fixed = prediction_error(s, *fixed), e_refined = prediction_error(s, *refined);
+  std::printf("prediction rms: boards fixed %.3f px, refined %.3f px; refined residual rms %.3f px, image sigma %.3f px, "
+              "tape rms %.2f mm\n", e_fixed.rms, e_refined.rms, refined->residual_rms_px[1].norm() / std::sqrt(2.0),
+              refined->sigma_px[1], refined->tape_rms_residual_m * 1e3);
+  // The refined residuals are the image noise alone (0.1 px per axis; 10 % for the fit's dof and
+  // the estimate's scatter); the fixed ones carry the survey's pixels.
+  for (size_t k = 0; k < s.cameras.size(); ++k) {
+    EXPECT_NEAR(refined->residual_rms_px[k].norm() / std::sqrt(2.0), 0.1, 0.01) << k;
+    EXPECT_NEAR(refined->sigma_px[k], 0.1, 0.01) << k;
+    EXPECT_GT(fixed->residual_rms_px[k].norm() / std::sqrt(2.0), 0.2) << k;
+  }
+  EXPECT_LT(e_refined.rms, e_fixed.rms / 3);
+  // The boards moved towards their true poses (their tapes no further than the survey put them).
+  double before = 0, after = 0;
+  for (size_t b = 0; b < boards.size(); ++b) {
+    before += (boards[b].rover_from_board.translation - s.boards[b].translation).squaredNorm();
+    after += (refined->rover_from_board[b].translation - s.boards[b].translation).squaredNorm();
+  }
+  EXPECT_LT(after, before);
+  EXPECT_LT(refined->tape_rms_residual_m, 3 * kSurveySigma);
+  // A board index out of range, or a board with two tapes, is refused.
+  std::vector<MastObservation> bad = surveyed;
+  bad[0].board = static_cast<int>(boards.size());
+  EXPECT_FALSE(fit_mast(s.cameras, bad, boards, opt, &why));
+  EXPECT_NE(why.find("board index"), std::string::npos) << why;
+  std::vector<BoardPrior> two = boards;
+  two[0].tapes_in_board.pop_back();
+  two[0].tapes_in_rover.pop_back();
+  EXPECT_FALSE(fit_mast(s.cameras, surveyed, two, opt, &why));
+  EXPECT_NE(why.find("three or more"), std::string::npos) << why;
 }
 
 }  // namespace
