@@ -31,9 +31,11 @@ void expect_same(const std::map<std::string, std::string>& a, const std::map<std
 
 class DatasetCli : public CliTest {
  protected:
-  // The default scene's mast-cal plan, fast: one sample per pixel (noise stays on).
+  // The test plan of mast-cal items (16 items, Navcam pairs), fast: one sample per pixel (noise
+  // stays on).
   std::vector<std::string> args(const fs::path& out, std::vector<std::string> extra = {}) {
-    std::vector<std::string> a = {"dataset", "--plan", "mast-cal", "--spp", "1", "--seed", "9", "--out", out.string()};
+    const std::string plan = (fs::path(MASTSIM_SOURCE_DIR) / "tests" / "data" / "plans" / "navcam-mast-small.json").string();
+    std::vector<std::string> a = {"dataset", "--plan", plan, "--spp", "1", "--seed", "9", "--out", out.string()};
     a.insert(a.end(), extra.begin(), extra.end());
     return a;
   }
@@ -47,7 +49,7 @@ TEST_F(DatasetCli, ShardsMergedAndResumedRunsEqualOneFullRun) {
   ASSERT_TRUE(reference.count("joints.csv"));
   ASSERT_TRUE(reference.count("total_station.csv"));
   ASSERT_TRUE(reference.count("truth/rig.json"));
-  EXPECT_EQ(reference.count("images/outer_0_0/pancam_left.png"), 1u);
+  EXPECT_EQ(reference.count("images/nav_board_1_0/navcam_left.png"), 1u);
 
   for (const char* s : {"2/3", "1/3", "3/3"}) ASSERT_EQ(run(args(sharded, {"--shard", s})).status, 0) << s;
   EXPECT_FALSE(fs::exists(sharded / "manifest.json"));  // shards leave the manifest to merge
@@ -65,11 +67,11 @@ TEST_F(DatasetCli, ShardsMergedAndResumedRunsEqualOneFullRun) {
   (void)std::system(cmd.c_str());
   // A kill during a write leaves that write's temporary file; plant two, in case this kill did not
   // (and one for dataset.json, which a kill at start-up would leave alone in the folder).
-  fs::create_directories(resumed / "images" / "outer_0_0");
+  fs::create_directories(resumed / "images" / "nav_board_1_0");
   fs::create_directories(resumed / "items");
   write_text(resumed / ".dataset.json.tmp.Qq99Rr", "partial");
-  write_text(resumed / "images" / "outer_0_0" / ".pancam_left.png.tmp.Ab12Cd.png", "partial");
-  write_text(resumed / "items" / ".outer_0_0.json.tmp.Xy34Zw", "partial");
+  write_text(resumed / "images" / "nav_board_1_0" / ".navcam_left.png.tmp.Ab12Cd.png", "partial");
+  write_text(resumed / "items" / ".nav_board_1_0.json.tmp.Xy34Zw", "partial");
   ASSERT_EQ(run(args(resumed, {"--resume"})).status, 0);
   expect_same(reference, snapshot(resumed), "killed and resumed");
 }
