@@ -5,8 +5,8 @@
 #include <array>
 
 #include "calib/ceres_util.hpp"
-#include "camera/internal.hpp"
 #include "geometry/rigid.hpp"
+#include "geometry/rotation.hpp"
 
 namespace mastsim::calib::detail {
 
@@ -14,11 +14,11 @@ using BoardPoseBlock = std::array<double, 6>;
 
 // rover_from_board · pb with the pose block `pose`, for Jets too.
 template <class T>
-camera::Vec3<T> board_point(const T* pose, const Eigen::Vector3d& pb) {
+geometry::Vec3<T> board_point(const T* pose, const Eigen::Vector3d& pb) {
   const T pbt[3] = {T(pb[0]), T(pb[1]), T(pb[2])};
   T pr[3];
   ceres::AngleAxisRotatePoint(pose, pbt, pr);
-  return camera::Vec3<T>(pr[0] + pose[3], pr[1] + pose[4], pr[2] + pose[5]);
+  return geometry::Vec3<T>(pr[0] + pose[3], pr[1] + pose[4], pr[2] + pose[5]);
 }
 
 // A measured tape against the board's pose: (rover_from_board · tape_in_board − tape_in_rover) / σ.
@@ -27,7 +27,7 @@ struct TapeCost {
   double inv_sigma;
   template <class T>
   bool operator()(const T* pose, T* res) const {
-    const camera::Vec3<T> p = board_point(pose, tb);
+    const geometry::Vec3<T> p = board_point(pose, tb);
     for (int i = 0; i < 3; ++i) res[i] = (p[i] - T(tr[i])) * T(inv_sigma);
     return true;
   }

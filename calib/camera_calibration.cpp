@@ -57,14 +57,13 @@ ImageObservations observe_image(const io::Dataset& ds, const DatasetObservations
   }
   std::vector<bool> seen(it.boards.size(), false);
   for (const BoardLayout& layout : layouts) {
-    // Tags found on a half-size image first (twice as fast); when that misses one of the item's
-    // boards of this layout (a small, far tag, or one really out of view), the full image.
-    DetectOptions fast;
-    fast.tag_decimate = 2;
-    std::vector<BoardDetection> found = detect_boards(mat, layout, fast);
-    const auto expected = std::count_if(it.boards.begin(), it.boards.end(), [&](const io::BoardDrawing& b) { return same_layout(layout_of(b), layout); });
-    if (static_cast<long>(found.size()) < expected) found = detect_boards(mat, layout);
-    for (const BoardDetection& d : found) {
+    // Tags found on a half-size image first (twice as fast), on the full one when that misses one
+    // of the item's boards of this layout (a small, far tag, or one really out of view).
+    DetectOptions opt;
+    opt.tag_decimate = 2;
+    opt.expected_tags = static_cast<int>(
+        std::count_if(it.boards.begin(), it.boards.end(), [&](const io::BoardDrawing& b) { return same_layout(layout_of(b), layout); }));
+    for (const BoardDetection& d : detect_boards(mat, layout, opt)) {
       size_t b = 0;
       while (b < it.boards.size() && !(it.boards[b].tag_id == d.tag_id && same_layout(layout_of(it.boards[b]), layout))) ++b;
       if (b == it.boards.size()) {

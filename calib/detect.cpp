@@ -301,7 +301,9 @@ std::vector<BoardDetection> detect_boards(const cv::Mat& image, const BoardLayou
   const int n = layout.rows * layout.cols;
 
   std::vector<BoardDetection> out;
-  for (const TagHit& tag : find_tags(u8, opt.max_hamming, opt.tag_decimate)) {
+  std::vector<TagHit> tags = find_tags(u8, opt.max_hamming, opt.tag_decimate);
+  if (opt.tag_decimate > 1 && static_cast<int>(tags.size()) < opt.expected_tags) tags = find_tags(u8, opt.max_hamming, 1);
+  for (const TagHit& tag : tags) {
     BoardDetection bd;
     bd.tag_id = tag.id;
     bd.tag_corners = tag.p;

@@ -63,8 +63,11 @@ struct DetectOptions {
   double min_dot_diameter_px = 2.5;
   int max_hamming = 1;             // tag decoding
   // libapriltag's quad_decimate: quads are found on an image this many times smaller (their edges
-  // are then refined on the full image). 2 is about twice as fast, but misses tags under ~12 px.
+  // are then refined on the full image). 2 is about twice as fast, but misses tags under ~12 px:
+  // when fewer than expected_tags are found that way, they are searched for again on the full
+  // image (before any dot is measured).
   double tag_decimate = 1;
+  int expected_tags = 0;
 };
 
 // One entry per AprilTag found (tag36h11); every tag is measured with the same `layout`, so a
