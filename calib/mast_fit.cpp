@@ -42,12 +42,15 @@ void set_error(std::string* error, const std::string& why) {
 // ψ (6) and the rig-pose correction (6), one parameter block.
 using Psi = std::array<double, 12>;
 
-// Every parameter of a solve in one buffer: (ψ, C), then the boards' poses. Ceres orders a
-// covariance's parameter blocks by their addresses, so one buffer keeps that order, and the
-// covariance to its last bit, the same in every run.
+// Every parameter of a solve in one buffer: (ψ, C), then the boards' poses, then the joint
+// states' corrections (pan, tilt). Ceres orders a covariance's parameter blocks by their
+// addresses, so one buffer keeps that order, and the covariance to its last bit, the same in
+// every run.
 struct Params {
   std::vector<double> x;
-  Params(const Psi& psi, const std::vector<BoardPrior>& boards) : x(12 + 6 * boards.size()) {
+  size_t num_boards = 0;
+  Params(const Psi& psi, const std::vector<BoardPrior>& boards, size_t joint_states)
+      : x(12 + 6 * boards.size() + 2 * joint_states, 0.0), num_boards(boards.size()) {
     set_psi(psi);
     for (size_t b = 0; b < boards.size(); ++b) {
       const detail::BoardPoseBlock p = detail::pose_params(boards[b].rover_from_board);
@@ -58,6 +61,8 @@ struct Params {
   const double* psi() const { return x.data(); }
   double* pose(size_t b) { return x.data() + 12 + 6 * b; }
   const double* pose(size_t b) const { return x.data() + 12 + 6 * b; }
+  double* joint(size_t j) { return x.data() + 12 + 6 * num_boards + 2 * j; }
+  const double* joint(size_t j) const { return x.data() + 12 + 6 * num_boards + 2 * j; }
   Psi psi_values() const {
     Psi p;
     std::copy(x.begin(), x.begin() + 12, p.begin());
@@ -92,28 +97,38 @@ Mat3d joint_motion(const rover::MastParams& offsets, double cal_pan, double cal_
 // The residual of one observation, (project(K_o, C · (R_m G R_mᵀ (X - t) + t)) - q) / σ, for the
 // parameter block (ψ, C) with C = (R(w), τ) the inverse of the rig-pose correction (identity
 // when it is held); X is a fixed rover-frame point or a point on a board whose pose is a
-// parameter too. The model pointer refers to the caller's camera, which outlives the solve.
+// parameter too, and G is the joint motion at the readings or, when the joints are refined, at
+// the readings plus the joint state's correction d = (d_pan, d_tilt):
+//   G = Rz(pan_Ko + po) · Ry(tilt_Ko - tilt - d_tilt) · Rz(-pan - po - d_pan).
+// The model pointer refers to the caller's camera, which outlives the solve.
 struct MastCost {
   const camera::ModelParams* model;
-  Mat3d g;
+  Mat3d g;  // G at the readings
   Vec3d p;  // the rover-frame point, or (board >= 0) the point in its board's frame
   Vec2d q;
   double inv_sigma;
   int board = -1;
+  int joint = -1;             // the joint state whose correction G takes, or -1: G at the readings
+  double gz = 0, gy = 0, gp = 0;  // G's angles at the readings: pan_Ko + po, tilt_Ko - tilt, -pan - po
 
+  template <class T>
+  Mat3<T> motion(const T* d) const {
+    if (!d) return g.cast<T>();
+    return geometry::rot_z(T(gz)) * geometry::rot_y(T(gy) - d[1]) * geometry::rot_z(T(gp) - d[0]);
+  }
   // X in the frame of K_o: C · (R_m G R_mᵀ (X - t) + t).
   template <class T>
-  Vec3<T> moved(const T* psi, const Vec3<T>& x) const {
+  Vec3<T> moved(const T* psi, const Vec3<T>& x, const T* d) const {
     const Vec3<T> t(psi[0], psi[1], psi[2]);
     const Mat3<T> rm = geometry::rot_x(psi[3]) * geometry::rot_y(psi[4]) * geometry::rot_z(psi[5]);
-    const Vec3<T> y = rm * (g.cast<T>() * (rm.transpose() * (x - t))) + t;
+    const Vec3<T> y = rm * (motion(d) * (rm.transpose() * (x - t))) + t;
     Vec3<T> z;
     ceres::AngleAxisRotatePoint(psi + 6, y.data(), z.data());
     return z + Vec3<T>(psi[9], psi[10], psi[11]);
   }
   template <class T>
-  bool residual(const T* psi, const Vec3<T>& x, T* res) const {
-    const Vec3<T> y = moved(psi, x);
+  bool residual(const T* psi, const Vec3<T>& x, const T* d, T* res) const {
+    const Vec3<T> y = moved(psi, x, d);
     return std::visit(
         [&](const auto& m) {
           const std::optional<Vec2<T>> r = camera::project(m.template cast<T>(), y);
@@ -126,50 +141,91 @@ struct MastCost {
   }
   // X at the parameters x.
   Vec3d point(const Params& x) const { return board < 0 ? p : detail::board_point(x.pose(static_cast<size_t>(board)), p); }
+  // The joint correction at x, or null when G is at the readings.
+  const double* correction(const Params& x) const { return joint < 0 ? nullptr : x.joint(static_cast<size_t>(joint)); }
   // The whitened residual at x, or no value when the point has no image.
   std::optional<Vec2d> eval(const Params& x) const {
     Vec2d r;
-    if (!residual(x.psi(), point(x), r.data())) return std::nullopt;
+    if (!residual(x.psi(), point(x), correction(x), r.data())) return std::nullopt;
     return r;
   }
   // Adds the residual to the problem: on (ψ, C), and on the board's pose for a board point.
   ceres::ResidualBlockId add_to(ceres::Problem& problem, ceres::LossFunction* loss, Params& x) const;
 };
 
+// The four parameter layouts of an observation: (ψ, C), then its board's pose when it is on a
+// board, then its joint state's correction when the joints are refined.
 struct FixedPointCost {
   MastCost c;
   template <class T>
   bool operator()(const T* psi, T* res) const {
-    return c.residual(psi, Vec3<T>(c.p.cast<T>()), res);
+    return c.residual(psi, Vec3<T>(c.p.cast<T>()), static_cast<const T*>(nullptr), res);
   }
 };
-
 struct BoardPointCost {
   MastCost c;
   template <class T>
   bool operator()(const T* psi, const T* pose, T* res) const {
-    return c.residual(psi, detail::board_point(pose, c.p), res);
+    return c.residual(psi, detail::board_point(pose, c.p), static_cast<const T*>(nullptr), res);
+  }
+};
+struct FixedPointJointCost {
+  MastCost c;
+  template <class T>
+  bool operator()(const T* psi, const T* d, T* res) const {
+    return c.residual(psi, Vec3<T>(c.p.cast<T>()), d, res);
+  }
+};
+struct BoardPointJointCost {
+  MastCost c;
+  template <class T>
+  bool operator()(const T* psi, const T* pose, const T* d, T* res) const {
+    return c.residual(psi, detail::board_point(pose, c.p), d, res);
+  }
+};
+
+// A joint state's readings as a measurement: d / σ per axis.
+struct JointPriorCost {
+  double inv_pan, inv_tilt;
+  template <class T>
+  bool operator()(const T* d, T* res) const {
+    res[0] = d[0] * inv_pan;
+    res[1] = d[1] * inv_tilt;
+    return true;
   }
 };
 
 ceres::ResidualBlockId MastCost::add_to(ceres::Problem& problem, ceres::LossFunction* loss, Params& x) const {
-  if (board < 0) {
+  const auto b = static_cast<size_t>(board);
+  const auto j = static_cast<size_t>(joint);
+  if (board < 0 && joint < 0) {
     return problem.AddResidualBlock(new ceres::AutoDiffCostFunction<FixedPointCost, 2, 12>(new FixedPointCost{*this}), loss,
                                     x.psi());
   }
-  return problem.AddResidualBlock(new ceres::AutoDiffCostFunction<BoardPointCost, 2, 12, 6>(new BoardPointCost{*this}), loss,
-                                  x.psi(), x.pose(static_cast<size_t>(board)));
+  if (joint < 0) {
+    return problem.AddResidualBlock(new ceres::AutoDiffCostFunction<BoardPointCost, 2, 12, 6>(new BoardPointCost{*this}), loss,
+                                    x.psi(), x.pose(b));
+  }
+  if (board < 0) {
+    return problem.AddResidualBlock(new ceres::AutoDiffCostFunction<FixedPointJointCost, 2, 12, 2>(new FixedPointJointCost{*this}),
+                                    loss, x.psi(), x.joint(j));
+  }
+  return problem.AddResidualBlock(new ceres::AutoDiffCostFunction<BoardPointJointCost, 2, 12, 6, 2>(new BoardPointJointCost{*this}),
+                                  loss, x.psi(), x.pose(b), x.joint(j));
 }
 
+// With refine_joints, observations with a joint state take its correction.
 std::vector<MastCost> make_costs(const std::vector<MastCamera>& cameras,
                                  const std::vector<MastObservation>& obs,
-                                 const rover::MastParams& offsets) {
+                                 const rover::MastParams& offsets, bool refine_joints) {
   std::vector<MastCost> costs;
   costs.reserve(obs.size());
   for (const MastObservation& o : obs) {
     const MastCamera& c = cameras[static_cast<size_t>(o.camera)];
     costs.push_back({&c.model_in_rover.params, joint_motion(offsets, c.cal_pan, c.cal_tilt, o.pan, o.tilt),
-                     o.board >= 0 ? o.p_in_board : o.p_in_rover, o.q, 1.0 / o.sigma_px, o.board});
+                     o.board >= 0 ? o.p_in_board : o.p_in_rover, o.q, 1.0 / o.sigma_px, o.board,
+                     refine_joints ? o.joint_state : -1, c.cal_pan + offsets.pan_offset, c.cal_tilt - o.tilt,
+                     -o.pan - offsets.pan_offset});
   }
   return costs;
 }
@@ -191,7 +247,7 @@ camera::Cahvore<T> with_params(const camera::Cahvore<double>& m, const T* k) {
 // d(whitened residual)/d(K_o parameters in file order) of one observation at ψ (2 x 12, 18 or 21);
 // no value when the point has no image.
 std::optional<Eigen::MatrixXd> residual_by_model(const MastCost& c, const Params& params) {
-  const Vec3d y = c.moved(params.psi(), c.point(params));
+  const Vec3d y = c.moved(params.psi(), c.point(params), c.correction(params));
   return std::visit(
       [&](const auto& m) -> std::optional<Eigen::MatrixXd> {
         constexpr int n = std::decay_t<decltype(m)>::kNumParams;
@@ -235,13 +291,16 @@ Psi angles_of(const Mat3d& r) {
 
 struct Final {
   Eigen::Matrix<double, 12, 12> covariance = Eigen::Matrix<double, 12, 12>::Zero();  // ambient, held rows zero
-  // Whitened residuals (the images' in `use` order, then the tapes') by free parameters ((ψ, C),
-  // then the poses of the boards in the problem, in index order).
+  // Whitened residuals (the images' in `use` order, then the tapes', then the joint priors') by
+  // free parameters ((ψ, C), then the poses of the boards in the problem, then the corrections of
+  // the joint states in it, each in index order).
   Eigen::MatrixXd jacobian;
   std::string degenerate;  // non-empty: ψ is not observable, and why
   int boards = 0;          // board poses in the problem
   int tapes = 0;           // tape residuals (3 each)
   double tape2 = 0;        // their whitened sum of squares
+  int joints = 0;          // joint corrections in the problem (2 parameters and 2 prior residuals each)
+  double joint2 = 0;       // the priors' whitened sum of squares
 };
 
 struct StageOutcome {
@@ -291,13 +350,16 @@ std::optional<Eigen::MatrixXd> jacobian_of(ceres::Problem& problem, const std::v
   return j;
 }
 
-// Observability of ψ from the Jacobian (free parameters of (ψ, C), then `boards` board poses):
-// empty when fine, else a description of the free direction.
-std::string observability(Eigen::MatrixXd j, int params, bool rig, int boards) {
+// Observability of ψ from the Jacobian (free parameters of (ψ, C), then `boards` board poses,
+// then `joints` joint corrections): empty when fine, else a description of the free direction.
+std::string observability(Eigen::MatrixXd j, int params, bool rig, int boards, int joints) {
   std::vector<std::string> names;
   for (const int i : free_params(params, rig)) names.push_back(kParamNames[i]);
   for (int b = 0; b < boards; ++b) {
     for (const char* c : {"w_x", "w_y", "w_z", "t_x", "t_y", "t_z"}) names.push_back("board " + std::to_string(b) + " " + c);
+  }
+  for (int k = 0; k < joints; ++k) {
+    for (const char* c : {"pan", "tilt"}) names.push_back("joint state " + std::to_string(k) + " " + c);
   }
   const int n = static_cast<int>(names.size());
   if (j.cols() != n) return "unexpected Jacobian size";
@@ -341,7 +403,8 @@ std::string observability(Eigen::MatrixXd j, int params, bool rig, int boards) {
 // One Levenberg-Marquardt solve of ψ over the observations in `use`. With `final`, also the
 // observability test and the (unscaled) covariance at the solution.
 StageOutcome solve_stage(Params& x, const std::vector<MastCost>& costs, const std::vector<int>& use,
-                         const std::vector<BoardPrior>& boards, const MastFitOptions& opt, Final* final) {
+                         const std::vector<BoardPrior>& boards, size_t joint_states, const MastFitOptions& opt,
+                         Final* final) {
   ceres::Problem problem;
   // Huber at huber_px pixels: huber_px/σ on the whitened residual. One loss per σ, shared; the
   // problem owns them.
@@ -364,6 +427,16 @@ StageOutcome solve_stage(Params& x, const std::vector<MastCost>& costs, const st
           detail::TapeCost::Create(boards[b].tapes_in_board[k], boards[b].tapes_in_rover[k], boards[b].sigma_m), nullptr, x.pose(b)));
       ++tapes;
     }
+  }
+  // The readings' prior on every joint state that has points in the solve.
+  int joints = 0;
+  for (size_t k = 0; k < joint_states; ++k) {
+    if (!problem.HasParameterBlock(x.joint(k))) continue;
+    blocks.push_back(x.joint(k));
+    ids.push_back(problem.AddResidualBlock(new ceres::AutoDiffCostFunction<JointPriorCost, 2, 2>(new JointPriorCost{
+                                               1.0 / opt.joint_sigma_pan, 1.0 / opt.joint_sigma_tilt}),
+                                           nullptr, x.joint(k)));
+    ++joints;
   }
   if (const std::vector<int> held = held_params(opt.params, opt.refine_rig_pose); !held.empty()) {
     problem.SetManifold(x.psi(), new ceres::SubsetManifold(12, held));
@@ -394,17 +467,21 @@ StageOutcome solve_stage(Params& x, const std::vector<MastCost>& costs, const st
     return out;
   }
   final->jacobian = *j;
-  final->boards = static_cast<int>(blocks.size()) - 1;
+  final->boards = static_cast<int>(blocks.size()) - 1 - joints;
   final->tapes = tapes;
-  {
-    // The tapes' whitened sum of squares at the solution.
+  final->joints = joints;
+  // The whitened sums of squares at the solution of the tapes and of the joint priors.
+  const auto sum_of_squares = [&](std::vector<ceres::ResidualBlockId>::const_iterator from, int count) {
+    if (count == 0) return 0.0;
     ceres::Problem::EvaluateOptions eo;
     eo.apply_loss_function = false;
-    eo.residual_blocks.assign(ids.end() - tapes, ids.end());
+    eo.residual_blocks.assign(from, from + count);
     double cost = 0;
-    if (tapes > 0 && problem.Evaluate(eo, &cost, nullptr, nullptr, nullptr)) final->tape2 = 2 * cost;
-  }
-  final->degenerate = observability(*j, opt.params, opt.refine_rig_pose, final->boards);
+    return problem.Evaluate(eo, &cost, nullptr, nullptr, nullptr) ? 2 * cost : 0.0;
+  };
+  final->tape2 = sum_of_squares(ids.cend() - joints - tapes, tapes);
+  final->joint2 = sum_of_squares(ids.cend() - joints, joints);
+  final->degenerate = observability(*j, opt.params, opt.refine_rig_pose, final->boards, joints);
   if (!final->degenerate.empty()) return out;
   ceres::Covariance::Options co;
   co.algorithm_type = ceres::DENSE_SVD;
@@ -628,9 +705,36 @@ std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
     set_error(error, "non-finite start");
     return std::nullopt;
   }
+  const bool refine_joints = options.joint_sigma_pan > 0 || options.joint_sigma_tilt > 0;
+  if (refine_joints && !(options.joint_sigma_pan > 0 && options.joint_sigma_tilt > 0 &&
+                         std::isfinite(options.joint_sigma_pan) && std::isfinite(options.joint_sigma_tilt))) {
+    set_error(error, "joint_sigma_pan and joint_sigma_tilt must both be positive to refine the joints");
+    return std::nullopt;
+  }
+  // The joint states: observations of one state must share its readings.
+  size_t joint_states = 0;
+  if (refine_joints) {
+    std::map<int, std::pair<double, double>> readings;
+    for (size_t i = 0; i < obs.size(); ++i) {
+      const MastObservation& o = obs[i];
+      if (o.joint_state < 0) continue;
+      if (o.joint_state >= static_cast<int>(obs.size())) {
+        set_error(error, "observation " + std::to_string(i) + ": joint state " + std::to_string(o.joint_state) +
+                             " out of range (at most one per observation)");
+        return std::nullopt;
+      }
+      const auto [it, fresh] = readings.try_emplace(o.joint_state, o.pan, o.tilt);
+      if (!fresh && (it->second.first != o.pan || it->second.second != o.tilt)) {
+        set_error(error, "observation " + std::to_string(i) + ": joint state " + std::to_string(o.joint_state) +
+                             " has other readings in an earlier observation");
+        return std::nullopt;
+      }
+      joint_states = std::max(joint_states, static_cast<size_t>(o.joint_state) + 1);
+    }
+  }
   const rover::MastParams& offsets = options.start;
   const int n_free = options.params + (options.refine_rig_pose ? 6 : 0);
-  std::vector<MastCost> costs = make_costs(cameras, obs, offsets);
+  std::vector<MastCost> costs = make_costs(cameras, obs, offsets, refine_joints);
   const int n = static_cast<int>(obs.size());
   double largest_motion = 0;
   for (const MastCost& c : costs) largest_motion = std::max(largest_motion, Eigen::AngleAxisd(c.g).angle());
@@ -644,7 +748,7 @@ std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
   MastFitResult res;
   Psi psi = psi_of(options.start);
   if (options.params == 4) psi[3] = psi[4] = 0;
-  Params x(psi, boards);  // the boards at their surveyed poses
+  Params x(psi, boards, joint_states);  // the boards at their surveyed poses, the joints at their readings
   res.start = "given";
   if (options.closed_form_start) {
     if (const auto cf = mast_closed_form(cameras, obs, offsets, options.params)) {
@@ -667,19 +771,21 @@ std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
                          " of " + std::to_string(n) + " points without an image");
     return std::nullopt;
   }
-  StageOutcome st = solve_stage(x, costs, use, boards, options, nullptr);
+  StageOutcome st = solve_stage(x, costs, use, boards, joint_states, options, nullptr);
   res.iterations += st.iterations;
   if (!st.usable) {
     set_error(error, "solve failed: " + st.message);
     return std::nullopt;
   }
 
-  // Outliers of the robust fit; the inliers are solved again. With boards, each camera's image σ
-  // is first estimated from its inliers (the given σ scaled by their whitened rms), and the
-  // outliers and σ are settled over three solves.
+  // Outliers of the robust fit; the inliers are solved again. With boards or joints as parameters
+  // (whose priors have their own σ), each camera's image σ is first estimated from its inliers
+  // (the given σ scaled by their whitened rms), and the outliers and σ are settled over three
+  // solves.
   const size_t nc = cameras.size();
   std::vector<double> sigma_scale(nc, 1.0);
-  const int passes = boards.empty() ? 1 : 3;
+  const bool estimate_sigma = !boards.empty() || refine_joints;
+  const int passes = estimate_sigma ? 3 : 1;
   Final fin;
   for (int pass = 0; pass < passes; ++pass) {
     use.clear();
@@ -702,7 +808,7 @@ std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
       set_error(error, "too few inliers: " + std::to_string(use.size()));
       return std::nullopt;
     }
-    if (!boards.empty()) {
+    if (estimate_sigma) {
       for (size_t k = 0; k < nc; ++k) {
         if (count[k] == 0) continue;
         // Floor: 1e-3 of the given σ, so that noise-free data cannot make the weights infinite.
@@ -713,7 +819,7 @@ std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
         }
       }
     }
-    st = solve_stage(x, costs, use, boards, options, pass + 1 == passes ? &fin : nullptr);
+    st = solve_stage(x, costs, use, boards, joint_states, options, pass + 1 == passes ? &fin : nullptr);
     res.iterations += st.iterations;
     if (!st.usable) {
       set_error(error, "solve failed: " + st.message);
@@ -751,9 +857,10 @@ std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
         res.num_inliers[k] > 0 ? Eigen::Vector2d((sum2[k] / res.num_inliers[k]).cwiseSqrt())
                                : Eigen::Vector2d::Zero();
   }
-  // Degrees of freedom: image and tape residuals less (ψ, C) and the boards' poses.
-  const double variance = (white2 + fin.tape2) / static_cast<double>(2 * static_cast<int>(use.size()) + 3 * fin.tapes -
-                                                                    n_free - 6 * fin.boards);
+  // Degrees of freedom: image, tape and joint-prior residuals less (ψ, C), the boards' poses and
+  // the joint corrections (as many as their priors).
+  const double variance = (white2 + fin.tape2 + fin.joint2) /
+                          static_cast<double>(2 * static_cast<int>(use.size()) + 3 * fin.tapes - n_free - 6 * fin.boards);
   res.sigma0 = std::sqrt(variance);
   res.covariance = variance * fin.covariance.topLeftCorner<6, 6>();
   // K_o's own uncertainty, to first order: ψ moves by D δK with D = -(JᵀJ)⁻¹ JᵀJ_K per camera.
@@ -814,6 +921,7 @@ std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
     }
   }
   res.tape_rms_residual_m = tapes ? std::sqrt(tape2 / tapes) : 0;
+  for (size_t k = 0; k < joint_states; ++k) res.joint_correction.emplace_back(x.joint(k)[0], x.joint(k)[1]);
   res.model_in_masthead.reserve(nc);
   for (const MastCamera& c : cameras) {
     res.model_in_masthead.push_back(camera::move_model(camera::move_model(c.model_in_rover, res.rig_correction),

@@ -55,6 +55,9 @@ struct MastObservation {
   // frame; the point is then rover_from_board · p_in_board with the board's pose a parameter.
   int board = -1;
   Vec3d p_in_board = Vec3d::Zero();
+  // The joint state the image was taken at (>= 0; observations of one state share its readings):
+  // when the fit refines the joints, one (pan, tilt) correction per state. -1: readings held.
+  int joint_state = -1;
 };
 
 struct MastFitOptions {
@@ -73,6 +76,11 @@ struct MastFitOptions {
   // that common error is not a rover-frame error the mast can absorb (it turns with the masthead),
   // and the mast images at many joints determine it, as in hand-eye calibration.
   bool refine_rig_pose = false;
+  // σ of a joint reading (encoder noise and quantisation), radians. When positive, the joints of
+  // every joint state are parameters too, held to their readings by these σ: a reading 0.06 mrad
+  // off moves a Pancam image by a fifth of a pixel, far more than its dots' noise, and the
+  // hundreds of dots of an image determine its joints better than the encoder does.
+  double joint_sigma_pan = 0, joint_sigma_tilt = 0;
 };
 
 struct MastFitResult {
@@ -102,6 +110,9 @@ struct MastFitResult {
   std::vector<geometry::Rigid3> rover_from_board;
   double tape_rms_residual_m = 0;
   std::vector<double> sigma_px;
+  // Per joint state (index joint_state): fitted minus read (pan, tilt), radians; empty unless the
+  // joints are refined.
+  std::vector<Eigen::Vector2d> joint_correction;
   int iterations = 0;         // total over the solves
   bool converged = false;     // the final solve reached Ceres' convergence test
   std::string start;          // "closed-form" or "given": where the solve began

@@ -18,6 +18,7 @@ struct CalibrateArgs {
   int params = 6;
   std::string rig_pose = "refined";
   std::string boards = "auto";
+  std::string joints = "auto";
   int threads = 0;
   bool no_peer = false, no_budget = false;
 };
@@ -89,6 +90,11 @@ void register_calibrate(CLI::App& app, std::function<int()>& run) {
                    "--params 6, fixed with --params 4 (free boards would absorb much of the vertical-mast model's misfit,\n"
                    "which Table V's four-parameter row is there to show)")
       ->check(CLI::IsMember({"auto", "refined", "fixed"}));
+  mast->add_option("--joints", a.joints,
+                   "refined: also fit each image's pan and tilt, held to the encoder readings by their noise and step\n"
+                   "(rig.json); fixed: the readings as exact (the paper's way); auto (default): refined with --params 6,\n"
+                   "fixed with --params 4 (as for --boards)")
+      ->check(CLI::IsMember({"auto", "refined", "fixed"}));
   mast->add_option("--threads", a.threads, "detection threads (0: all cores)")->check(CLI::NonNegativeNumber);
   mast->callback([&run, args] {
     run = [args] {
@@ -99,6 +105,7 @@ void register_calibrate(CLI::App& app, std::function<int()>& run) {
       r.params = args->params;
       r.refine_rig_pose = args->rig_pose == "refined";
       r.refine_boards = args->boards == "refined" || (args->boards == "auto" && args->params == 6);
+      r.refine_joints = args->joints == "refined" || (args->joints == "auto" && args->params == 6);
       r.threads = args->threads;
       r.progress = true;
       harness::calibrate_mast(r);

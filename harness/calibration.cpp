@@ -573,6 +573,7 @@ json calibrate_mast(const CalibrateMastRequest& req) {
       for (const auto& d : im.dots) {
         per_cam[c].push_back(mobs.size());
         calib::MastObservation o{static_cast<int>(c), ds.items[im.item].pan, ds.items[im.item].tilt, d.p_in_rover, d.uv, 1.0};
+        o.joint_state = static_cast<int>(im.item);  // the cameras of an item share its joints
         if (req.refine_boards) {
           o.board = prior_of.at({im.item, d.board});
           o.p_in_board = ds.items[im.item].board(d.board).dot_in_board(d.row, d.col);
@@ -589,6 +590,15 @@ json calibrate_mast(const CalibrateMastRequest& req) {
   // too (tens of pixels on a tilted mast), so it is plain least squares, as in the paper.
   opt.huber_px = req.params == 6 ? 2.0 : 1e4;
   opt.refine_rig_pose = req.refine_rig_pose;
+  // A reading's error: the encoder's noise, then its step (uniform: step / √12). Exact encoders
+  // (neither) leave nothing to refine.
+  const double joint_sigma_pan = std::hypot(ds.pan_noise, ds.pan_resolution / std::sqrt(12.0));
+  const double joint_sigma_tilt = std::hypot(ds.tilt_noise, ds.tilt_resolution / std::sqrt(12.0));
+  const bool refine_joints = req.refine_joints && joint_sigma_pan > 0 && joint_sigma_tilt > 0;
+  if (refine_joints) {
+    opt.joint_sigma_pan = joint_sigma_pan;
+    opt.joint_sigma_tilt = joint_sigma_tilt;
+  }
   std::string why;
   const auto fit = calib::fit_mast(cams, mobs, priors, opt, &why);
   if (!fit) throw InputError(ds.dir.string(), 0, "mast", "mast calibration failed with " + std::to_string(mobs.size()) + " points: " + why);
@@ -616,6 +626,22 @@ json calibrate_mast(const CalibrateMastRequest& req) {
     report["rig_pose"] = {{"refined", req.refine_rig_pose},
                           {"correction", {{"translation_mm", vec_json(rc.translation_mm)}, {"rotation_mrad", vec_json(rc.rotation_mrad)}}}};
   }
+  report["joints"] = {{"refined", refine_joints}};
+  if (refine_joints) {
+    // The corrections of the items' readings, rms and largest per axis.
+    Eigen::Vector2d sum2 = Eigen::Vector2d::Zero(), largest = Eigen::Vector2d::Zero();
+    int states = 0;
+    for (size_t i = 0; i < fit->joint_correction.size(); ++i) {
+      if (!std::any_of(mobs.begin(), mobs.end(), [&](const auto& o) { return o.joint_state == static_cast<int>(i); })) continue;
+      sum2 += fit->joint_correction[i].cwiseAbs2();
+      largest = largest.cwiseMax(fit->joint_correction[i].cwiseAbs());
+      ++states;
+    }
+    report["joints"]["sigma_mrad"] = {joint_sigma_pan * 1e3, joint_sigma_tilt * 1e3};
+    report["joints"]["states"] = states;
+    report["joints"]["correction_rms_mrad"] = vec_json(Eigen::Vector2d((states ? sum2 / states : sum2).cwiseSqrt() * 1e3));
+    report["joints"]["correction_max_mrad"] = vec_json(Eigen::Vector2d(largest * 1e3));
+  }
   report["boards"] = {{"refined", req.refine_boards}};
   if (req.refine_boards) {
     json sigma = json::object();
@@ -638,6 +664,14 @@ json calibrate_mast(const CalibrateMastRequest& req) {
   json rms = json::object(), rmax = json::object();
   std::map<std::string, plot::Image> plots;
   const rover::Rig fitted = calib::fitted_rig(cams, *fit);
+  // An observation's joints: its readings, corrected when the joints were fitted.
+  const auto joints_of = [&](const calib::MastObservation& o) {
+    Eigen::Vector2d j(o.pan, o.tilt);
+    if (refine_joints && o.joint_state >= 0 && static_cast<size_t>(o.joint_state) < fit->joint_correction.size()) {
+      j += fit->joint_correction[static_cast<size_t>(o.joint_state)];
+    }
+    return j;
+  };
   std::set<int> outliers(fit->outliers.begin(), fit->outliers.end());
   for (size_t c = 0; c < cams.size(); ++c) {
     rms[cams[c].name] = vec_json(fit->residual_rms_px[c]);
@@ -651,7 +685,8 @@ json calibrate_mast(const CalibrateMastRequest& req) {
     plot::ResidualSet in{"inliers", {}, {}, plot::marker(0)}, out{"outliers", {}, {}, plot::marker(1)};
     for (const size_t k : per_cam[c]) {
       const auto& o = mobs[k];
-      const auto x = camera::project(fitted.model_in_rover(fitted.camera(cams[c].name), o.pan, o.tilt), o.p_in_rover);
+      const Eigen::Vector2d j = joints_of(o);
+      const auto x = camera::project(fitted.model_in_rover(fitted.camera(cams[c].name), j[0], j[1]), o.p_in_rover);
       if (!x) continue;
       auto& set = outliers.count(static_cast<int>(k)) ? out : in;
       set.points.push_back(o.q);
@@ -705,6 +740,21 @@ json calibrate_mast(const CalibrateMastRequest& req) {
     t["projection_rms_px"] = pr;
     t["projection_max_px"] = pm;
     t["projection_rms_px_aligned"] = pa;
+    {
+      // The items' joints against their truth: as read, and as fitted.
+      Eigen::Vector2d read2 = Eigen::Vector2d::Zero(), fit2 = Eigen::Vector2d::Zero();
+      std::set<int> done;
+      for (const auto& o : mobs) {
+        if (!done.insert(o.joint_state).second) continue;
+        const auto& ti = truth.items[static_cast<size_t>(o.joint_state)];
+        const Eigen::Vector2d tj(ti.pan, ti.tilt);
+        read2 += (Eigen::Vector2d(o.pan, o.tilt) - tj).cwiseAbs2();
+        fit2 += (joints_of(o) - tj).cwiseAbs2();
+      }
+      const double m = static_cast<double>(std::max<size_t>(done.size(), 1));
+      t["joint_error_rms_mrad"] = {{"readings", vec_json(Eigen::Vector2d((read2 / m).cwiseSqrt() * 1e3))},
+                                   {"fitted", vec_json(Eigen::Vector2d((fit2 / m).cwiseSqrt() * 1e3))}};
+    }
     const Rigid3 used = obs.frames.frames[0].rover_from_station;
     const RigidError fe = rigid_error(used * truth.rover_from_station(0).inverse());
     t["rover_frame_error"] = {{"translation_mm", vec_json(fe.translation_mm)}, {"rotation_mrad", vec_json(fe.rotation_mrad)}};

@@ -36,6 +36,9 @@ struct CalibrateMastRequest {
   // The boards' poses fitted too, held to their surveys (calib::fit_mast with boards); false: the
   // dots at their surveyed positions, as the paper has them.
   bool refine_boards = true;
+  // Each image pair's joints fitted too, held to their readings by the encoders' σ (their noise
+  // and a uniform step, from rig.json); false: the readings taken as exact (the paper's way).
+  bool refine_joints = true;
   int threads = 0;
   bool progress = false;
 };

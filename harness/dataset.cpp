@@ -101,7 +101,9 @@ void write_static_files(const fs::path& dir, const scenes::Scene& scene, const j
             {"pixel_convention", kPixelConvention},
             {"cameras", cams},
             {"prisms_cad_m", prisms},
+            // The encoders' specification: steps, the reading's noise (before quantisation), limits.
             {"encoders", {{"pan_resolution_rad", j.pan.resolution_rad}, {"tilt_resolution_rad", j.tilt.resolution_rad},
+                          {"pan_noise_rad", noise ? j.pan.noise_rad : 0.0}, {"tilt_noise_rad", noise ? j.tilt.noise_rad : 0.0},
                           {"pan_limits_rad", {j.pan.min_rad, j.pan.max_rad}}, {"tilt_limits_rad", {j.tilt.min_rad, j.tilt.max_rad}}}},
             {"total_station", {{"noise_m", noise ? scene.station.noise_m : 0.0}}}}),
       files);

@@ -168,6 +168,9 @@ Dataset read_dataset(const fs::path& dir) {
   const JsonNode enc = r.at("encoders");
   ds.pan_resolution = enc.at("pan_resolution_rad").number();
   ds.tilt_resolution = enc.at("tilt_resolution_rad").number();
+  // The readings' noise before quantisation (datasets written before it was recorded: 0).
+  ds.pan_noise = enc.number("pan_noise_rad", 0, 0);
+  ds.tilt_noise = enc.number("tilt_noise_rad", 0, 0);
   for (const char* key : {"pan_limits_rad", "tilt_limits_rad"}) {
     const JsonNode l = enc.at(key);
     l.require_array();

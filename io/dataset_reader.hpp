@@ -63,7 +63,8 @@ struct Dataset {
   std::vector<DatasetCamera> cameras;
   std::vector<Vec3d> prisms_cad;  // rover frame
   double station_noise_m = 0;
-  double pan_resolution = 0, tilt_resolution = 0;
+  double pan_resolution = 0, tilt_resolution = 0;  // encoder steps, radians
+  double pan_noise = 0, tilt_noise = 0;            // encoder reading noise before quantisation (σ, radians)
   double pan_min = -3, pan_max = 3, tilt_min = -1.4, tilt_max = 0.7;  // joint limits, radians
   std::vector<DatasetItem> items;
 
