@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <memory>
 #include <optional>
 #include <stdexcept>
 
@@ -61,17 +62,44 @@ struct TagHit {
   std::array<Vector2d, 4> p;
 };
 
+// One AprilTag detector per thread, kept for the thread's life: adding the family builds its
+// decode table (tens of milliseconds, most of a small image's detection time), so it is done
+// once per thread and per accepted Hamming distance, not once per image. The table covers only
+// the distances accepted (a tag decoded at a larger one would be dropped anyway).
+class TagDetector {
+ public:
+  explicit TagDetector(int bits) : family_(tag36h11_create()), det_(apriltag_detector_create()), bits_(bits) {
+    det_->nthreads = 1;
+    det_->refine_edges = true;
+    apriltag_detector_add_family_bits(det_, family_, bits);
+  }
+  ~TagDetector() {
+    apriltag_detector_destroy(det_);
+    tag36h11_destroy(family_);
+  }
+  TagDetector(const TagDetector&) = delete;
+  TagDetector& operator=(const TagDetector&) = delete;
+  int bits() const { return bits_; }
+  apriltag_detector_t* get(double decimate) {
+    det_->quad_decimate = static_cast<float>(decimate);
+    return det_;
+  }
+
+ private:
+  apriltag_family_t* family_;
+  apriltag_detector_t* det_;
+  int bits_;
+};
+
 std::vector<TagHit> find_tags(const cv::Mat& u8, int max_hamming, double decimate) {
   // A view of a contiguous copy (the image_u8 helpers live in apriltag-utils, not libapriltag).
   cv::Mat copy = u8.clone();
   image_u8_t view{copy.cols, copy.rows, static_cast<int32_t>(copy.step[0]), copy.data};
   image_u8_t* im = &view;
-  apriltag_family_t* family = tag36h11_create();
-  apriltag_detector_t* det = apriltag_detector_create();
-  det->nthreads = 1;
-  det->quad_decimate = static_cast<float>(decimate);
-  det->refine_edges = true;
-  apriltag_detector_add_family(det, family);
+  const int bits = std::clamp(max_hamming, 0, 3);
+  thread_local std::unique_ptr<TagDetector> detector;
+  if (!detector || detector->bits() != bits) detector = std::make_unique<TagDetector>(bits);
+  apriltag_detector_t* det = detector->get(decimate);
   zarray_t* found = apriltag_detector_detect(det, im);
   std::vector<TagHit> out;
   for (int i = 0; i < zarray_size(found); ++i) {
@@ -85,8 +113,6 @@ std::vector<TagHit> find_tags(const cv::Mat& u8, int max_hamming, double decimat
     out.push_back(t);
   }
   apriltag_detections_destroy(found);
-  apriltag_detector_destroy(det);
-  tag36h11_destroy(family);
   return out;
 }
 
