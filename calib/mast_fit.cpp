@@ -94,6 +94,29 @@ Mat3d joint_motion(const rover::MastParams& offsets, double cal_pan, double cal_
          offsets.mast_from_masthead(pan, tilt).rotation.transpose();
 }
 
+// Elementary rotations of a vector, R_axis(a) v, with R_x, R_y, R_z as geometry::rot_x, rot_y, rot_z.
+template <class T, class A>
+Vec3<T> turn_x(const A& a, const Vec3<T>& v) {
+  using std::cos;
+  using std::sin;
+  const A c = cos(a), s = sin(a);
+  return {v[0], c * v[1] - s * v[2], s * v[1] + c * v[2]};
+}
+template <class T, class A>
+Vec3<T> turn_y(const A& a, const Vec3<T>& v) {
+  using std::cos;
+  using std::sin;
+  const A c = cos(a), s = sin(a);
+  return {c * v[0] + s * v[2], v[1], c * v[2] - s * v[0]};
+}
+template <class T, class A>
+Vec3<T> turn_z(const A& a, const Vec3<T>& v) {
+  using std::cos;
+  using std::sin;
+  const A c = cos(a), s = sin(a);
+  return {c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]};
+}
+
 // The residual of one observation, (project(K_o, C · (R_m G R_mᵀ (X - t) + t)) - q) / σ, for the
 // parameter block (ψ, C) with C = (R(w), τ) the inverse of the rig-pose correction (identity
 // when it is held); X is a fixed rover-frame point or a point on a board whose pose is a
@@ -111,17 +134,21 @@ struct MastCost {
   int joint = -1;             // the joint state whose correction G takes, or -1: G at the readings
   double gz = 0, gy = 0, gp = 0;  // G's angles at the readings: pan_Ko + po, tilt_Ko - tilt, -pan - po
 
-  template <class T>
-  Mat3<T> motion(const T* d) const {
-    if (!d) return g.cast<T>();
-    return geometry::rot_z(T(gz)) * geometry::rot_y(T(gy) - d[1]) * geometry::rot_z(T(gp) - d[0]);
-  }
-  // X in the frame of K_o: C · (R_m G R_mᵀ (X - t) + t).
+  // X in the frame of K_o: C · (R_m G R_mᵀ (X - t) + t), applied as one elementary rotation of
+  // the vector after another (the solver's inner loop: far cheaper in Jets than building and
+  // multiplying the matrices).
   template <class T>
   Vec3<T> moved(const T* psi, const Vec3<T>& x, const T* d) const {
     const Vec3<T> t(psi[0], psi[1], psi[2]);
-    const Mat3<T> rm = geometry::rot_x(psi[3]) * geometry::rot_y(psi[4]) * geometry::rot_z(psi[5]);
-    const Vec3<T> y = rm * (motion(d) * (rm.transpose() * (x - t))) + t;
+    Vec3<T> v = x - t;
+    v = turn_z(-psi[5], turn_y(-psi[4], turn_x(-psi[3], v)));  // R_mᵀ
+    if (d) {
+      v = turn_z(gz, turn_y(T(gy) - d[1], turn_z(T(gp) - d[0], v)));
+    } else {
+      const Vec3<T> w = v;
+      for (int r = 0; r < 3; ++r) v[r] = g(r, 0) * w[0] + g(r, 1) * w[1] + g(r, 2) * w[2];
+    }
+    const Vec3<T> y = turn_x(psi[3], turn_y(psi[4], turn_z(psi[5], v))) + t;  // R_m, then + t
     Vec3<T> z;
     ceres::AngleAxisRotatePoint(psi + 6, y.data(), z.data());
     return z + Vec3<T>(psi[9], psi[10], psi[11]);
@@ -400,6 +427,12 @@ std::string observability(Eigen::MatrixXd j, int params, bool rig, int boards, i
          "): use images at several pan and tilt angles away from the calibration joints";
 }
 
+// Ceres' relative tolerances (function; gradient; step ×10): the solves before the last only
+// settle the outliers and σ, and the last one starts at their solution. 1e-12 of a cost of
+// thousands of whitened residuals leaves the parameters within 1e-4 σ of the minimum.
+constexpr double kStageTolerance = 1e-10;
+constexpr double kFinalTolerance = 1e-12;
+
 // One Levenberg-Marquardt solve of ψ over the observations in `use`. With `final`, also the
 // observability test and the (unscaled) covariance at the solution.
 StageOutcome solve_stage(Params& x, const std::vector<MastCost>& costs, const std::vector<int>& use,
@@ -443,7 +476,8 @@ StageOutcome solve_stage(Params& x, const std::vector<MastCost>& costs, const st
   }
 
   ceres::Solver::Options so =
-      detail::solver_options(opt.max_iterations, blocks.size() > 1 ? ceres::DENSE_SCHUR : ceres::DENSE_QR);
+      detail::solver_options(opt.max_iterations, blocks.size() > 1 ? ceres::DENSE_SCHUR : ceres::DENSE_QR,
+                             final ? kFinalTolerance : kStageTolerance);
   so.max_num_consecutive_invalid_steps = 20;
   ceres::Solver::Summary summary;
   ceres::Solve(so, &problem, &summary);

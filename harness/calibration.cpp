@@ -619,6 +619,7 @@ json calibrate_mast(const CalibrateMastRequest& req) {
                  {"points", mobs.size()},
                  {"outliers", fit->outliers.size()},
                  {"converged", fit->converged},
+                 {"iterations", fit->iterations},
                  {"start", fit->start},
                  {"sigma0", fit->sigma0}};
   {

@@ -12,6 +12,7 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <map>
 #include <set>
 
 #include "calib/cahvor_fit.hpp"
@@ -757,6 +758,69 @@ TEST(MastFit, BoardPosesAsParametersRemoveTheSurveyError) {
   two[0].tapes_in_rover.pop_back();
   EXPECT_FALSE(fit_mast(s.cameras, surveyed, two, opt, &why));
   EXPECT_NE(why.find("three or more"), std::string::npos) << why;
+}
+
+// Encoder readings with 0.1 mrad errors (Pancam: a third of a pixel) and 0.05 px image noise:
+// held as exact, the readings' errors pass into ψ; as parameters held to the readings, the joints
+// come out of the images.
+TEST(MastFit, JointsAsParametersRemoveTheEncoderError) {
+  Scenario s = make_scenario({});
+  add_noise(s.obs, 0.05, 43);
+  constexpr double kJointSigma = 1e-4;  // rad, per reading
+  // One joint state per (pan, tilt): both cameras of a shot share it.
+  std::map<std::pair<double, double>, int> state_of;
+  std::vector<Eigen::Vector2d> truth_joints, reading;
+  for (MastObservation& o : s.obs) {
+    const auto [it, fresh] = state_of.try_emplace({o.pan, o.tilt}, static_cast<int>(state_of.size()));
+    if (fresh) {
+      const CounterRng rng(stream_key(11, static_cast<uint64_t>(it->second), "mast-fit-test:encoders"));
+      truth_joints.emplace_back(o.pan, o.tilt);
+      reading.push_back(truth_joints.back() + kJointSigma * Eigen::Vector2d(rng.normal(0), rng.normal(1)));
+    }
+    o.joint_state = it->second;
+    o.pan = reading[static_cast<size_t>(o.joint_state)][0];
+    o.tilt = reading[static_cast<size_t>(o.joint_state)][1];
+  }
+  std::string why;
+  MastFitOptions opt;
+  const auto held = fit_mast(s.cameras, s.obs, opt, &why);
+  ASSERT_TRUE(held) << why;
+  opt.joint_sigma_pan = opt.joint_sigma_tilt = kJointSigma;
+  const auto refined = fit_mast(s.cameras, s.obs, opt, &why);
+  ASSERT_TRUE(refined) << why;
+  print_fit("joints held", *held, s.truth.mast);
+  print_fit("joints refined", *refined, s.truth.mast);
+  const Score e_held = prediction_error(s, *held), e_refined = prediction_error(s, *refined);
+  ASSERT_EQ(refined->joint_correction.size(), reading.size());
+  EXPECT_TRUE(held->joint_correction.empty());
+  double read2 = 0, fit2 = 0;
+  for (size_t k = 0; k < reading.size(); ++k) {
+    read2 += (reading[k] - truth_joints[k]).squaredNorm();
+    fit2 += (reading[k] + refined->joint_correction[k] - truth_joints[k]).squaredNorm();
+  }
+  const double read_rms = std::sqrt(read2 / (2.0 * reading.size())), fit_rms = std::sqrt(fit2 / (2.0 * reading.size()));
+  std::printf("prediction rms: joints held %.3f px, refined %.3f px; joint error rms %.4f -> %.4f mrad; refined residual "
+              "rms %.3f px, image sigma %.3f px\n", e_held.rms, e_refined.rms, read_rms * 1e3, fit_rms * 1e3,
+              refined->residual_rms_px[0].norm() / std::sqrt(2.0), refined->sigma_px[0]);
+  // The refined residuals are the image noise (0.05 px per axis, 10 % for the estimate's scatter
+  // and the fit's dof); held joints leave the readings' error in them.
+  for (size_t k = 0; k < s.cameras.size(); ++k) {
+    EXPECT_NEAR(refined->residual_rms_px[k].norm() / std::sqrt(2.0), 0.05, 0.005) << k;
+    EXPECT_NEAR(refined->sigma_px[k], 0.05, 0.005) << k;
+  }
+  EXPECT_GT(held->residual_rms_px[0].norm() / std::sqrt(2.0), 0.1);  // the Pancam: 0.34 px per 0.1 mrad
+  EXPECT_LT(e_refined.rms, e_held.rms / 3);
+  // Hundreds of dots per image fix its joints far better than the 0.1 mrad encoder.
+  EXPECT_LT(fit_rms, read_rms / 3);
+  // One σ alone, or a joint state with two readings, is refused.
+  MastFitOptions one = opt;
+  one.joint_sigma_tilt = 0;
+  EXPECT_FALSE(fit_mast(s.cameras, s.obs, one, &why));
+  EXPECT_NE(why.find("both be positive"), std::string::npos) << why;
+  std::vector<MastObservation> bad = s.obs;
+  bad.back().pan += 1e-3;
+  EXPECT_FALSE(fit_mast(s.cameras, bad, opt, &why));
+  EXPECT_NE(why.find("other readings"), std::string::npos) << why;
 }
 
 }  // namespace
