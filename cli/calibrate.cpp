@@ -92,8 +92,9 @@ void register_calibrate(CLI::App& app, std::function<int()>& run) {
       ->check(CLI::IsMember({"auto", "refined", "fixed"}));
   mast->add_option("--joints", a.joints,
                    "refined: also fit each image's pan and tilt, held to the encoder readings by their noise and step\n"
-                   "(rig.json); fixed: the readings as exact (the paper's way); auto (default): refined with --params 6,\n"
-                   "fixed with --params 4 (as for --boards)")
+                   "(rig.json); fixed: the readings as exact (the paper's way); auto (default): refined with --params 6 when\n"
+                   "rig.json gives the encoders a reading noise (noise-free readings are exact on the built-in plans, whose\n"
+                   "joints sit on encoder steps), fixed otherwise and with --params 4")
       ->check(CLI::IsMember({"auto", "refined", "fixed"}));
   mast->add_option("--threads", a.threads, "detection threads (0: all cores)")->check(CLI::NonNegativeNumber);
   mast->callback([&run, args] {
@@ -105,7 +106,7 @@ void register_calibrate(CLI::App& app, std::function<int()>& run) {
       r.params = args->params;
       r.refine_rig_pose = args->rig_pose == "refined";
       r.refine_boards = args->boards == "refined" || (args->boards == "auto" && args->params == 6);
-      r.refine_joints = args->joints == "refined" || (args->joints == "auto" && args->params == 6);
+      if (args->joints != "auto") r.refine_joints = args->joints == "refined";
       r.threads = args->threads;
       r.progress = true;
       harness::calibrate_mast(r);

@@ -594,7 +594,8 @@ json calibrate_mast(const CalibrateMastRequest& req) {
   // (neither) leave nothing to refine.
   const double joint_sigma_pan = std::hypot(ds.pan_noise, ds.pan_resolution / std::sqrt(12.0));
   const double joint_sigma_tilt = std::hypot(ds.tilt_noise, ds.tilt_resolution / std::sqrt(12.0));
-  const bool refine_joints = req.refine_joints && joint_sigma_pan > 0 && joint_sigma_tilt > 0;
+  const bool refine_joints = req.refine_joints.value_or(req.params == 6 && (ds.pan_noise > 0 || ds.tilt_noise > 0)) &&
+                             joint_sigma_pan > 0 && joint_sigma_tilt > 0;
   if (refine_joints) {
     opt.joint_sigma_pan = joint_sigma_pan;
     opt.joint_sigma_tilt = joint_sigma_tilt;

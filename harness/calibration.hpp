@@ -36,9 +36,12 @@ struct CalibrateMastRequest {
   // The boards' poses fitted too, held to their surveys (calib::fit_mast with boards); false: the
   // dots at their surveyed positions, as the paper has them.
   bool refine_boards = true;
-  // Each image pair's joints fitted too, held to their readings by the encoders' σ (their noise
-  // and a uniform step, from rig.json); false: the readings taken as exact (the paper's way).
-  bool refine_joints = true;
+  // Each item's joints fitted too, held to their readings by the encoders' σ (their noise and a
+  // uniform step, from rig.json); false: the readings taken as exact (the paper's way). No value
+  // (auto): refined with 6 parameters when rig.json gives the encoders a reading noise. Without
+  // one the readings are exact on the built-in plans (every joint sits on an encoder step), and
+  // freeing them only lets them absorb the detector's bias.
+  std::optional<bool> refine_joints;
   int threads = 0;
   bool progress = false;
 };

@@ -64,6 +64,8 @@ TEST_F(CalibrateCli, NoiseFreeRecoversTheMastAndTheModels) {
     // The mast projection over the whole pan/tilt range (issue 5: below 0.05 px).
     EXPECT_LT(mast_["truth"]["projection_rms_px"][cam].get<double>(), 0.05) << cam;
   }
+  // Noise-free readings are exact (the plan's joints sit on encoder steps): they are held.
+  EXPECT_FALSE(mast_["joints"]["refined"].get<bool>());
   // Issue 5: mast parameters within 0.2 mm and 0.05 mrad of truth.
   for (int i = 0; i < 3; ++i) {
     EXPECT_LT(std::abs(mast_["truth"]["translation_error_mm"][i].get<double>()), 0.2) << i;
@@ -84,7 +86,18 @@ TEST_F(CalibrateCli, DefaultNoiseGivesTableVInForm) {
     EXPECT_TRUE(c["opencv"]["truth"].contains("projection_rms_px_aligned")) << cam;
   }
   EXPECT_TRUE(mast_["rig_pose"]["refined"].get<bool>());
+  // The items' joints are fitted (rig.json gives the encoders a reading noise), and come out
+  // closer to their truth than the encoders read them (measured: 0.07 -> 0.03-0.04 mrad rms).
+  EXPECT_TRUE(mast_["joints"]["refined"].get<bool>());
+  EXPECT_FALSE(mast4_["joints"]["refined"].get<bool>());
+  for (size_t axis = 0; axis < 2; ++axis) {
+    EXPECT_LT(mast_["truth"]["joint_error_rms_mrad"]["fitted"][axis].get<double>(),
+              0.8 * mast_["truth"]["joint_error_rms_mrad"]["readings"][axis].get<double>()) << axis;
+  }
   for (const char* cam : {"navcam_left", "navcam_right"}) {
+    // Issue 5: the mast stage's frame-aligned projection rms over the whole joint range below
+    // 0.3 px (measured 0.21-0.23 px; with the readings held as exact, 0.71 px).
+    EXPECT_LT(mast_["truth"]["projection_rms_px_aligned"][cam].get<double>(), 0.3) << cam;
     // Table V: six-parameter residuals about a pixel or less, four-parameter ones several times larger.
     const double r6 = std::hypot(mast_["residual_rms_px"][cam][0].get<double>(), mast_["residual_rms_px"][cam][1].get<double>());
     const double r4 = std::hypot(mast4_["residual_rms_px"][cam][0].get<double>(), mast4_["residual_rms_px"][cam][1].get<double>());
