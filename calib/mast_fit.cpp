@@ -176,7 +176,8 @@ struct MastCost {
     if (!residual(x.psi(), point(x), correction(x), r.data())) return std::nullopt;
     return r;
   }
-  // Adds the residual to the problem: on (ψ, C), and on the board's pose for a board point.
+  // Adds the residual to the problem: on (ψ, C), on the board's pose for a board point, and on
+  // the joint state's correction when the joints are refined.
   ceres::ResidualBlockId add_to(ceres::Problem& problem, ceres::LossFunction* loss, Params& x) const;
 };
 
