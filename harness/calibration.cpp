@@ -772,6 +772,15 @@ json calibrate_mast(const CalibrateMastRequest& req) {
         fmt(fit->mast.translation.z(), 4) + ") m, theta (" + fmt(fit->mast.rotation.x(), 4) + ", " + fmt(fit->mast.rotation.y(), 4) +
         ", " + fmt(fit->mast.rotation.z(), 4) + ") rad; " + std::to_string(mobs.size()) + " points, rover frame: " +
         report["rover_frame"].get<std::string>() + ".\n\n";
+  // What was fitted besides ψ: the paper's eq. 9-10 hold all of it.
+  md += std::string("Also fitted: rig-pose correction ") + (req.refine_rig_pose ? "yes" : "no") + "; board poses " +
+        (req.refine_boards ? "yes (tape rms " + fmt(fit->tape_rms_residual_m * 1e3, 2) + " mm)" : std::string("no")) +
+        "; joints " +
+        (refine_joints ? "yes (sigma " + fmt(joint_sigma_pan * 1e3, 3) + " mrad, corrections rms " +
+                             fmt(report["joints"]["correction_rms_mrad"][0], 3) + " / " +
+                             fmt(report["joints"]["correction_rms_mrad"][1], 3) + " mrad)"
+                       : std::string("no")) +
+        ".\n\n";
   md += "| camera | residual rms x / y (px) | paper Table V x / y (px) |";
   if (report.contains("truth")) md += " vs truth rms (px) | frame-aligned (px) |";
   md += "\n| --- | --- | --- |";
