@@ -161,6 +161,15 @@ TEST_F(CalibrateCli, BadDatasetsAreRefused) {
   clitest::expect_input_error(r, (ds / "joints.csv").string(), 2, "pan_rad", false);
   clitest::write_text(ds / "joints.csv", joints);
 
+  // A negative encoder noise in rig.json names the file and field.
+  const std::string rig = clitest::read_text(ds / "rig.json");
+  json bad_rig = json::parse(rig);
+  bad_rig["encoders"]["pan_noise_rad"] = -1e-5;
+  clitest::write_text(ds / "rig.json", bad_rig.dump(1));
+  r = run({"calibrate", "mast", ds.string(), "--cameras", out.string(), "--out", out.string()});
+  clitest::expect_input_error(r, (ds / "rig.json").string(), 0, "encoders.pan_noise_rad", false);
+  clitest::write_text(ds / "rig.json", rig);
+
   // A missing image.
   fs::remove(ds / "images" / "a" / "navcam_left.png");
   r = run({"calibrate", "cameras", ds.string(), "--out", out.string()});
