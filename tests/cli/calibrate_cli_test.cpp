@@ -109,6 +109,17 @@ TEST_F(CalibrateCli, DefaultNoiseGivesTableVInForm) {
     EXPECT_TRUE(cameras_["error_budget"]["sources"].contains(s)) << s;
   }
   EXPECT_TRUE(mast_["truth"].contains("rover_frame_error"));
+  // The readings held as exact (--joints fixed, the paper's eq. 9-10): their 0.06 mrad errors pass
+  // into ψ, and the aligned error is about three times larger (measured 0.71 against 0.21 px).
+  const path held = dir_ / "CAL-held";
+  must({"calibrate", "mast", (dir_ / "mast").string(), "--cameras", (dir_ / "CAL").string(), "--out", held.string(),
+        "--joints", "fixed"});
+  const json mast_held = read_json(held / "mast_report.json");
+  EXPECT_FALSE(mast_held["joints"]["refined"].get<bool>());
+  for (const char* cam : {"navcam_left", "navcam_right"}) {
+    EXPECT_GT(mast_held["truth"]["projection_rms_px_aligned"][cam].get<double>(),
+              2 * mast_["truth"]["projection_rms_px_aligned"][cam].get<double>()) << cam;
+  }
 
   // Same inputs, same bytes out, whatever the thread count (the timing files aside): the whole
   // calibration again on one thread, every output file compared with the first run's.
