@@ -105,7 +105,7 @@ void register_calibrate(CLI::App& app, std::function<int()>& run) {
       r.out = args->out;
       r.params = args->params;
       r.refine_rig_pose = args->rig_pose == "refined";
-      r.refine_boards = args->boards == "refined" || (args->boards == "auto" && args->params == 6);
+      if (args->boards != "auto") r.refine_boards = args->boards == "refined";
       if (args->joints != "auto") r.refine_joints = args->joints == "refined";
       r.threads = args->threads;
       r.progress = true;

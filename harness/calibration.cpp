@@ -520,7 +520,8 @@ json calibrate_mast(const CalibrateMastRequest& req) {
   std::vector<std::pair<std::string, int>> prior_key;  // (board name, rover frame)
   std::map<std::pair<size_t, std::string>, int> prior_of;  // (item, board) -> prior
   int surveys = 0;
-  if (req.refine_boards) {
+  const bool refine_boards = req.refine_boards.value_or(req.params == 6);
+  if (refine_boards) {
     for (size_t i = 0; i < ds.items.size(); ++i) {
       const int f = obs.frames.item_frame[i];
       const Rigid3& rover_from_station = obs.frames.frames[static_cast<size_t>(f)].rover_from_station;
@@ -574,7 +575,7 @@ json calibrate_mast(const CalibrateMastRequest& req) {
         per_cam[c].push_back(mobs.size());
         calib::MastObservation o{static_cast<int>(c), ds.items[im.item].pan, ds.items[im.item].tilt, d.p_in_rover, d.uv, 1.0};
         o.joint_state = static_cast<int>(im.item);  // the cameras of an item share its joints
-        if (req.refine_boards) {
+        if (refine_boards) {
           o.board = prior_of.at({im.item, d.board});
           o.p_in_board = ds.items[im.item].board(d.board).dot_in_board(d.row, d.col);
           boards_seen.insert(o.board);
@@ -628,24 +629,30 @@ json calibrate_mast(const CalibrateMastRequest& req) {
     report["rig_pose"] = {{"refined", req.refine_rig_pose},
                           {"correction", {{"translation_mm", vec_json(rc.translation_mm)}, {"rotation_mrad", vec_json(rc.rotation_mrad)}}}};
   }
+  // The items with points in the fit (their index is the joint state), and their joints: the
+  // readings, corrected when the joints were fitted.
+  std::set<size_t> items_used;
+  for (const auto& o : mobs) items_used.insert(static_cast<size_t>(o.joint_state));
+  const auto joints_of = [&](size_t item) {
+    Eigen::Vector2d j(ds.items[item].pan, ds.items[item].tilt);
+    if (refine_joints) j += fit->joint_correction.at(item);
+    return j;
+  };
   report["joints"] = {{"refined", refine_joints}};
   if (refine_joints) {
     // The corrections of the items' readings, rms and largest per axis.
     Eigen::Vector2d sum2 = Eigen::Vector2d::Zero(), largest = Eigen::Vector2d::Zero();
-    int states = 0;
-    for (size_t i = 0; i < fit->joint_correction.size(); ++i) {
-      if (!std::any_of(mobs.begin(), mobs.end(), [&](const auto& o) { return o.joint_state == static_cast<int>(i); })) continue;
+    for (const size_t i : items_used) {
       sum2 += fit->joint_correction[i].cwiseAbs2();
       largest = largest.cwiseMax(fit->joint_correction[i].cwiseAbs());
-      ++states;
     }
     report["joints"]["sigma_mrad"] = {joint_sigma_pan * 1e3, joint_sigma_tilt * 1e3};
-    report["joints"]["states"] = states;
-    report["joints"]["correction_rms_mrad"] = vec_json(Eigen::Vector2d((states ? sum2 / states : sum2).cwiseSqrt() * 1e3));
+    report["joints"]["states"] = items_used.size();
+    report["joints"]["correction_rms_mrad"] = vec_json(Eigen::Vector2d((sum2 / static_cast<double>(items_used.size())).cwiseSqrt() * 1e3));
     report["joints"]["correction_max_mrad"] = vec_json(Eigen::Vector2d(largest * 1e3));
   }
-  report["boards"] = {{"refined", req.refine_boards}};
-  if (req.refine_boards) {
+  report["boards"] = {{"refined", refine_boards}};
+  if (refine_boards) {
     json sigma = json::object();
     for (size_t c = 0; c < cams.size(); ++c) sigma[cams[c].name] = fit->sigma_px[c];
     report["boards"]["physical"] = boards_seen.size();
@@ -666,14 +673,6 @@ json calibrate_mast(const CalibrateMastRequest& req) {
   json rms = json::object(), rmax = json::object();
   std::map<std::string, plot::Image> plots;
   const rover::Rig fitted = calib::fitted_rig(cams, *fit);
-  // An observation's joints: its readings, corrected when the joints were fitted.
-  const auto joints_of = [&](const calib::MastObservation& o) {
-    Eigen::Vector2d j(o.pan, o.tilt);
-    if (refine_joints && o.joint_state >= 0 && static_cast<size_t>(o.joint_state) < fit->joint_correction.size()) {
-      j += fit->joint_correction[static_cast<size_t>(o.joint_state)];
-    }
-    return j;
-  };
   std::set<int> outliers(fit->outliers.begin(), fit->outliers.end());
   for (size_t c = 0; c < cams.size(); ++c) {
     rms[cams[c].name] = vec_json(fit->residual_rms_px[c]);
@@ -687,7 +686,7 @@ json calibrate_mast(const CalibrateMastRequest& req) {
     plot::ResidualSet in{"inliers", {}, {}, plot::marker(0)}, out{"outliers", {}, {}, plot::marker(1)};
     for (const size_t k : per_cam[c]) {
       const auto& o = mobs[k];
-      const Eigen::Vector2d j = joints_of(o);
+      const Eigen::Vector2d j = joints_of(static_cast<size_t>(o.joint_state));
       const auto x = camera::project(fitted.model_in_rover(fitted.camera(cams[c].name), j[0], j[1]), o.p_in_rover);
       if (!x) continue;
       auto& set = outliers.count(static_cast<int>(k)) ? out : in;
@@ -745,15 +744,12 @@ json calibrate_mast(const CalibrateMastRequest& req) {
     {
       // The items' joints against their truth: as read, and as fitted.
       Eigen::Vector2d read2 = Eigen::Vector2d::Zero(), fit2 = Eigen::Vector2d::Zero();
-      std::set<int> done;
-      for (const auto& o : mobs) {
-        if (!done.insert(o.joint_state).second) continue;
-        const auto& ti = truth.items[static_cast<size_t>(o.joint_state)];
-        const Eigen::Vector2d tj(ti.pan, ti.tilt);
-        read2 += (Eigen::Vector2d(o.pan, o.tilt) - tj).cwiseAbs2();
-        fit2 += (joints_of(o) - tj).cwiseAbs2();
+      for (const size_t i : items_used) {
+        const Eigen::Vector2d tj(truth.items[i].pan, truth.items[i].tilt);
+        read2 += (Eigen::Vector2d(ds.items[i].pan, ds.items[i].tilt) - tj).cwiseAbs2();
+        fit2 += (joints_of(i) - tj).cwiseAbs2();
       }
-      const double m = static_cast<double>(std::max<size_t>(done.size(), 1));
+      const double m = static_cast<double>(items_used.size());
       t["joint_error_rms_mrad"] = {{"readings", vec_json(Eigen::Vector2d((read2 / m).cwiseSqrt() * 1e3))},
                                    {"fitted", vec_json(Eigen::Vector2d((fit2 / m).cwiseSqrt() * 1e3))}};
     }
@@ -774,7 +770,7 @@ json calibrate_mast(const CalibrateMastRequest& req) {
         report["rover_frame"].get<std::string>() + ".\n\n";
   // What was fitted besides ψ: the paper's eq. 9-10 hold all of it.
   md += std::string("Also fitted: rig-pose correction ") + (req.refine_rig_pose ? "yes" : "no") + "; board poses " +
-        (req.refine_boards ? "yes (tape rms " + fmt(fit->tape_rms_residual_m * 1e3, 2) + " mm)" : std::string("no")) +
+        (refine_boards ? "yes (tape rms " + fmt(fit->tape_rms_residual_m * 1e3, 2) + " mm)" : std::string("no")) +
         "; joints " +
         (refine_joints ? "yes (sigma " + fmt(joint_sigma_pan * 1e3, 3) + " mrad, corrections rms " +
                              fmt(report["joints"]["correction_rms_mrad"][0], 3) + " / " +

@@ -34,8 +34,9 @@ struct CalibrateMastRequest {
   int params = 6;  // 6, or 4 with θ_xm = θ_ym = 0
   bool refine_rig_pose = true;  // calib::MastFitOptions::refine_rig_pose
   // The boards' poses fitted too, held to their surveys (calib::fit_mast with boards); false: the
-  // dots at their surveyed positions, as the paper has them.
-  bool refine_boards = true;
+  // dots at their surveyed positions, as the paper has them. No value (auto): refined with 6
+  // parameters; with 4, free boards would absorb much of the vertical-mast model's misfit.
+  std::optional<bool> refine_boards;
   // Each item's joints fitted too, held to their readings by the encoders' σ (their noise and a
   // uniform step, from rig.json); false: the readings taken as exact (the paper's way). No value
   // (auto): refined with 6 parameters when rig.json gives the encoders a reading noise. Without
