@@ -131,12 +131,18 @@ struct StageOutcome {
   std::string message;
 };
 
-// Covariance of the model's parameter blocks (file order; the blocks of 3 at x, x + 3, ...) from a
-// solved problem, with any other blocks (board poses) marginalised; NaN when Ceres cannot compute it.
+// Covariance of the models' parameter blocks from a solved problem, with any other blocks (board
+// poses) marginalised; NaN when Ceres cannot compute it. Each model is (x, number of blocks): its
+// blocks of 3 at x, x + 3, ... in file order; the result has the models one after the other.
 // Ceres orders a covariance's parameter blocks by their addresses, and that order sets the
 // rounding of its SVD: a problem's blocks must therefore lie in one buffer, in a fixed order, for
 // the result to be the same to the last bit in every run.
-bool model_covariance(ceres::Problem& problem, double* x, int num_blocks, Eigen::MatrixXd* covariance) {
+bool models_covariance(ceres::Problem& problem, const std::vector<std::pair<double*, int>>& models, Eigen::MatrixXd* covariance) {
+  std::vector<double*> blocks;
+  for (const auto& [x, num_blocks] : models) {
+    for (int i = 0; i < num_blocks; ++i) blocks.push_back(x + 3 * i);
+  }
+  const auto num_blocks = static_cast<int>(blocks.size());
   ceres::Covariance::Options co;
   co.algorithm_type = ceres::DENSE_SVD;
   co.null_space_rank = -1;
@@ -145,7 +151,7 @@ bool model_covariance(ceres::Problem& problem, double* x, int num_blocks, Eigen:
   ceres::Covariance cov(co);
   std::vector<std::pair<const double*, const double*>> pairs;
   for (int i = 0; i < num_blocks; ++i) {
-    for (int j = i; j < num_blocks; ++j) pairs.emplace_back(x + 3 * i, x + 3 * j);
+    for (int j = i; j < num_blocks; ++j) pairs.emplace_back(blocks[static_cast<size_t>(i)], blocks[static_cast<size_t>(j)]);
   }
   const int n = 3 * num_blocks;
   covariance->setZero(n, n);
@@ -156,7 +162,7 @@ bool model_covariance(ceres::Problem& problem, double* x, int num_blocks, Eigen:
   for (int i = 0; i < num_blocks; ++i) {
     for (int j = i; j < num_blocks; ++j) {
       Eigen::Matrix<double, 3, 3, Eigen::RowMajor> blk;
-      cov.GetCovarianceBlock(x + 3 * i, x + 3 * j, blk.data());
+      cov.GetCovarianceBlock(blocks[static_cast<size_t>(i)], blocks[static_cast<size_t>(j)], blk.data());
       covariance->block<3, 3>(3 * i, 3 * j) = blk;
       covariance->block<3, 3>(3 * j, 3 * i) = blk.transpose();
     }
@@ -213,7 +219,7 @@ StageOutcome solve_stage(State& s, const std::vector<Vec3d>& p, const std::vecto
   out.message = summary.message;
   if (!out.usable || !covariance) return out;
 
-  if (!model_covariance(problem, s.x.data(), s.num_blocks(), covariance)) out.message = "covariance computation failed";
+  if (!models_covariance(problem, {{s.x.data(), s.num_blocks()}}, covariance)) out.message = "covariance computation failed";
   return out;
 }
 
@@ -527,7 +533,7 @@ std::optional<std::vector<BoardFitResult>> fit_models_with_boards(const std::vec
     return detail::pose_of(x);
   };
 
-  std::vector<Eigen::MatrixXd> cov(nc);
+  Eigen::MatrixXd joint_cov;  // every camera's parameters, one after the other
   bool converged = false;
   for (int pass = 0; pass < 3; ++pass) {
     ceres::Problem problem;
@@ -601,7 +607,9 @@ std::optional<std::vector<BoardFitResult>> fit_models_with_boards(const std::vec
       sigma_px[c] = new_sigma;
     }
     if (settled || pass == 2) {
-      for (size_t c = 0; c < nc; ++c) model_covariance(problem, camera_x(c), s[c].num_blocks(), &cov[c]);
+      std::vector<std::pair<double*, int>> models;
+      for (size_t c = 0; c < nc; ++c) models.emplace_back(camera_x(c), s[c].num_blocks());
+      models_covariance(problem, models, &joint_cov);
       break;
     }
   }
@@ -616,6 +624,8 @@ std::optional<std::vector<BoardFitResult>> fit_models_with_boards(const std::vec
       ++nt;
     }
   }
+  std::vector<Eigen::Index> start(nc + 1, 0);
+  for (size_t c = 0; c < nc; ++c) start[c + 1] = start[c] + 3 * s[c].num_blocks();
   std::vector<BoardFitResult> out(nc);
   for (size_t c = 0; c < nc; ++c) {
     const BoardFitCamera& cam = cameras[c];
@@ -639,11 +649,15 @@ std::optional<std::vector<BoardFitResult>> fit_models_with_boards(const std::vec
       ++m;
     }
     r.residual_rms_px = (sum2 / m).cwiseSqrt();
-    r.covariance = cov[c];
+    const auto block = [&](size_t a, size_t b) -> Eigen::MatrixXd {
+      return joint_cov.block(start[a], start[b], start[a + 1] - start[a], start[b + 1] - start[b]);
+    };
+    r.covariance = block(c, c);
+    for (size_t k = 0; k < nc; ++k) o.cross_covariance.push_back(block(c, k));
     r.model.params = s[c].params();
     r.model.width = cam.width;
     r.model.height = cam.height;
-    r.model.covariance = cov[c];
+    r.model.covariance = r.covariance;
   }
   return out;
 }

@@ -84,6 +84,11 @@ struct BoardFitResult {
   std::vector<geometry::Rigid3> rover_from_board;  // refined poses
   double sigma_px = 0;                           // the estimated image σ
   double tape_rms_residual_m = 0;                // refined pose vs measured tapes
+  // From fit_models_with_boards: the covariance of this camera's parameters (rows, file order)
+  // with each camera's of the joint fit (columns), in the cameras' order; its own is fit.covariance.
+  // The shared boards make the cameras' errors correlated: their relative poses are known far
+  // better than each one's pose alone.
+  std::vector<Eigen::MatrixXd> cross_covariance;
 };
 
 // dots_in_board[i] belongs to board[board_of[i]] and was seen at q[i].

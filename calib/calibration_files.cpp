@@ -49,6 +49,27 @@ std::map<std::string, std::string> camera_calibration_files(const std::vector<Ca
     fr.push_back({{"rover_from_station", rigid_json(f.rover_from_station)}, {"prism_rms_residual_m", f.rms_residual_m},
                   {"prism_shots", f.shots}, {"items", f.items}});
   }
+  // The cross-covariances of the cameras fitted together, each pair once (rows: the first).
+  json pairs = json::array();
+  for (const auto& c : cameras) {
+    for (const auto& [other, cov] : c.cross_covariance) {
+      if (!(c.name < other)) continue;
+      json rows = json::array();
+      for (Eigen::Index i = 0; i < cov.rows(); ++i) {
+        json row = json::array();
+        for (Eigen::Index k = 0; k < cov.cols(); ++k) row.push_back(cov(i, k));
+        rows.push_back(std::move(row));
+      }
+      pairs.push_back({{"rows", c.name}, {"columns", other}, {"covariance", std::move(rows)}});
+    }
+  }
+  if (!pairs.empty()) {
+    files["cameras_covariance.json"] = json{{"mastsim_covariance", kFormat},
+                                            {"order", "each model's parameters in file order, as its S matrix"},
+                                            {"pairs", pairs}}
+                                           .dump(1) +
+                                       "\n";
+  }
   files["cameras.json"] = json{{"mastsim_calibration", kFormat},
                                {"frame", "rover"},
                                {"pixel_convention", camera::kPixelConvention},
@@ -114,6 +135,44 @@ std::vector<CalibratedCamera> read_camera_calibration(const fs::path& dir) {
     const int f = c.at("rover_frame").integer(0, static_cast<int>(frames.size()) - 1);
     cc.rover_from_station = frames.at(static_cast<size_t>(f)).at("rover_from_station").rigid();
     out.push_back(std::move(cc));
+  }
+  // The cross-covariances, when the cameras were fitted together.
+  const fs::path cov_file = dir / "cameras_covariance.json";
+  std::error_code ec;
+  if (fs::is_regular_file(cov_file, ec)) {
+    const json cj = io::read_json_file(cov_file.string());
+    const JsonNode croot(cj, "", cov_file.string());
+    croot.require_object();
+    if (croot.at("mastsim_covariance").integer(0, 1000) != kFormat) {
+      croot.at("mastsim_covariance").fail("not a covariance file of this format version");
+    }
+    const JsonNode pairs = croot.at("pairs");
+    pairs.require_array();
+    const auto camera_named = [&](const JsonNode& n) -> CalibratedCamera& {
+      for (auto& c : out) {
+        if (c.name == n.string()) return c;
+      }
+      n.fail("not a camera of cameras.json");
+    };
+    for (size_t i = 0; i < pairs.size(); ++i) {
+      const JsonNode pair = pairs.at(i);
+      CalibratedCamera& a = camera_named(pair.at("rows"));
+      CalibratedCamera& b = camera_named(pair.at("columns"));
+      if (&a == &b) pair.at("columns").fail("must name another camera than rows");
+      const JsonNode rows = pair.at("covariance");
+      rows.require_array();
+      const int n = a.model_in_rover.num_params(), m = b.model_in_rover.num_params();
+      if (rows.size() != static_cast<size_t>(n)) rows.fail("must have " + std::to_string(n) + " rows");
+      Eigen::MatrixXd cov(n, m);
+      for (size_t r = 0; r < rows.size(); ++r) {
+        const JsonNode row = rows.at(r);
+        row.require_array();
+        if (row.size() != static_cast<size_t>(m)) row.fail("must have " + std::to_string(m) + " numbers");
+        for (size_t k = 0; k < row.size(); ++k) cov(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(k)) = row.at(k).number();
+      }
+      a.cross_covariance[b.name] = cov;
+      b.cross_covariance[a.name] = cov.transpose();
+    }
   }
   return out;
 }

@@ -4,6 +4,8 @@
 //                             the rover frames (rover_from_station, prism fit residual, items)
 //   CAL/<camera>.cahvor|…     each camera's model in the rover frame at its calibration joints,
 //                             with its S covariance
+//   CAL/cameras_covariance.json   the covariances between the models of cameras fitted together
+//                             (rows of one, columns of the other, file order), each pair once
 //   CAL/mast.json             mast parameters ψ (t_xm, t_ym, t_zm, θ_xm, θ_ym, θ_zm), how many were
 //                             free (6 or 4), their covariance, and the masthead-frame model files
 //   CAL/masthead/<camera>.cahvor|…   mast cameras' models in the masthead frame (fixed for any
@@ -28,6 +30,9 @@ struct CalibratedCamera {
   camera::CameraModel model_in_rover;  // at (pan, tilt) for mast cameras
   double pan = 0, tilt = 0;
   Rigid3 rover_from_station;  // the rover frame it was calibrated in (cameras.json rover_frames)
+  // Its model's covariance with other cameras' (rows this one's), by name, from
+  // cameras_covariance.json when the folder has it.
+  std::map<std::string, Eigen::MatrixXd> cross_covariance;
 };
 
 struct CalibratedMast {

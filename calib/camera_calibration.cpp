@@ -248,6 +248,9 @@ void fit_cameras(std::vector<CameraCalibration>& cals, const std::string& where,
       c.boards_refined = true;
       c.sigma_px = r.sigma_px;
       c.tape_rms_residual_m = r.tape_rms_residual_m;
+      for (size_t j = 0; j < group.size(); ++j) {
+        if (j != k) c.cross_covariance[group[j]->name] = r.cross_covariance[j];
+      }
       for (size_t i = 0; i < c.p.size(); ++i) c.p[i] = r.rover_from_board[static_cast<size_t>(in[k].board_of[i])] * c.dots_in_board[i];
     }
   }

@@ -69,6 +69,9 @@ struct CameraCalibration {
   double sigma_px = 0;               // estimated image σ (joint fit)
   double tape_rms_residual_m = 0;    // refined board poses vs their tapes
   FitResult fit;
+  // With the cameras fitted together: the covariance of this camera's parameters (rows, file
+  // order) with each other camera's of its joint fit (columns), by name.
+  std::map<std::string, Eigen::MatrixXd> cross_covariance;
 };
 
 // Largest spread of the encoder readings among one camera's calibration images (radians) before

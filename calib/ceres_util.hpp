@@ -16,6 +16,8 @@
 #include <ceres/problem.h>
 #include <ceres/rotation.h>
 #include <ceres/solver.h>
+#include <ceres/normal_prior.h>
+#include <ceres/product_manifold.h>
 #include <ceres/sphere_manifold.h>
 #pragma GCC diagnostic pop
 

@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <limits>
 #include <map>
+#include <memory>
 #include <tuple>
 #include <type_traits>
 
@@ -43,18 +44,29 @@ void set_error(std::string* error, const std::string& why) {
 using Psi = std::array<double, 12>;
 
 // Every parameter of a solve in one buffer: (ψ, C), then the boards' poses, then the joint
-// states' corrections (pan, tilt). Ceres orders a covariance's parameter blocks by their
-// addresses, so one buffer keeps that order, and the covariance to its last bit, the same in
-// every run.
+// states' corrections (pan, tilt), then (when the models are refined) each camera's K_o in file
+// order. Ceres orders a covariance's parameter blocks by their addresses, so one buffer keeps
+// that order, and the covariance to its last bit, the same in every run.
 struct Params {
   std::vector<double> x;
   size_t num_boards = 0;
-  Params(const Psi& psi, const std::vector<BoardPrior>& boards, size_t joint_states)
-      : x(12 + 6 * boards.size() + 2 * joint_states, 0.0), num_boards(boards.size()) {
+  size_t models_at = 0;             // where the models begin
+  std::vector<size_t> model_start;  // per camera, when the models are refined
+  Params(const Psi& psi, const std::vector<BoardPrior>& boards, size_t joint_states,
+         const std::vector<MastCamera>* models)
+      : x(12 + 6 * boards.size() + 2 * joint_states, 0.0),
+        num_boards(boards.size()),
+        models_at(x.size()) {
     set_psi(psi);
     for (size_t b = 0; b < boards.size(); ++b) {
       const detail::BoardPoseBlock p = detail::pose_params(boards[b].rover_from_board);
       std::copy(p.begin(), p.end(), pose(b));
+    }
+    for (size_t k = 0; models && k < models->size(); ++k) {
+      const camera::CameraModel& m = (*models)[k].model_in_rover;
+      model_start.push_back(x.size());
+      x.resize(x.size() + static_cast<size_t>(m.num_params()));
+      std::visit([&](const auto& mp) { mp.to_params(x.data() + model_start.back()); }, m.params);
     }
   }
   double* psi() { return x.data(); }
@@ -63,6 +75,9 @@ struct Params {
   const double* pose(size_t b) const { return x.data() + 12 + 6 * b; }
   double* joint(size_t j) { return x.data() + 12 + 6 * num_boards + 2 * j; }
   const double* joint(size_t j) const { return x.data() + 12 + 6 * num_boards + 2 * j; }
+  bool refines_models() const { return !model_start.empty(); }
+  double* model(size_t k) { return x.data() + model_start[k]; }
+  const double* model(size_t k) const { return x.data() + model_start[k]; }
   Psi psi_values() const {
     Psi p;
     std::copy(x.begin(), x.begin() + 12, p.begin());
@@ -117,13 +132,28 @@ Vec3<T> turn_z(const A& a, const Vec3<T>& v) {
   return {c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]};
 }
 
+// A model of the same kind as `m` with scalar type T and parameters k (file order).
+template <class T>
+camera::Cahv<T> with_params(const camera::Cahv<double>&, const T* k) {
+  return camera::Cahv<T>::from_params(k);
+}
+template <class T>
+camera::Cahvor<T> with_params(const camera::Cahvor<double>&, const T* k) {
+  return camera::Cahvor<T>::from_params(k);
+}
+template <class T>
+camera::Cahvore<T> with_params(const camera::Cahvore<double>& m, const T* k) {
+  return camera::Cahvore<T>::from_params(k, m.type, m.parameter);
+}
+
 // The residual of one observation, (project(K_o, C · (R_m G R_mᵀ (X - t) + t)) - q) / σ, for the
 // parameter block (ψ, C) with C = (R(w), τ) the inverse of the rig-pose correction (identity
 // when it is held); X is a fixed rover-frame point or a point on a board whose pose is a
 // parameter too, and G is the joint motion at the readings or, when the joints are refined, at
 // the readings plus the joint state's correction d = (d_pan, d_tilt):
 //   G = Rz(pan_Ko + po) · Ry(tilt_Ko - tilt - d_tilt) · Rz(-pan - po - d_pan).
-// The model pointer refers to the caller's camera, which outlives the solve.
+// K_o is the caller's camera (which outlives the solve) or, when the models are refined, of that
+// kind with its parameters a block of the solve.
 struct MastCost {
   const camera::ModelParams* model;
   Mat3d g;  // G at the readings
@@ -132,6 +162,7 @@ struct MastCost {
   double inv_sigma;
   int board = -1;
   int joint = -1;             // the joint state whose correction G takes, or -1: G at the readings
+  int camera = -1;            // the camera whose refined model projects, or -1: *model as given
   double gz = 0, gy = 0, gp = 0;  // G's angles at the readings: pan_Ko + po, tilt_Ko - tilt, -pan - po
 
   // X in the frame of K_o: C · (R_m G R_mᵀ (X - t) + t), applied as one elementary rotation of
@@ -153,63 +184,130 @@ struct MastCost {
     ceres::AngleAxisRotatePoint(psi + 6, y.data(), z.data());
     return z + Vec3<T>(psi[9], psi[10], psi[11]);
   }
+  // (project(m, y) - q) / σ for y in the frame of the model m.
+  template <class T, class M>
+  bool project_residual(const M& m, const Vec3<T>& y, T* res) const {
+    const std::optional<Vec2<T>> r = camera::project(m, y);
+    if (!r) return false;
+    res[0] = ((*r)[0] - T(q[0])) * T(inv_sigma);
+    res[1] = ((*r)[1] - T(q[1])) * T(inv_sigma);
+    return true;
+  }
+  // The residual through *model.
   template <class T>
   bool residual(const T* psi, const Vec3<T>& x, const T* d, T* res) const {
     const Vec3<T> y = moved(psi, x, d);
-    return std::visit(
-        [&](const auto& m) {
-          const std::optional<Vec2<T>> r = camera::project(m.template cast<T>(), y);
-          if (!r) return false;
-          res[0] = ((*r)[0] - T(q[0])) * T(inv_sigma);
-          res[1] = ((*r)[1] - T(q[1])) * T(inv_sigma);
-          return true;
-        },
-        *model);
+    return std::visit([&](const auto& m) { return project_residual(m.template cast<T>(), y, res); }, *model);
   }
   // X at the parameters x.
   Vec3d point(const Params& x) const { return board < 0 ? p : detail::board_point(x.pose(static_cast<size_t>(board)), p); }
   // The joint correction at x, or null when G is at the readings.
   const double* correction(const Params& x) const { return joint < 0 ? nullptr : x.joint(static_cast<size_t>(joint)); }
+  // K_o's parameters at x, or null when K_o is held.
+  const double* model_params(const Params& x) const { return camera < 0 ? nullptr : x.model(static_cast<size_t>(camera)); }
   // The whitened residual at x, or no value when the point has no image.
   std::optional<Vec2d> eval(const Params& x) const {
     Vec2d r;
-    if (!residual(x.psi(), point(x), correction(x), r.data())) return std::nullopt;
+    const double* k = model_params(x);
+    const bool ok = k ? std::visit([&](const auto& m) { return project_residual(with_params(m, k), moved(x.psi(), point(x), correction(x)), r.data()); },
+                                   *model)
+                      : residual(x.psi(), point(x), correction(x), r.data());
+    if (!ok) return std::nullopt;
     return r;
   }
-  // Adds the residual to the problem: on (ψ, C), on the board's pose for a board point, and on
-  // the joint state's correction when the joints are refined.
+  // Adds the residual to the problem: on (ψ, C), on the board's pose for a board point, on the
+  // joint state's correction when the joints are refined and on K_o when the models are.
   ceres::ResidualBlockId add_to(ceres::Problem& problem, ceres::LossFunction* loss, Params& x) const;
 };
 
-// The four parameter layouts of an observation: (ψ, C), then its board's pose when it is on a
-// board, then its joint state's correction when the joints are refined.
-struct FixedPointCost {
-  MastCost c;
-  template <class T>
-  bool operator()(const T* psi, T* res) const {
-    return c.residual(psi, Vec3<T>(c.p.cast<T>()), static_cast<const T*>(nullptr), res);
+// An observation's residual as a Ceres cost on its parameter blocks: (ψ, C), then its board's
+// pose when it is on a board, then its joint state's correction when the joints are refined,
+// then K_o when the models are. Its derivatives come by the chain rule from two passes of Ceres'
+// Jets: the moved point y (in K_o's frame) by the blocks before K_o (20 dimensions: 12, 6, 2),
+// then the projection by y and, when it is a block, K_o (3 + its 12, 18 or 21). Carrying every
+// parameter through the projection instead, the solver's inner loop, costs several times more.
+class ObservationCost final : public ceres::CostFunction {
+ public:
+  explicit ObservationCost(const MastCost& c) : c_(c) {
+    set_num_residuals(2);
+    std::vector<int32_t>& sizes = *mutable_parameter_block_sizes();
+    sizes.push_back(12);
+    if (c.board >= 0) sizes.push_back(6);
+    if (c.joint >= 0) sizes.push_back(2);
+    if (c.camera >= 0) sizes.push_back(std::visit([](const auto& m) { return std::decay_t<decltype(m)>::kNumParams; }, *c.model));
   }
-};
-struct BoardPointCost {
-  MastCost c;
-  template <class T>
-  bool operator()(const T* psi, const T* pose, T* res) const {
-    return c.residual(psi, detail::board_point(pose, c.p), static_cast<const T*>(nullptr), res);
+
+  bool Evaluate(double const* const* b, double* res, double** jac) const override {
+    size_t at = 1;
+    const int pose_at = c_.board >= 0 ? static_cast<int>(at++) : -1;
+    const int d_at = c_.joint >= 0 ? static_cast<int>(at++) : -1;
+    const int k_at = c_.camera >= 0 ? static_cast<int>(at) : -1;
+    const double* k = k_at >= 0 ? b[k_at] : nullptr;
+    if (!jac) {
+      const Vec3d x = pose_at >= 0 ? detail::board_point(b[pose_at], c_.p) : c_.p;
+      const Vec3d y = c_.moved(b[0], x, d_at >= 0 ? b[d_at] : nullptr);
+      return std::visit([&](const auto& m) { return k ? c_.project_residual(with_params(m, k), y, res) : c_.project_residual(m, y, res); },
+                        *c_.model);
+    }
+    // y and its derivatives by ψ, C (0-11), the pose (12-17) and the joint correction (18-19).
+    using J = ceres::Jet<double, 20>;
+    std::array<J, 12> psi;
+    std::array<J, 6> pose;
+    std::array<J, 2> d;
+    for (int i = 0; i < 12; ++i) psi[static_cast<size_t>(i)] = J(b[0][i], i);
+    for (int i = 0; pose_at >= 0 && i < 6; ++i) pose[static_cast<size_t>(i)] = J(b[pose_at][i], 12 + i);
+    for (int i = 0; d_at >= 0 && i < 2; ++i) d[static_cast<size_t>(i)] = J(b[d_at][i], 18 + i);
+    const Vec3<J> x = pose_at >= 0 ? detail::board_point(pose.data(), c_.p) : Vec3<J>(c_.p.cast<J>());
+    const Vec3<J> y = c_.moved(psi.data(), x, d_at >= 0 ? d.data() : nullptr);
+    // The residual's derivatives by y, and by K_o when it is a block (whitened).
+    Eigen::Matrix<double, 2, 3> by_y;
+    const bool ok = std::visit(
+        [&](const auto& m) {
+          using M = std::decay_t<decltype(m)>;
+          if (k) {
+            using K = ceres::Jet<double, 3 + M::kNumParams>;
+            std::array<K, M::kNumParams> kk;
+            for (int i = 0; i < M::kNumParams; ++i) kk[static_cast<size_t>(i)] = K(k[i], 3 + i);
+            K r[2];
+            if (!c_.project_residual(with_params(m, kk.data()), Vec3<K>(K(y[0].a, 0), K(y[1].a, 1), K(y[2].a, 2)), r)) return false;
+            for (int row = 0; row < 2; ++row) {
+              res[row] = r[row].a;
+              by_y.row(row) = r[row].v.template head<3>().transpose();
+              if (jac[k_at]) {
+                Eigen::Map<Eigen::RowVectorXd>(jac[k_at] + row * M::kNumParams, M::kNumParams) =
+                    r[row].v.template tail<M::kNumParams>().transpose();
+              }
+            }
+          } else {
+            using K = ceres::Jet<double, 3>;
+            K r[2];
+            if (!c_.project_residual(m.template cast<K>(), Vec3<K>(K(y[0].a, 0), K(y[1].a, 1), K(y[2].a, 2)), r)) return false;
+            for (int row = 0; row < 2; ++row) {
+              res[row] = r[row].a;
+              by_y.row(row) = r[row].v.transpose();
+            }
+          }
+          return true;
+        },
+        *c_.model);
+    if (!ok) return false;
+    Eigen::Matrix<double, 3, 20> y_by;
+    for (int r = 0; r < 3; ++r) y_by.row(r) = y[r].v.transpose();
+    const Eigen::Matrix<double, 2, 20> chained = by_y * y_by;
+    const auto put = [&](int block, int from, int size) {
+      if (block < 0 || !jac[block]) return;
+      for (int row = 0; row < 2; ++row) {
+        for (int col = 0; col < size; ++col) jac[block][row * size + col] = chained(row, from + col);
+      }
+    };
+    put(0, 0, 12);
+    put(pose_at, 12, 6);
+    put(d_at, 18, 2);
+    return true;
   }
-};
-struct FixedPointJointCost {
-  MastCost c;
-  template <class T>
-  bool operator()(const T* psi, const T* d, T* res) const {
-    return c.residual(psi, Vec3<T>(c.p.cast<T>()), d, res);
-  }
-};
-struct BoardPointJointCost {
-  MastCost c;
-  template <class T>
-  bool operator()(const T* psi, const T* pose, const T* d, T* res) const {
-    return c.residual(psi, detail::board_point(pose, c.p), d, res);
-  }
+
+ private:
+  MastCost c_;
 };
 
 // A joint state's readings as a measurement: d / σ per axis.
@@ -224,58 +322,35 @@ struct JointPriorCost {
 };
 
 ceres::ResidualBlockId MastCost::add_to(ceres::Problem& problem, ceres::LossFunction* loss, Params& x) const {
-  const auto b = static_cast<size_t>(board);
-  const auto j = static_cast<size_t>(joint);
-  if (board < 0 && joint < 0) {
-    return problem.AddResidualBlock(new ceres::AutoDiffCostFunction<FixedPointCost, 2, 12>(new FixedPointCost{*this}), loss,
-                                    x.psi());
-  }
-  if (joint < 0) {
-    return problem.AddResidualBlock(new ceres::AutoDiffCostFunction<BoardPointCost, 2, 12, 6>(new BoardPointCost{*this}), loss,
-                                    x.psi(), x.pose(b));
-  }
-  if (board < 0) {
-    return problem.AddResidualBlock(new ceres::AutoDiffCostFunction<FixedPointJointCost, 2, 12, 2>(new FixedPointJointCost{*this}),
-                                    loss, x.psi(), x.joint(j));
-  }
-  return problem.AddResidualBlock(new ceres::AutoDiffCostFunction<BoardPointJointCost, 2, 12, 6, 2>(new BoardPointJointCost{*this}),
-                                  loss, x.psi(), x.pose(b), x.joint(j));
+  std::vector<double*> blocks{x.psi()};
+  if (board >= 0) blocks.push_back(x.pose(static_cast<size_t>(board)));
+  if (joint >= 0) blocks.push_back(x.joint(static_cast<size_t>(joint)));
+  if (camera >= 0) blocks.push_back(x.model(static_cast<size_t>(camera)));
+  return problem.AddResidualBlock(new ObservationCost(*this), loss, blocks);
 }
 
-// With refine_joints, observations with a joint state take its correction.
+// With refine_joints, observations with a joint state take its correction; with refine_models,
+// their camera's model block.
 std::vector<MastCost> make_costs(const std::vector<MastCamera>& cameras,
                                  const std::vector<MastObservation>& obs,
-                                 const rover::MastParams& offsets, bool refine_joints) {
+                                 const rover::MastParams& offsets, bool refine_joints, bool refine_models) {
   std::vector<MastCost> costs;
   costs.reserve(obs.size());
   for (const MastObservation& o : obs) {
     const MastCamera& c = cameras[static_cast<size_t>(o.camera)];
     costs.push_back({&c.model_in_rover.params, joint_motion(offsets, c.cal_pan, c.cal_tilt, o.pan, o.tilt),
                      o.board >= 0 ? o.p_in_board : o.p_in_rover, o.q, 1.0 / o.sigma_px, o.board,
-                     refine_joints ? o.joint_state : -1, c.cal_pan + offsets.pan_offset, c.cal_tilt - o.tilt,
+                     refine_joints ? o.joint_state : -1, refine_models ? o.camera : -1,
+                     c.cal_pan + offsets.pan_offset, c.cal_tilt - o.tilt,
                      -o.pan - offsets.pan_offset});
   }
   return costs;
 }
 
-// A model of the same kind as `m` with scalar type T and parameters k (file order).
-template <class T>
-camera::Cahv<T> with_params(const camera::Cahv<double>&, const T* k) {
-  return camera::Cahv<T>::from_params(k);
-}
-template <class T>
-camera::Cahvor<T> with_params(const camera::Cahvor<double>&, const T* k) {
-  return camera::Cahvor<T>::from_params(k);
-}
-template <class T>
-camera::Cahvore<T> with_params(const camera::Cahvore<double>& m, const T* k) {
-  return camera::Cahvore<T>::from_params(k, m.type, m.parameter);
-}
-
 // d(whitened residual)/d(K_o parameters in file order) of one observation at ψ (2 x 12, 18 or 21);
 // no value when the point has no image.
 std::optional<Eigen::MatrixXd> residual_by_model(const MastCost& c, const Params& params) {
-  const Vec3d y = c.moved(params.psi(), c.point(params), c.correction(params));
+  const Vec3d y = c.moved(params.psi(), c.point(params), c.correction(params));  // K_o held: c.camera < 0
   return std::visit(
       [&](const auto& m) -> std::optional<Eigen::MatrixXd> {
         constexpr int n = std::decay_t<decltype(m)>::kNumParams;
@@ -317,6 +392,206 @@ Psi angles_of(const Mat3d& r) {
   return out;
 }
 
+// The manifold of a model block of n parameters (12 CAHV, 18 CAHVOR, 21 CAHVORE, file order):
+// A and O unit vectors, ρ0 held.
+ceres::Manifold* model_manifold(int n) {
+  using E3 = ceres::EuclideanManifold<3>;
+  using E6 = ceres::EuclideanManifold<6>;
+  using S3 = ceres::SphereManifold<3>;
+  using Rho = ceres::SubsetManifold;
+  if (n == 12) return new ceres::ProductManifold<E3, S3, E6>(E3{}, S3{}, E6{});
+  if (n == 18) return new ceres::ProductManifold<E3, S3, E6, S3, Rho>(E3{}, S3{}, E6{}, S3{}, Rho(3, {0}));
+  return new ceres::ProductManifold<E3, S3, E6, S3, Rho, E3>(E3{}, S3{}, E6{}, S3{}, Rho(3, {0}), E3{});
+}
+
+// An orthonormal basis of a model's tangent space (its manifold's: A and O on their spheres, ρ0
+// held), rows in file order, with the coordinates' names as the Jacobian's columns have them.
+struct Tangent {
+  Eigen::MatrixXd basis;
+  std::vector<std::string> names;
+};
+
+Tangent tangent_of(const Eigen::VectorXd& k) {
+  const auto n = static_cast<int>(k.size());
+  std::vector<Eigen::VectorXd> cols;
+  Tangent t;
+  const auto axis = [&](int i, const std::string& name) {
+    cols.push_back(Eigen::VectorXd::Unit(n, i));
+    t.names.push_back(name);
+  };
+  const auto sphere = [&](int at, const std::string& name) {
+    const Vec3d u = k.segment<3>(at).normalized();
+    const Vec3d e1 = u.unitOrthogonal();
+    const Vec3d e2 = u.cross(e1);
+    for (const auto& [e, suffix] : {std::pair{e1, "1"}, std::pair{e2, "2"}}) {
+      cols.push_back(Eigen::VectorXd::Zero(n));
+      cols.back().segment<3>(at) = e;
+      t.names.push_back(name + suffix);
+    }
+  };
+  for (int i = 0; i < 3; ++i) axis(i, std::string("C_") + "xyz"[i]);
+  sphere(3, "A_");
+  for (int i = 0; i < 3; ++i) axis(6 + i, std::string("H_") + "xyz"[i]);
+  for (int i = 0; i < 3; ++i) axis(9 + i, std::string("V_") + "xyz"[i]);
+  if (n >= 18) {
+    sphere(12, "O_");
+    axis(16, "R_1");
+    axis(17, "R_2");
+  }
+  for (int i = 18; i < n; ++i) axis(i, "E_" + std::to_string(i - 18));
+  t.basis.resize(n, static_cast<Eigen::Index>(cols.size()));
+  for (size_t c = 0; c < cols.size(); ++c) t.basis.col(static_cast<Eigen::Index>(c)) = cols[c];
+  return t;
+}
+
+// The camera calibration's knowledge of the models, as a Gaussian: their calibrated parameters
+// and their joint covariance (each model's S, and between models fitted together their
+// cross-covariance; zero between the others).
+struct ModelPriors {
+  std::vector<Eigen::VectorXd> b;     // per camera, file order
+  std::vector<Tangent> tangent;       // per camera
+  std::vector<Eigen::Index> start;    // per camera: where its parameters begin in `covariance`
+  Eigen::MatrixXd covariance;         // every camera's parameters, one after the other
+};
+
+// The prior on the cameras `cams` (the models of the others marginalised: their rows and
+// columns dropped): the residual a (k - b) over their parameters k one after the other, with
+// aᵀa = B Σ_t⁻¹ Bᵀ, B the tangent bases and Σ_t = Bᵀ Σ B (where a fit with these manifolds has a
+// non-singular covariance). No value when Σ_t is not positive definite.
+struct PriorFactor {
+  Eigen::MatrixXd a;
+  Eigen::VectorXd b;
+  std::vector<int32_t> sizes;  // parameters per camera
+};
+
+std::optional<PriorFactor> prior_factor(const ModelPriors& p, const std::vector<size_t>& cams) {
+  Eigen::Index n = 0, t = 0;
+  for (const size_t k : cams) {
+    n += p.b[k].size();
+    t += p.tangent[k].basis.cols();
+  }
+  PriorFactor f;
+  f.b.resize(n);
+  Eigen::MatrixXd basis = Eigen::MatrixXd::Zero(n, t), sigma(n, n);
+  Eigen::Index row = 0, col = 0;
+  for (const size_t k : cams) {
+    const Eigen::Index nk = p.b[k].size(), tk = p.tangent[k].basis.cols();
+    f.b.segment(row, nk) = p.b[k];
+    basis.block(row, col, nk, tk) = p.tangent[k].basis;
+    f.sizes.push_back(static_cast<int32_t>(nk));
+    Eigen::Index other = 0;
+    for (const size_t j : cams) {
+      const Eigen::Index nj = p.b[j].size();
+      sigma.block(row, other, nk, nj) = p.covariance.block(p.start[k], p.start[j], nk, nj);
+      other += nj;
+    }
+    row += nk;
+    col += tk;
+  }
+  // Σ_t scaled to unit diagonal (metres, unit vectors and pixels differ by orders of magnitude),
+  // then a = L⁻¹ D⁻¹ Bᵀ with L Lᵀ the scaled Σ_t.
+  const Eigen::MatrixXd st = basis.transpose() * sigma * basis;
+  const Eigen::VectorXd d = st.diagonal().cwiseMax(0).cwiseSqrt();
+  if (!(d.minCoeff() > 0)) return std::nullopt;
+  const Eigen::MatrixXd corr = d.cwiseInverse().asDiagonal() * st * d.cwiseInverse().asDiagonal();
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(corr, Eigen::EigenvaluesOnly);
+  const Eigen::LLT<Eigen::MatrixXd> llt(corr);
+  // Below 1e-12 the scaled covariance is singular to double precision.
+  if (llt.info() != Eigen::Success || !(eig.eigenvalues()[0] > 1e-12 * eig.eigenvalues()[eig.eigenvalues().size() - 1])) {
+    return std::nullopt;
+  }
+  f.a = llt.matrixL().solve(Eigen::MatrixXd(d.cwiseInverse().asDiagonal() * basis.transpose()));
+  return f;
+}
+
+// The priors of every camera; no value, with the reason, for a model without a usable covariance
+// or cross-covariances of the wrong size or not finite.
+std::optional<ModelPriors> model_priors(const std::vector<MastCamera>& cameras,
+                                        const std::map<std::pair<int, int>, Eigen::MatrixXd>& cross, std::string* why) {
+  ModelPriors p;
+  Eigen::Index n = 0;
+  for (size_t k = 0; k < cameras.size(); ++k) {
+    const camera::CameraModel& m = cameras[k].model_in_rover;
+    const int nk = m.num_params();
+    const std::string cam = "camera " + std::to_string(k) + " ('" + cameras[k].name + "'): ";
+    if (!m.covariance || m.covariance->rows() != nk || m.covariance->cols() != nk || !m.covariance->allFinite()) {
+      *why = cam + "cannot refine its model: it has no covariance (S) of " + std::to_string(nk) + " x " + std::to_string(nk) +
+             " finite values";
+      return std::nullopt;
+    }
+    Eigen::VectorXd b(nk);
+    std::visit([&](const auto& mp) { mp.to_params(b.data()); }, m.params);
+    p.tangent.push_back(tangent_of(b));
+    p.b.push_back(std::move(b));
+    p.start.push_back(n);
+    n += nk;
+  }
+  p.covariance = Eigen::MatrixXd::Zero(n, n);
+  for (size_t k = 0; k < cameras.size(); ++k) {
+    const Eigen::Index nk = p.b[k].size();
+    p.covariance.block(p.start[k], p.start[k], nk, nk) = *cameras[k].model_in_rover.covariance;
+  }
+  for (const auto& [pair, c] : cross) {
+    const auto [i, j] = pair;
+    if (i < 0 || j < 0 || i >= static_cast<int>(cameras.size()) || j >= static_cast<int>(cameras.size()) || i >= j) {
+      *why = "model cross-covariance (" + std::to_string(i) + ", " + std::to_string(j) + "): needs two camera indices, the first smaller";
+      return std::nullopt;
+    }
+    const Eigen::Index ni = p.b[static_cast<size_t>(i)].size(), nj = p.b[static_cast<size_t>(j)].size();
+    if (c.rows() != ni || c.cols() != nj || !c.allFinite()) {
+      *why = "model cross-covariance of '" + cameras[static_cast<size_t>(i)].name + "' and '" + cameras[static_cast<size_t>(j)].name +
+             "': must be " + std::to_string(ni) + " x " + std::to_string(nj) + " finite values";
+      return std::nullopt;
+    }
+    p.covariance.block(p.start[static_cast<size_t>(i)], p.start[static_cast<size_t>(j)], ni, nj) = c;
+    p.covariance.block(p.start[static_cast<size_t>(j)], p.start[static_cast<size_t>(i)], nj, ni) = c.transpose();
+  }
+  for (size_t k = 0; k < cameras.size(); ++k) {
+    if (!prior_factor(p, {k})) {
+      *why = "camera " + std::to_string(k) + " ('" + cameras[k].name + "'): cannot refine its model: its covariance (S) is not "
+             "positive definite on the model's tangent space";
+      return std::nullopt;
+    }
+  }
+  std::vector<size_t> all(cameras.size());
+  for (size_t k = 0; k < all.size(); ++k) all[k] = k;
+  if (!prior_factor(p, all)) {
+    *why = "the models' covariances with their cross-covariances are not positive definite together";
+    return std::nullopt;
+  }
+  return p;
+}
+
+// The prior as a Ceres cost on the models' blocks: a (k - b), linear.
+class ModelPriorCost final : public ceres::CostFunction {
+ public:
+  explicit ModelPriorCost(PriorFactor f) : f_(std::move(f)) {
+    set_num_residuals(static_cast<int>(f_.a.rows()));
+    *mutable_parameter_block_sizes() = f_.sizes;
+  }
+  bool Evaluate(double const* const* blocks, double* res, double** jac) const override {
+    Eigen::VectorXd k(f_.b.size());
+    Eigen::Index at = 0;
+    for (size_t i = 0; i < f_.sizes.size(); ++i) {
+      k.segment(at, f_.sizes[i]) = Eigen::Map<const Eigen::VectorXd>(blocks[i], f_.sizes[i]);
+      at += f_.sizes[i];
+    }
+    Eigen::Map<Eigen::VectorXd>(res, f_.a.rows()) = f_.a * (k - f_.b);
+    at = 0;
+    for (size_t i = 0; jac && i < f_.sizes.size(); ++i) {
+      if (jac[i]) {
+        Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(jac[i], f_.a.rows(), f_.sizes[i]) =
+            f_.a.middleCols(at, f_.sizes[i]);
+      }
+      at += f_.sizes[i];
+    }
+    return true;
+  }
+
+ private:
+  PriorFactor f_;
+};
+
 struct Final {
   Eigen::Matrix<double, 12, 12> covariance = Eigen::Matrix<double, 12, 12>::Zero();  // ambient, held rows zero
   // Whitened residuals (the images' in `use` order, then the tapes', then the joint priors') by
@@ -329,6 +604,10 @@ struct Final {
   double tape2 = 0;        // their whitened sum of squares
   int joints = 0;          // joint corrections in the problem (2 parameters and 2 prior residuals each)
   double joint2 = 0;       // the priors' whitened sum of squares
+  double model2 = 0;       // the model priors' whitened sum of squares (their residuals and
+                           // tangent parameters are as many)
+  // Per camera whose model is refined: its covariance (ambient, file order, unscaled).
+  std::map<size_t, Eigen::MatrixXd> model_covariance;
 };
 
 struct StageOutcome {
@@ -379,8 +658,13 @@ std::optional<Eigen::MatrixXd> jacobian_of(ceres::Problem& problem, const std::v
 }
 
 // Observability of ψ from the Jacobian (free parameters of (ψ, C), then `boards` board poses,
-// then `joints` joint corrections): empty when fine, else a description of the free direction.
-std::string observability(Eigen::MatrixXd j, int params, bool rig, int boards, int joints) {
+// then `joints` joint corrections, then the refined models' tangent coordinates): empty when fine, else a description of the free direction.
+// `models`: the names of the refined models' tangent coordinates, in the columns' order. When
+// observable, also the covariance (JᵀJ)⁻¹ of the columns' parameters, from the same QR of the
+// column-scaled J (the columns span metres, radians, unit vectors and pixels: unscaled, JᵀJ
+// of a well-determined problem can look singular to double precision).
+std::string observability(Eigen::MatrixXd j, int params, bool rig, int boards, int joints,
+                          const std::vector<std::string>& models, Eigen::MatrixXd* covariance) {
   std::vector<std::string> names;
   for (const int i : free_params(params, rig)) names.push_back(kParamNames[i]);
   for (int b = 0; b < boards; ++b) {
@@ -389,6 +673,7 @@ std::string observability(Eigen::MatrixXd j, int params, bool rig, int boards, i
   for (int k = 0; k < joints; ++k) {
     for (const char* c : {"pan", "tilt"}) names.push_back("joint state " + std::to_string(k) + " " + c);
   }
+  names.insert(names.end(), models.begin(), models.end());
   const int n = static_cast<int>(names.size());
   if (j.cols() != n) return "unexpected Jacobian size";
   const Eigen::VectorXd norms = j.colwise().norm().transpose();
@@ -410,7 +695,13 @@ std::string observability(Eigen::MatrixXd j, int params, bool rig, int boards, i
   const Eigen::JacobiSVD<Eigen::MatrixXd> svd(r, Eigen::ComputeFullV);
   const Eigen::VectorXd sv = svd.singularValues();
   const double rcond = sv[n - 1] / sv[0];
-  if (rcond >= kMinReciprocalCondition) return {};
+  if (rcond >= kMinReciprocalCondition) {
+    // JᵀJ = D Rᵀ R D with D the column norms: (JᵀJ)⁻¹ = D⁻¹ R⁻¹ R⁻ᵀ D⁻¹.
+    const Eigen::MatrixXd r_inv = r.triangularView<Eigen::Upper>().solve(Eigen::MatrixXd::Identity(n, n));
+    const Eigen::VectorXd d_inv = norms.cwiseInverse();
+    *covariance = d_inv.asDiagonal() * (r_inv * r_inv.transpose()) * d_inv.asDiagonal();
+    return {};
+  }
   int rank = 0;
   for (int c = 0; c < n; ++c) rank += sv[c] > kMinReciprocalCondition * sv[0] ? 1 : 0;
   std::string dir;
@@ -437,8 +728,8 @@ constexpr double kFinalTolerance = 1e-12;
 // One Levenberg-Marquardt solve of ψ over the observations in `use`. With `final`, also the
 // observability test and the (unscaled) covariance at the solution.
 StageOutcome solve_stage(Params& x, const std::vector<MastCost>& costs, const std::vector<int>& use,
-                         const std::vector<BoardPrior>& boards, size_t joint_states, const MastFitOptions& opt,
-                         Final* final) {
+                         const std::vector<BoardPrior>& boards, size_t joint_states,
+                         const ModelPriors* model_priors, const MastFitOptions& opt, Final* final) {
   ceres::Problem problem;
   // Huber at huber_px pixels: huber_px/σ on the whitened residual. One loss per σ, shared; the
   // problem owns them.
@@ -472,6 +763,30 @@ StageOutcome solve_stage(Params& x, const std::vector<MastCost>& costs, const st
                                            nullptr, x.joint(k)));
     ++joints;
   }
+  // The camera calibration's prior on the refined models that have points in the solve, jointly.
+  int models = 0, model_blocks = 0;  // models in the solve; prior residual blocks (0 or 1)
+  std::vector<size_t> model_cams;
+  std::vector<std::string> model_names;
+  for (size_t k = 0; model_priors && k < model_priors->b.size(); ++k) {
+    if (!problem.HasParameterBlock(x.model(k))) continue;
+    blocks.push_back(x.model(k));
+    problem.SetManifold(x.model(k), model_manifold(static_cast<int>(model_priors->b[k].size())));
+    model_cams.push_back(k);
+    for (const std::string& name : model_priors->tangent[k].names) model_names.push_back("camera " + std::to_string(k) + " " + name);
+    ++models;
+  }
+  if (!model_cams.empty()) {
+    std::optional<PriorFactor> f = prior_factor(*model_priors, model_cams);
+    if (!f) {  // every camera's alone and all together were checked: a subset is a marginal of those
+      StageOutcome out;
+      out.message = "the models' prior is not positive definite";
+      return out;
+    }
+    std::vector<double*> mb;
+    for (const size_t k : model_cams) mb.push_back(x.model(k));
+    ids.push_back(problem.AddResidualBlock(new ModelPriorCost(std::move(*f)), nullptr, mb));
+    model_blocks = 1;
+  }
   if (const std::vector<int> held = held_params(opt.params, opt.refine_rig_pose); !held.empty()) {
     problem.SetManifold(x.psi(), new ceres::SubsetManifold(12, held));
   }
@@ -502,7 +817,7 @@ StageOutcome solve_stage(Params& x, const std::vector<MastCost>& costs, const st
     return out;
   }
   final->jacobian = *j;
-  final->boards = static_cast<int>(blocks.size()) - 1 - joints;
+  final->boards = static_cast<int>(blocks.size()) - 1 - joints - models;
   final->tapes = tapes;
   final->joints = joints;
   // The whitened sums of squares at the solution of the tapes and of the joint priors.
@@ -514,23 +829,35 @@ StageOutcome solve_stage(Params& x, const std::vector<MastCost>& costs, const st
     double cost = 0;
     return problem.Evaluate(eo, &cost, nullptr, nullptr, nullptr) ? 2 * cost : 0.0;
   };
-  final->tape2 = sum_of_squares(ids.cend() - joints - tapes, tapes);
-  final->joint2 = sum_of_squares(ids.cend() - joints, joints);
-  final->degenerate = observability(*j, opt.params, opt.refine_rig_pose, final->boards, joints);
+  final->tape2 = sum_of_squares(ids.cend() - model_blocks - joints - tapes, tapes);
+  final->joint2 = sum_of_squares(ids.cend() - model_blocks - joints, joints);
+  final->model2 = sum_of_squares(ids.cend() - model_blocks, model_blocks);
+  Eigen::MatrixXd cov;  // tangent space: the free parameters of (ψ, C), the poses, the joints, the models
+  final->degenerate = observability(*j, opt.params, opt.refine_rig_pose, final->boards, joints, model_names, &cov);
   if (!final->degenerate.empty()) return out;
-  ceres::Covariance::Options co;
-  co.algorithm_type = ceres::DENSE_SVD;
-  co.apply_loss_function = false;  // the plain least-squares covariance of the inliers
-  co.num_threads = 1;
-  ceres::Covariance cov(co);
-  const std::vector<std::pair<const double*, const double*>> pairs{{x.psi(), x.psi()}};
-  if (!cov.Compute(pairs, &problem)) {
-    final->degenerate = "covariance computation failed (rank-deficient problem)";
+  if (!cov.allFinite()) {
+    final->degenerate = "non-finite covariance";
     return out;
   }
-  Eigen::Matrix<double, 12, 12, Eigen::RowMajor> c;
-  cov.GetCovarianceBlock(x.psi(), x.psi(), c.data());
-  final->covariance = c;
+  // Back to the ambient parameters: held ones of (ψ, C) get zero rows; a model's block is
+  // P Σ_t Pᵀ with P its manifold's Plus Jacobian at the solution (as ceres::Covariance has it).
+  const std::vector<int> free = free_params(opt.params, opt.refine_rig_pose);
+  for (size_t a = 0; a < free.size(); ++a) {
+    for (size_t c = 0; c < free.size(); ++c) {
+      final->covariance(free[a], free[c]) = cov(static_cast<Eigen::Index>(a), static_cast<Eigen::Index>(c));
+    }
+  }
+  Eigen::Index col = cov.rows();
+  for (auto it = model_cams.rbegin(); it != model_cams.rend(); ++it) {
+    const size_t k = *it;
+    const int n = static_cast<int>(model_priors->b[k].size());
+    const std::unique_ptr<ceres::Manifold> manifold(model_manifold(n));
+    const int t = manifold->TangentSize();
+    col -= t;
+    Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> plus(n, t);
+    manifold->PlusJacobian(x.model(k), plus.data());
+    final->model_covariance[k] = plus * cov.block(col, col, t, t) * plus.transpose();
+  }
   return out;
 }
 
@@ -767,9 +1094,20 @@ std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
       joint_states = std::max(joint_states, static_cast<size_t>(o.joint_state) + 1);
     }
   }
+  // The models' priors from their calibration covariances.
+  std::optional<ModelPriors> model_prior;
+  if (options.refine_models) {
+    std::string why;
+    model_prior = model_priors(cameras, options.model_cross_covariance, &why);
+    if (!model_prior) {
+      set_error(error, why);
+      return std::nullopt;
+    }
+  }
+  const ModelPriors* priors_of_models = model_prior ? &*model_prior : nullptr;
   const rover::MastParams& offsets = options.start;
   const int n_free = options.params + (options.refine_rig_pose ? 6 : 0);
-  std::vector<MastCost> costs = make_costs(cameras, obs, offsets, refine_joints);
+  std::vector<MastCost> costs = make_costs(cameras, obs, offsets, refine_joints, options.refine_models);
   const int n = static_cast<int>(obs.size());
   double largest_motion = 0;
   for (const MastCost& c : costs) largest_motion = std::max(largest_motion, Eigen::AngleAxisd(c.g).angle());
@@ -783,7 +1121,8 @@ std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
   MastFitResult res;
   Psi psi = psi_of(options.start);
   if (options.params == 4) psi[3] = psi[4] = 0;
-  Params x(psi, boards, joint_states);  // the boards at their surveyed poses, the joints at their readings
+  // The boards at their surveyed poses, the joints at their readings, the models as calibrated.
+  Params x(psi, boards, joint_states, options.refine_models ? &cameras : nullptr);
   res.start = "given";
   if (options.closed_form_start) {
     if (const auto cf = mast_closed_form(cameras, obs, offsets, options.params)) {
@@ -806,7 +1145,7 @@ std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
                          " of " + std::to_string(n) + " points without an image");
     return std::nullopt;
   }
-  StageOutcome st = solve_stage(x, costs, use, boards, joint_states, options, nullptr);
+  StageOutcome st = solve_stage(x, costs, use, boards, joint_states, priors_of_models, options, nullptr);
   res.iterations += st.iterations;
   if (!st.usable) {
     set_error(error, "solve failed: " + st.message);
@@ -819,7 +1158,7 @@ std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
   // solves.
   const size_t nc = cameras.size();
   std::vector<double> sigma_scale(nc, 1.0);
-  const bool estimate_sigma = !boards.empty() || refine_joints;
+  const bool estimate_sigma = !boards.empty() || refine_joints || options.refine_models;
   const int passes = estimate_sigma ? 3 : 1;
   Final fin;
   for (int pass = 0; pass < passes; ++pass) {
@@ -854,7 +1193,7 @@ std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
         }
       }
     }
-    st = solve_stage(x, costs, use, boards, joint_states, options, pass + 1 == passes ? &fin : nullptr);
+    st = solve_stage(x, costs, use, boards, joint_states, priors_of_models, options, pass + 1 == passes ? &fin : nullptr);
     res.iterations += st.iterations;
     if (!st.usable) {
       set_error(error, "solve failed: " + st.message);
@@ -892,15 +1231,17 @@ std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
         res.num_inliers[k] > 0 ? Eigen::Vector2d((sum2[k] / res.num_inliers[k]).cwiseSqrt())
                                : Eigen::Vector2d::Zero();
   }
-  // Degrees of freedom: image, tape and joint-prior residuals less (ψ, C), the boards' poses and
-  // the joint corrections (as many as their priors).
-  const double variance = (white2 + fin.tape2 + fin.joint2) /
+  // Degrees of freedom: image, tape, joint-prior and model-prior residuals less (ψ, C), the
+  // boards' poses, the joint corrections and the models' tangent coordinates (the last two as
+  // many as their priors).
+  const double variance = (white2 + fin.tape2 + fin.joint2 + fin.model2) /
                           static_cast<double>(2 * static_cast<int>(use.size()) + 3 * fin.tapes - n_free - 6 * fin.boards);
   res.sigma0 = std::sqrt(variance);
   res.covariance = variance * fin.covariance.topLeftCorner<6, 6>();
   // K_o's own uncertainty, to first order: ψ moves by D δK with D = -(JᵀJ)⁻¹ JᵀJ_K per camera.
+  // Refined models are parameters with their priors: their part is in the covariance already.
   res.covariance_total = res.covariance;
-  {
+  if (!options.refine_models) {
     const std::vector<int> idx = free_params(options.params, options.refine_rig_pose);
     const Eigen::MatrixXd& jp = fin.jacobian;
     const Eigen::MatrixXd ainv = (jp.transpose() * jp).inverse();
@@ -957,10 +1298,24 @@ std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
   }
   res.tape_rms_residual_m = tapes ? std::sqrt(tape2 / tapes) : 0;
   for (size_t k = 0; k < joint_states; ++k) res.joint_correction.emplace_back(x.joint(k)[0], x.joint(k)[1]);
+  res.model_in_rover.reserve(nc);
   res.model_in_masthead.reserve(nc);
-  for (const MastCamera& c : cameras) {
-    res.model_in_masthead.push_back(camera::move_model(camera::move_model(c.model_in_rover, res.rig_correction),
+  for (size_t k = 0; k < nc; ++k) {
+    const MastCamera& c = cameras[k];
+    camera::CameraModel m = c.model_in_rover;
+    if (options.refine_models) {
+      std::visit([&](const auto& mp) { m.params = with_params(mp, x.model(k)); }, c.model_in_rover.params);
+      const auto cov = fin.model_covariance.find(k);
+      if (cov != fin.model_covariance.end()) {
+        m.covariance = variance * cov->second;
+      } else {
+        m.covariance.reset();  // no points of this camera in the solve: its model is unchanged and unknown
+      }
+      m.internal_covariance.reset();
+    }
+    res.model_in_masthead.push_back(camera::move_model(camera::move_model(m, res.rig_correction),
                                                        res.mast.rover_from_masthead(c.cal_pan, c.cal_tilt).inverse()));
+    res.model_in_rover.push_back(std::move(m));
   }
   return res;
 }

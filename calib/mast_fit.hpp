@@ -23,6 +23,7 @@
 //
 // The rover-frame model of a fitted camera at any joints is Rig::model_in_rover of fitted_rig():
 // camera::move_model(model_in_masthead[i], mast.rover_from_masthead(pan, tilt)).
+#include <map>
 #include <optional>
 #include <string>
 #include <vector>
@@ -81,6 +82,20 @@ struct MastFitOptions {
   // off moves a Pancam image by a fifth of a pixel, far more than its dots' noise, and the
   // hundreds of dots of an image determine its joints better than the encoder does.
   double joint_sigma_pan = 0, joint_sigma_tilt = 0;
+  // The cameras' models K_o as parameters too, each held to its calibration by its covariance
+  // (CameraModel::covariance, as calib::fit_model writes it; required): a Gaussian prior that is
+  // the camera fit's information on that model, linearised at its solution with the boards and
+  // the other cameras marginalised. The mast images then refine the models as well: they are
+  // more (and at more joints) than the camera calibration's, and a model error of 0.02 px at the
+  // calibration joints otherwise passes into ψ as a masthead error of about 0.1 mrad. ρ0 stays
+  // held (the gauge freedom of calib::with_rho0). The cross-covariances between cameras are not
+  // in the priors unless model_cross_covariance gives them.
+  bool refine_models = false;
+  // With refine_models: the covariances between models fitted together (their boards shared),
+  // key (i, j) with i < j camera indices, rows camera i's parameters and columns camera j's (file
+  // order); pairs not given are uncorrelated. Without them each model's pose is only known to its
+  // board survey (millimetres), while the joint fit knew the cameras' relative poses far better.
+  std::map<std::pair<int, int>, Eigen::MatrixXd> model_cross_covariance;
 };
 
 struct MastFitResult {
@@ -91,12 +106,18 @@ struct MastFitResult {
   // covariance plus the uncertainty of the K_o models (their CameraModel::covariance, when they
   // carry one, as calib::fit_model's do) propagated to first order: ψ moves by D·δK_o with
   // D = -(JᵀJ)⁻¹ JᵀJ_K. With thousands of mast points the K_o part usually dominates.
+  // With refine_models the models are parameters with their priors, so their uncertainty is in
+  // `covariance` already, and covariance_total equals it.
   Eigen::Matrix<double, 6, 6> covariance_total = Eigen::Matrix<double, 6, 6>::Zero();
   double sigma0 = 0;  // sqrt(Σ r² / (2·inliers - free parameters)), r = residual / σ
   // Per camera: M = move(K_o, masthead_from_rover(ψ, cal_pan, cal_tilt)) (carries K_o's
-  // covariance rotated into the masthead frame), and its inlier residual statistics in pixels
+  // covariance rotated into the masthead frame; K_o as in model_in_rover), and its inlier residual statistics in pixels
   // (zero when a camera has no inliers).
   std::vector<camera::CameraModel> model_in_masthead;
+  // Per camera: K_o as the fit used it, in the rover frame of the camera calibration at its
+  // calibration joints (before the rig-pose correction): the input model, or with refine_models
+  // the refined one, which carries its covariance in the joint fit (scaled like `covariance`).
+  std::vector<camera::CameraModel> model_in_rover;
   // The rig-pose correction (identity unless refine_rig_pose): the corrected K_o is
   // camera::move_model(K_o, rig_correction); model_in_masthead is built from it.
   geometry::Rigid3 rig_correction = geometry::Rigid3::identity();

@@ -19,6 +19,7 @@ struct CalibrateArgs {
   std::string rig_pose = "refined";
   std::string boards = "auto";
   std::string joints = "auto";
+  std::string models = "auto";
   int threads = 0;
   bool no_peer = false, no_budget = false;
 };
@@ -96,6 +97,12 @@ void register_calibrate(CLI::App& app, std::function<int()>& run) {
                    "rig.json gives the encoders a reading noise (noise-free readings are exact on the built-in plans, whose\n"
                    "joints sit on encoder steps), fixed otherwise and with --params 4")
       ->check(CLI::IsMember({"auto", "refined", "fixed"}));
+  mast->add_option("--models", a.models,
+                   "refined: also fit the mast cameras' models, held to the camera calibration by its covariances (each\n"
+                   "model file's S, and cameras_covariance.json between cameras fitted together), so that the mast images\n"
+                   "refine them too; fixed: the models as calibrated (the paper's way); auto (default): refined with\n"
+                   "--params 6 when every mast camera has its S and its cross-covariance with the others")
+      ->check(CLI::IsMember({"auto", "refined", "fixed"}));
   mast->add_option("--threads", a.threads, "detection threads (0: all cores)")->check(CLI::NonNegativeNumber);
   mast->callback([&run, args] {
     run = [args] {
@@ -107,6 +114,7 @@ void register_calibrate(CLI::App& app, std::function<int()>& run) {
       r.refine_rig_pose = args->rig_pose == "refined";
       if (args->boards != "auto") r.refine_boards = args->boards == "refined";
       if (args->joints != "auto") r.refine_joints = args->joints == "refined";
+      if (args->models != "auto") r.refine_models = args->models == "refined";
       r.threads = args->threads;
       r.progress = true;
       harness::calibrate_mast(r);

@@ -1,5 +1,6 @@
 #include "harness/calibration.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -601,6 +602,20 @@ json calibrate_mast(const CalibrateMastRequest& req) {
     opt.joint_sigma_pan = joint_sigma_pan;
     opt.joint_sigma_tilt = joint_sigma_tilt;
   }
+  bool correlated = true;  // every pair of mast cameras has its cross-covariance
+  for (size_t i = 0; i < cams.size(); ++i) {
+    for (size_t j = 0; j < cams.size(); ++j) correlated = correlated && (i == j || cam_cal[i]->cross_covariance.count(cams[j].name) > 0);
+  }
+  const bool refine_models = req.refine_models.value_or(
+      req.params == 6 && correlated &&
+      std::all_of(cams.begin(), cams.end(), [](const calib::MastCamera& c) { return c.model_in_rover.covariance.has_value(); }));
+  opt.refine_models = refine_models;
+  for (size_t i = 0; refine_models && i < cams.size(); ++i) {
+    for (size_t j = i + 1; j < cams.size(); ++j) {
+      const auto c = cam_cal[i]->cross_covariance.find(cams[j].name);
+      if (c != cam_cal[i]->cross_covariance.end()) opt.model_cross_covariance[{static_cast<int>(i), static_cast<int>(j)}] = c->second;
+    }
+  }
   std::string why;
   const auto fit = calib::fit_mast(cams, mobs, priors, opt, &why);
   if (!fit) throw InputError(ds.dir.string(), 0, "mast", "mast calibration failed with " + std::to_string(mobs.size()) + " points: " + why);
@@ -650,6 +665,16 @@ json calibrate_mast(const CalibrateMastRequest& req) {
     report["joints"]["states"] = items_used.size();
     report["joints"]["correction_rms_mrad"] = vec_json(Eigen::Vector2d((sum2 / static_cast<double>(items_used.size())).cwiseSqrt() * 1e3));
     report["joints"]["correction_max_mrad"] = vec_json(Eigen::Vector2d(largest * 1e3));
+  }
+  report["models"] = {{"refined", refine_models}, {"cross_covariance", refine_models && !opt.model_cross_covariance.empty()}};
+  if (refine_models) {
+    // How far the mast images moved each model: its projections against the camera
+    // calibration's, over the grid of its image at 1-20 m, at the calibration joints.
+    json change = json::object();
+    for (size_t c = 0; c < cams.size(); ++c) {
+      change[cams[c].name] = score_projection(projector(fit->model_in_rover[c]), truth_grid(cams[c].model_in_rover, 9, 7)).rms_px;
+    }
+    report["models"]["change_rms_px"] = change;
   }
   report["boards"] = {{"refined", refine_boards}};
   if (refine_boards) {
@@ -775,6 +800,10 @@ json calibrate_mast(const CalibrateMastRequest& req) {
         (refine_joints ? "yes (sigma " + fmt(joint_sigma_pan * 1e3, 3) + " mrad, corrections rms " +
                              fmt(report["joints"]["correction_rms_mrad"][0], 3) + " / " +
                              fmt(report["joints"]["correction_rms_mrad"][1], 3) + " mrad)"
+                       : std::string("no")) +
+        "; camera models " +
+        (refine_models ? std::string("yes (held to the camera calibration's covariance") +
+                             (opt.model_cross_covariance.empty() ? "" : ", the cameras' cross-covariances included") + ")"
                        : std::string("no")) +
         ".\n\n";
   md += "| camera | residual rms x / y (px) | paper Table V x / y (px) |";

@@ -43,6 +43,15 @@ struct CalibrateMastRequest {
   // one the readings are exact on the built-in plans (every joint sits on an encoder step), and
   // freeing them only lets them absorb the detector's bias.
   std::optional<bool> refine_joints;
+  // The mast cameras' models fitted too, held to their camera calibration by its covariances
+  // (calib::MastFitOptions::refine_models: each model's S and, from cameras_covariance.json, the
+  // cross-covariances of the cameras fitted together); false: the models as calibrated (the
+  // paper's way). No value (auto): refined with 6 parameters when every mast camera's model has
+  // its S and its cross-covariance with every other mast camera. Without those the priors would
+  // let each camera's pose move by its survey's millimetres, independently of the others, while
+  // the camera calibration knew their relative poses far better: on the default datasets that
+  // made the mast error worse, not better.
+  std::optional<bool> refine_models;
   int threads = 0;
   bool progress = false;
 };

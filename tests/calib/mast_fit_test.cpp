@@ -823,5 +823,52 @@ TEST(MastFit, JointsAsParametersRemoveTheEncoderError) {
   EXPECT_NE(why.find("other readings"), std::string::npos) << why;
 }
 
+TEST(MastFit, ModelsAsParametersHeldToTheirCalibration) {
+  // K_o fitted to 0.3 px camera-calibration images (with their covariance), and mast images
+  // with 0.05 px noise: the mast images know the models better than their calibration does.
+  Scenario s = make_scenario({});
+  for (size_t k = 0; k < s.cameras.size(); ++k) {
+    const bool pancam = s.cameras[k].name.rfind("pancam", 0) == 0;
+    s.cameras[k].model_in_rover = calibrated_model(s.cameras[k].model_in_rover, pancam ? 5.0 : 3.0,
+                                                   pancam ? 10.0 : 6.0, 200 + k);
+    ASSERT_TRUE(s.cameras[k].model_in_rover.covariance) << k;
+  }
+  add_noise(s.obs, 0.05, 91);
+  std::string why;
+  MastFitOptions opt;
+  const auto held = fit_mast(s.cameras, s.obs, opt, &why);
+  ASSERT_TRUE(held) << why;
+  opt.refine_models = true;
+  const auto refined = fit_mast(s.cameras, s.obs, opt, &why);
+  ASSERT_TRUE(refined) << why;
+  print_fit("models held", *held, s.truth.mast);
+  print_fit("models refined", *refined, s.truth.mast);
+  const Score e_held = prediction_error(s, *held), e_refined = prediction_error(s, *refined);
+  const double x2 = chi2(*refined, s.truth.mast, 6);
+  std::printf("prediction rms: models held %.3f px, refined %.3f px; masthead models max %.3f -> %.3f px; "
+              "refined χ² %.2f, residual rms %.4f px\n", e_held.rms, e_refined.rms, masthead_model_error(s, *held),
+              masthead_model_error(s, *refined), x2, refined->residual_rms_px[0].norm() / std::sqrt(2.0));
+  EXPECT_LT(e_refined.rms, e_held.rms / 2);
+  EXPECT_LT(masthead_model_error(s, *refined), masthead_model_error(s, *held) / 2);
+  // The models' uncertainty is in the refined covariance: ψ within it (χ²(6) 99.99 % 27.86).
+  EXPECT_LT(x2, 27.86);
+  EXPECT_EQ(refined->covariance, refined->covariance_total);
+  // The residuals come down to the image noise (0.05 px per axis, 10 % for the σ estimate and dof).
+  for (size_t k = 0; k < s.cameras.size(); ++k) {
+    EXPECT_NEAR(refined->residual_rms_px[k].norm() / std::sqrt(2.0), 0.05, 0.005) << k;
+    ASSERT_TRUE(refined->model_in_rover[k].covariance) << k;
+    // The posterior is tighter than the prior on every diagonal element the prior has.
+    const Eigen::MatrixXd& prior = *s.cameras[k].model_in_rover.covariance;
+    const Eigen::MatrixXd& post = *refined->model_in_rover[k].covariance;
+    for (Eigen::Index i = 0; i < prior.rows(); ++i) EXPECT_LE(post(i, i), prior(i, i) * (1 + 1e-9)) << k << " " << i;
+  }
+  // A model without a covariance cannot be refined; the message names the camera.
+  std::vector<MastCamera> bare = s.cameras;
+  bare[1].model_in_rover.covariance.reset();
+  EXPECT_FALSE(fit_mast(bare, s.obs, opt, &why));
+  EXPECT_NE(why.find("'navcam_left'"), std::string::npos) << why;
+  EXPECT_NE(why.find("covariance"), std::string::npos) << why;
+}
+
 }  // namespace
 }  // namespace mastsim::calib

@@ -71,6 +71,21 @@ TEST_F(CalibrateCli, NoiseFreeRecoversTheMastAndTheModels) {
     EXPECT_LT(std::abs(mast_["truth"]["translation_error_mm"][i].get<double>()), 0.2) << i;
     EXPECT_LT(std::abs(mast_["truth"]["rotation_error_mrad"][i].get<double>()), 0.05) << i;
   }
+  // The models refined by the mast images too (--models refined): on noise-free data the mast
+  // images' detections refine them, and the mast projection error falls (measured: MEASURE).
+  EXPECT_FALSE(mast_["models"]["refined"].get<bool>());
+  const path refined = dir_ / "CAL-models";
+  must({"calibrate", "mast", (dir_ / "mast").string(), "--cameras", (dir_ / "CAL").string(), "--out", refined.string(),
+        "--models", "refined"});
+  const json mast_refined = read_json(refined / "mast_report.json");
+  EXPECT_TRUE(mast_refined["models"]["refined"].get<bool>());
+  for (const char* cam : {"navcam_left", "navcam_right"}) {
+    const double before = mast_["truth"]["projection_rms_px"][cam].get<double>();
+    const double after = mast_refined["truth"]["projection_rms_px"][cam].get<double>();
+    std::printf("%s: mast projection rms %.4f px with the models held, %.4f px refined\n", cam, before, after);
+    EXPECT_LT(after, before) << cam;
+    EXPECT_GT(mast_refined["models"]["change_rms_px"][cam].get<double>(), 0.0) << cam;
+  }
 }
 
 TEST_F(CalibrateCli, DefaultNoiseGivesTableVInForm) {
