@@ -140,8 +140,9 @@ std::vector<CalibratedCamera> read_camera_calibration(const fs::path& dir) {
   const fs::path cov_file = dir / "cameras_covariance.json";
   std::error_code ec;
   if (fs::is_regular_file(cov_file, ec)) {
-    const json cj = io::read_json_file(cov_file.string());
-    const JsonNode croot(cj, "", cov_file.string());
+    const std::string cov_name = cov_file.string();  // JsonNode keeps a reference to it
+    const json cj = io::read_json_file(cov_name);
+    const JsonNode croot(cj, "", cov_name);
     croot.require_object();
     if (croot.at("mastsim_covariance").integer(0, 1000) != kFormat) {
       croot.at("mastsim_covariance").fail("not a covariance file of this format version");

@@ -490,6 +490,21 @@ TEST(BoardFit, JointFitTiesAStereoPairByItsImages) {
     sum_joint += together.first + together.second;
     // Each camera's own residuals stay at the pixel noise.
     for (const auto& r : *joint) EXPECT_LT(r.fit.residual_rms_px.norm(), 0.02 * std::sqrt(2.0) * 1.2);
+    // The cross-covariances: one per camera, its own block the model's covariance, the pair's
+    // blocks each other's transpose (one covariance computation).
+    for (size_t c = 0; c < 2; ++c) {
+      ASSERT_EQ((*joint)[c].cross_covariance.size(), 2u);
+      EXPECT_EQ((*joint)[c].cross_covariance[c], (*joint)[c].fit.covariance);
+    }
+    EXPECT_EQ((*joint)[0].cross_covariance[1], (*joint)[1].cross_covariance[0].transpose());
+    // The survey's error moves the pair as one body: their centres' errors are correlated almost
+    // fully, axis by axis, which a prior on each camera alone would lose.
+    for (int i = 0; i < 3; ++i) {
+      const double corr = (*joint)[0].cross_covariance[1](i, i) /
+                          std::sqrt((*joint)[0].fit.covariance(i, i) * (*joint)[1].fit.covariance(i, i));
+      std::printf("    centre %c: left-right correlation %.4f\n", "xyz"[i], corr);
+      EXPECT_GT(corr, 0.9) << i;
+    }
   }
   // Fitted apart, each camera's pose carries its own share of the 2 mm survey error, which no one
   // frame transform removes: over the seeds, several times the joint error.

@@ -1,6 +1,8 @@
 // `mastsim calibrate cameras|mast` on small generated datasets (the Navcam pair: 8 camera-cal
 // items, 10 mast-cal items at two mast poses each, 8 spp), scored against their truth, and bad
 // datasets refused with exit 2.
+#include <cstdio>
+
 #include <nlohmann/json.hpp>
 
 #include "tests/cli/cli_util.hpp"
@@ -71,21 +73,33 @@ TEST_F(CalibrateCli, NoiseFreeRecoversTheMastAndTheModels) {
     EXPECT_LT(std::abs(mast_["truth"]["translation_error_mm"][i].get<double>()), 0.2) << i;
     EXPECT_LT(std::abs(mast_["truth"]["rotation_error_mrad"][i].get<double>()), 0.05) << i;
   }
-  // The models refined by the mast images too (--models refined): on noise-free data the mast
-  // images' detections refine them, and the mast projection error falls (measured: MEASURE).
-  EXPECT_FALSE(mast_["models"]["refined"].get<bool>());
-  const path refined = dir_ / "CAL-models";
-  must({"calibrate", "mast", (dir_ / "mast").string(), "--cameras", (dir_ / "CAL").string(), "--out", refined.string(),
-        "--models", "refined"});
-  const json mast_refined = read_json(refined / "mast_report.json");
-  EXPECT_TRUE(mast_refined["models"]["refined"].get<bool>());
+  // The models are refined by default (the camera calibration wrote every S and the pair's
+  // cross-covariance); held as calibrated (--models fixed) the mast projection error is five
+  // times larger (measured 0.0075 / 0.0077 px against 0.040 / 0.039 px).
+  EXPECT_TRUE(mast_["models"]["refined"].get<bool>());
+  EXPECT_TRUE(mast_["models"]["cross_covariance"].get<bool>());
+  const path held = dir_ / "CAL-models-fixed";
+  must({"calibrate", "mast", (dir_ / "mast").string(), "--cameras", (dir_ / "CAL").string(), "--out", held.string(),
+        "--models", "fixed"});
+  const json mast_held = read_json(held / "mast_report.json");
+  EXPECT_FALSE(mast_held["models"]["refined"].get<bool>());
   for (const char* cam : {"navcam_left", "navcam_right"}) {
-    const double before = mast_["truth"]["projection_rms_px"][cam].get<double>();
-    const double after = mast_refined["truth"]["projection_rms_px"][cam].get<double>();
-    std::printf("%s: mast projection rms %.4f px with the models held, %.4f px refined\n", cam, before, after);
-    EXPECT_LT(after, before) << cam;
-    EXPECT_GT(mast_refined["models"]["change_rms_px"][cam].get<double>(), 0.0) << cam;
+    const double refined = mast_["truth"]["projection_rms_px"][cam].get<double>();
+    const double fixed = mast_held["truth"]["projection_rms_px"][cam].get<double>();
+    std::printf("%s: mast projection rms %.4f px with the models refined, %.4f px held\n", cam, refined, fixed);
+    EXPECT_LT(refined, 0.5 * fixed) << cam;
+    EXPECT_GT(mast_["models"]["change_rms_px"][cam].get<double>(), 0.0) << cam;
   }
+
+  // A malformed cameras_covariance.json names the file and the field, and nothing is written.
+  const path cov = dir_ / "CAL" / "cameras_covariance.json";
+  json bad = read_json(cov);
+  bad["pairs"][0]["covariance"][3].erase(0);
+  clitest::write_text(cov, bad.dump(1));
+  const path out = dir_ / "CAL-bad";
+  const Result r = run({"calibrate", "mast", (dir_ / "mast").string(), "--cameras", (dir_ / "CAL").string(), "--out", out.string()});
+  clitest::expect_input_error(r, cov.string(), 0, "pairs[0].covariance[3]", false);
+  EXPECT_FALSE(fs::exists(out / "mast_report.json"));
 }
 
 TEST_F(CalibrateCli, DefaultNoiseGivesTableVInForm) {
@@ -101,6 +115,10 @@ TEST_F(CalibrateCli, DefaultNoiseGivesTableVInForm) {
     EXPECT_TRUE(c["opencv"]["truth"].contains("projection_rms_px_aligned")) << cam;
   }
   EXPECT_TRUE(mast_["rig_pose"]["refined"].get<bool>());
+  // The models are refined too, with the camera calibration's cross-covariances; not with 4 parameters.
+  EXPECT_TRUE(mast_["models"]["refined"].get<bool>());
+  EXPECT_TRUE(mast_["models"]["cross_covariance"].get<bool>());
+  EXPECT_FALSE(mast4_["models"]["refined"].get<bool>());
   // The items' joints are fitted (rig.json gives the encoders a reading noise), and come out
   // closer to their truth than the encoders read them (measured: 0.07 -> 0.03-0.04 mrad rms).
   EXPECT_TRUE(mast_["joints"]["refined"].get<bool>());
@@ -111,7 +129,7 @@ TEST_F(CalibrateCli, DefaultNoiseGivesTableVInForm) {
   }
   for (const char* cam : {"navcam_left", "navcam_right"}) {
     // Issue 5: the mast stage's frame-aligned projection rms over the whole joint range below
-    // 0.3 px (measured 0.21-0.23 px; with the readings held as exact, 0.71 px).
+    // 0.3 px (measured 0.081 / 0.084 px; with the readings held as exact, 0.74 px).
     EXPECT_LT(mast_["truth"]["projection_rms_px_aligned"][cam].get<double>(), 0.3) << cam;
     // Table V: six-parameter residuals about a pixel or less, four-parameter ones several times larger.
     const double r6 = std::hypot(mast_["residual_rms_px"][cam][0].get<double>(), mast_["residual_rms_px"][cam][1].get<double>());
@@ -125,15 +143,32 @@ TEST_F(CalibrateCli, DefaultNoiseGivesTableVInForm) {
   }
   EXPECT_TRUE(mast_["truth"].contains("rover_frame_error"));
   // The readings held as exact (--joints fixed, the paper's eq. 9-10): their 0.06 mrad errors pass
-  // into ψ, and the aligned error is about three times larger (measured 0.71 against 0.21 px).
+  // into ψ (and the models), and the aligned error is nine times larger (measured 0.74 against
+  // 0.08 px).
   const path held = dir_ / "CAL-held";
   must({"calibrate", "mast", (dir_ / "mast").string(), "--cameras", (dir_ / "CAL").string(), "--out", held.string(),
         "--joints", "fixed"});
   const json mast_held = read_json(held / "mast_report.json");
   EXPECT_FALSE(mast_held["joints"]["refined"].get<bool>());
   for (const char* cam : {"navcam_left", "navcam_right"}) {
+    std::printf("%s: aligned mast error %.3f px, %.3f px with the joints held\n", cam,
+                mast_["truth"]["projection_rms_px_aligned"][cam].get<double>(),
+                mast_held["truth"]["projection_rms_px_aligned"][cam].get<double>());
     EXPECT_GT(mast_held["truth"]["projection_rms_px_aligned"][cam].get<double>(),
               2 * mast_["truth"]["projection_rms_px_aligned"][cam].get<double>()) << cam;
+  }
+  // The models held as calibrated (--models fixed): the Navcams' calibration errors pass into ψ,
+  // and the aligned error is more than twice as large (measured 0.208 / 0.225 px against 0.081 /
+  // 0.084 px).
+  const path models_held = dir_ / "CAL-models-fixed";
+  must({"calibrate", "mast", (dir_ / "mast").string(), "--cameras", (dir_ / "CAL").string(), "--out", models_held.string(),
+        "--models", "fixed"});
+  const json mast_models_held = read_json(models_held / "mast_report.json");
+  for (const char* cam : {"navcam_left", "navcam_right"}) {
+    const double refined = mast_["truth"]["projection_rms_px_aligned"][cam].get<double>();
+    const double fixed = mast_models_held["truth"]["projection_rms_px_aligned"][cam].get<double>();
+    std::printf("%s: aligned mast error %.3f px with the models refined, %.3f px held\n", cam, refined, fixed);
+    EXPECT_LT(refined, 0.6 * fixed) << cam;
   }
 
   // Same inputs, same bytes out, whatever the thread count (the timing files aside): the whole
