@@ -868,6 +868,22 @@ TEST(MastFit, ModelsAsParametersHeldToTheirCalibration) {
   EXPECT_FALSE(fit_mast(bare, s.obs, opt, &why));
   EXPECT_NE(why.find("'navcam_left'"), std::string::npos) << why;
   EXPECT_NE(why.find("covariance"), std::string::npos) << why;
+  // So are cross-covariances of the wrong size or for a pair out of order.
+  MastFitOptions cross = opt;
+  cross.model_cross_covariance[{0, 1}] = Eigen::MatrixXd::Zero(18, 12);
+  EXPECT_FALSE(fit_mast(s.cameras, s.obs, cross, &why));
+  EXPECT_NE(why.find("must be 18 x 18"), std::string::npos) << why;
+  cross.model_cross_covariance.clear();
+  cross.model_cross_covariance[{1, 0}] = Eigen::MatrixXd::Zero(18, 18);
+  EXPECT_FALSE(fit_mast(s.cameras, s.obs, cross, &why));
+  EXPECT_NE(why.find("the first smaller"), std::string::npos) << why;
+  // A zero cross-covariance is the same prior as none: the same solution.
+  cross.model_cross_covariance.clear();
+  cross.model_cross_covariance[{0, 1}] = Eigen::MatrixXd::Zero(18, 18);
+  const auto zero = fit_mast(s.cameras, s.obs, cross, &why);
+  ASSERT_TRUE(zero) << why;
+  EXPECT_LT((zero->mast.translation - refined->mast.translation).norm(), 1e-9);
+  EXPECT_LT((zero->mast.rotation - refined->mast.rotation).norm(), 1e-9);
 }
 
 }  // namespace
