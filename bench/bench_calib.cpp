@@ -66,11 +66,20 @@ Problem make_problem(int shots_per_board) {
   return pr;
 }
 
-void fit_mast_bench(benchmark::State& state, int params, bool closed_form) {
-  const Problem pr = make_problem(static_cast<int>(state.range(0)));
+// With `models`, the cameras' models are refined too, each held to a diagonal prior (0.1 mm and
+// 0.1 mrad on C, A and O, 0.1 px on H and V, 1e-3 on ρ1, ρ2): the timing, not the prior, matters.
+void fit_mast_bench(benchmark::State& state, int params, bool closed_form, bool models = false) {
+  Problem pr = make_problem(static_cast<int>(state.range(0)));
   calib::MastFitOptions o;
   o.params = params;
   o.closed_form_start = closed_form;
+  o.refine_models = models;
+  for (auto& c : pr.cameras) {
+    Eigen::VectorXd sd = Eigen::VectorXd::Constant(c.model_in_rover.num_params(), 1e-4);
+    sd.segment<6>(6).setConstant(0.1);
+    if (sd.size() >= 18) sd.segment<3>(15) = Eigen::Vector3d(0, 1e-3, 1e-3);
+    c.model_in_rover.covariance = Eigen::MatrixXd(sd.cwiseAbs2().asDiagonal());
+  }
   if (params == 4) o.huber_px = 100;  // the 4-parameter misfit is systematic: keep every point
   int iterations = 0;
   for (auto _ : state) {
@@ -95,6 +104,7 @@ void closed_form_bench(benchmark::State& state) {
 BENCHMARK_CAPTURE(fit_mast_bench, six_params, 6, true)->Arg(1)->Arg(3)->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(fit_mast_bench, six_params_given_start, 6, false)->Arg(1)->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(fit_mast_bench, four_params, 4, true)->Arg(1)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(fit_mast_bench, six_params_models, 6, true, true)->Arg(1)->Arg(3)->Unit(benchmark::kMillisecond);
 BENCHMARK(closed_form_bench)->Arg(1)->Unit(benchmark::kMillisecond);
 
 }  // namespace
