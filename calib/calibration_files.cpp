@@ -28,6 +28,23 @@ camera::CameraModel model_at(const fs::path& dir, const JsonNode& n) {
   return camera::read_model_file(dir / rel);
 }
 
+// A calibration folder's JSON file, read, checked to be an object of this format version (its
+// field `key`). JsonNode keeps references to the text and the name, so they live here.
+struct JsonFile {
+  std::string name;
+  json j;
+  JsonNode root() const { return JsonNode(j, "", name); }
+};
+
+JsonFile read_versioned(const fs::path& path, const char* key, const std::string& what) {
+  JsonFile f{path.string(), {}};
+  f.j = io::read_json_file(f.name);
+  const JsonNode root = f.root();
+  root.require_object();
+  if (root.at(key).integer(0, 1000) != kFormat) root.at(key).fail("not " + what + " of this format version");
+  return f;
+}
+
 }  // namespace
 
 std::map<std::string, std::string> camera_calibration_files(const std::vector<CameraCalibration>& cameras,
@@ -109,13 +126,8 @@ std::map<std::string, std::string> mast_calibration_files(const CalibratedMast& 
 }
 
 std::vector<CalibratedCamera> read_camera_calibration(const fs::path& dir) {
-  const std::string file = (dir / "cameras.json").string();
-  const json j = io::read_json_file(file);
-  const JsonNode root(j, "", file);
-  root.require_object();
-  if (root.at("mastsim_calibration").integer(0, 1000) != kFormat) {
-    root.at("mastsim_calibration").fail("not a calibration file of this format version");
-  }
+  const JsonFile file = read_versioned(dir / "cameras.json", "mastsim_calibration", "a calibration file");
+  const JsonNode root = file.root();
   const JsonNode cams = root.at("cameras");
   cams.require_object();
   if (cams.size() == 0) cams.fail("must name at least one camera");
@@ -140,14 +152,8 @@ std::vector<CalibratedCamera> read_camera_calibration(const fs::path& dir) {
   const fs::path cov_file = dir / "cameras_covariance.json";
   std::error_code ec;
   if (fs::is_regular_file(cov_file, ec)) {
-    const std::string cov_name = cov_file.string();  // JsonNode keeps a reference to it
-    const json cj = io::read_json_file(cov_name);
-    const JsonNode croot(cj, "", cov_name);
-    croot.require_object();
-    if (croot.at("mastsim_covariance").integer(0, 1000) != kFormat) {
-      croot.at("mastsim_covariance").fail("not a covariance file of this format version");
-    }
-    const JsonNode pairs = croot.at("pairs");
+    const JsonFile cfile = read_versioned(cov_file, "mastsim_covariance", "a covariance file");
+    const JsonNode pairs = cfile.root().at("pairs");
     pairs.require_array();
     const auto camera_named = [&](const JsonNode& n) -> CalibratedCamera& {
       for (auto& c : out) {
@@ -179,11 +185,8 @@ std::vector<CalibratedCamera> read_camera_calibration(const fs::path& dir) {
 }
 
 CalibratedMast read_mast_calibration(const fs::path& dir) {
-  const std::string file = (dir / "mast.json").string();
-  const json j = io::read_json_file(file);
-  const JsonNode root(j, "", file);
-  root.require_object();
-  if (root.at("mastsim_mast").integer(0, 1000) != kFormat) root.at("mastsim_mast").fail("not a mast calibration file of this format version");
+  const JsonFile file = read_versioned(dir / "mast.json", "mastsim_mast", "a mast calibration file");
+  const JsonNode root = file.root();
   CalibratedMast m;
   m.params = root.at("params").integer(4, 6);
   if (m.params == 5) root.at("params").fail("must be 6 or 4");

@@ -407,14 +407,19 @@ CameraModel calibrated_model(const CameraModel& truth, double near, double far, 
   return fit ? fit->model : truth;
 }
 
-TEST(MastFit, NoisyWithCalibratedModelsAndFourParameterVariant) {
-  Scenario s = make_scenario({});
-  // Table II ranges: Pancam boards at ~5 and ~10 m, Navcam at ~3 and ~6 m.
+// Every camera's K_o replaced by calibrated_model at the paper's Table II ranges: Pancam boards at
+// ~5 and ~10 m, Navcam at ~3 and ~6 m (noise seeds seed, seed + 1, ...).
+void calibrate_models(Scenario& s, uint64_t seed) {
   for (size_t k = 0; k < s.cameras.size(); ++k) {
     const bool pancam = s.cameras[k].name.rfind("pancam", 0) == 0;
     s.cameras[k].model_in_rover = calibrated_model(s.cameras[k].model_in_rover, pancam ? 5.0 : 3.0,
-                                                   pancam ? 10.0 : 6.0, 100 + k);
+                                                   pancam ? 10.0 : 6.0, seed + k);
   }
+}
+
+TEST(MastFit, NoisyWithCalibratedModelsAndFourParameterVariant) {
+  Scenario s = make_scenario({});
+  calibrate_models(s, 100);
   add_noise(s.obs, 0.3, 77);
   std::string why;
   const auto r6 = fit_mast(s.cameras, s.obs, {}, &why);
@@ -827,12 +832,8 @@ TEST(MastFit, ModelsAsParametersHeldToTheirCalibration) {
   // K_o fitted to 0.3 px camera-calibration images (with their covariance), and mast images
   // with 0.05 px noise: the mast images know the models better than their calibration does.
   Scenario s = make_scenario({});
-  for (size_t k = 0; k < s.cameras.size(); ++k) {
-    const bool pancam = s.cameras[k].name.rfind("pancam", 0) == 0;
-    s.cameras[k].model_in_rover = calibrated_model(s.cameras[k].model_in_rover, pancam ? 5.0 : 3.0,
-                                                   pancam ? 10.0 : 6.0, 200 + k);
-    ASSERT_TRUE(s.cameras[k].model_in_rover.covariance) << k;
-  }
+  calibrate_models(s, 200);
+  for (const MastCamera& c : s.cameras) ASSERT_TRUE(c.model_in_rover.covariance) << c.name;
   add_noise(s.obs, 0.05, 91);
   std::string why;
   MastFitOptions opt;
