@@ -6,7 +6,8 @@
 //
 // Model. A camera's masthead-frame model is M = move(K_o, masthead_from_rover(ψ, pan_Ko, tilt_Ko))
 // and at the joints (pan, tilt) of an image its rover-frame model is move(M, rover_from_masthead(ψ,
-// pan, tilt)). The solver evaluates the same thing with K_o held fixed: a point X projects to
+// pan, tilt)). The solver evaluates the same thing with K_o kept in its frame (its parameters held,
+// or refined with MastFitOptions::refine_models): a point X projects to
 //   project(K_o, rover_from_masthead(ψ, pan_Ko, tilt_Ko) · masthead_from_rover(ψ, pan, tilt) · X)
 //   = project(K_o, R_m · G · R_mᵀ · (X - t) + t),   G = Rz(pan_Ko + po) Ry(tilt_Ko - tilt) Rz(-pan - po)
 // with R_m = Rx Ry Rz(θ) and po the pan offset. Consequences (pinned by the tests):
