@@ -50,13 +50,10 @@ using Psi = std::array<double, 12>;
 struct Params {
   std::vector<double> x;
   size_t num_boards = 0;
-  size_t models_at = 0;             // where the models begin
   std::vector<size_t> model_start;  // per camera, when the models are refined
   Params(const Psi& psi, const std::vector<BoardPrior>& boards, size_t joint_states,
          const std::vector<MastCamera>* models)
-      : x(12 + 6 * boards.size() + 2 * joint_states, 0.0),
-        num_boards(boards.size()),
-        models_at(x.size()) {
+      : x(12 + 6 * boards.size() + 2 * joint_states, 0.0), num_boards(boards.size()) {
     set_psi(psi);
     for (size_t b = 0; b < boards.size(); ++b) {
       const detail::BoardPoseBlock p = detail::pose_params(boards[b].rover_from_board);
@@ -75,7 +72,6 @@ struct Params {
   const double* pose(size_t b) const { return x.data() + 12 + 6 * b; }
   double* joint(size_t j) { return x.data() + 12 + 6 * num_boards + 2 * j; }
   const double* joint(size_t j) const { return x.data() + 12 + 6 * num_boards + 2 * j; }
-  bool refines_models() const { return !model_start.empty(); }
   double* model(size_t k) { return x.data() + model_start[k]; }
   const double* model(size_t k) const { return x.data() + model_start[k]; }
   Psi psi_values() const {
@@ -193,11 +189,12 @@ struct MastCost {
     res[1] = ((*r)[1] - T(q[1])) * T(inv_sigma);
     return true;
   }
-  // The residual through *model.
-  template <class T>
-  bool residual(const T* psi, const Vec3<T>& x, const T* d, T* res) const {
-    const Vec3<T> y = moved(psi, x, d);
-    return std::visit([&](const auto& m) { return project_residual(m.template cast<T>(), y, res); }, *model);
+  // The whitened residual at the blocks' values: pose null for a fixed point, d null for G at
+  // the readings, k (K_o's parameters) null for *model as given; false when the point has no image.
+  bool value(const double* psi, const double* pose, const double* d, const double* k, double* res) const {
+    const Vec3d y = moved(psi, pose ? detail::board_point(pose, p) : p, d);
+    return std::visit([&](const auto& m) { return k ? project_residual(with_params(m, k), y, res) : project_residual(m, y, res); },
+                      *model);
   }
   // X at the parameters x.
   Vec3d point(const Params& x) const { return board < 0 ? p : detail::board_point(x.pose(static_cast<size_t>(board)), p); }
@@ -208,11 +205,9 @@ struct MastCost {
   // The whitened residual at x, or no value when the point has no image.
   std::optional<Vec2d> eval(const Params& x) const {
     Vec2d r;
-    const double* k = model_params(x);
-    const bool ok = k ? std::visit([&](const auto& m) { return project_residual(with_params(m, k), moved(x.psi(), point(x), correction(x)), r.data()); },
-                                   *model)
-                      : residual(x.psi(), point(x), correction(x), r.data());
-    if (!ok) return std::nullopt;
+    if (!value(x.psi(), board < 0 ? nullptr : x.pose(static_cast<size_t>(board)), correction(x), model_params(x), r.data())) {
+      return std::nullopt;
+    }
     return r;
   }
   // Adds the residual to the problem: on (ψ, C), on the board's pose for a board point, on the
@@ -243,12 +238,7 @@ class ObservationCost final : public ceres::CostFunction {
     const int d_at = c_.joint >= 0 ? static_cast<int>(at++) : -1;
     const int k_at = c_.camera >= 0 ? static_cast<int>(at) : -1;
     const double* k = k_at >= 0 ? b[k_at] : nullptr;
-    if (!jac) {
-      const Vec3d x = pose_at >= 0 ? detail::board_point(b[pose_at], c_.p) : c_.p;
-      const Vec3d y = c_.moved(b[0], x, d_at >= 0 ? b[d_at] : nullptr);
-      return std::visit([&](const auto& m) { return k ? c_.project_residual(with_params(m, k), y, res) : c_.project_residual(m, y, res); },
-                        *c_.model);
-    }
+    if (!jac) return c_.value(b[0], pose_at >= 0 ? b[pose_at] : nullptr, d_at >= 0 ? b[d_at] : nullptr, k, res);
     // y and its derivatives by ψ, C (0-11), the pose (12-17) and the joint correction (18-19).
     using J = ceres::Jet<double, 20>;
     std::array<J, 12> psi;
@@ -658,8 +648,8 @@ std::optional<Eigen::MatrixXd> jacobian_of(ceres::Problem& problem, const std::v
 }
 
 // Observability of ψ from the Jacobian (free parameters of (ψ, C), then `boards` board poses,
-// then `joints` joint corrections, then the refined models' tangent coordinates): empty when fine, else a description of the free direction.
-// `models`: the names of the refined models' tangent coordinates, in the columns' order. When
+// then `joints` joint corrections, then the refined models' tangent coordinates): empty when
+// fine, else a description of the free direction. `models`: the names of the refined models' tangent coordinates, in the columns' order. When
 // observable, also the covariance (JᵀJ)⁻¹ of the columns' parameters, from the same QR of the
 // column-scaled J (the columns span metres, radians, unit vectors and pixels: unscaled, JᵀJ
 // of a well-determined problem can look singular to double precision).

@@ -112,8 +112,8 @@ struct MastFitResult {
   Eigen::Matrix<double, 6, 6> covariance_total = Eigen::Matrix<double, 6, 6>::Zero();
   double sigma0 = 0;  // sqrt(Σ r² / (2·inliers - free parameters)), r = residual / σ
   // Per camera: M = move(K_o, masthead_from_rover(ψ, cal_pan, cal_tilt)) (carries K_o's
-  // covariance rotated into the masthead frame; K_o as in model_in_rover), and its inlier residual statistics in pixels
-  // (zero when a camera has no inliers).
+  // covariance rotated into the masthead frame; K_o as in model_in_rover), and its inlier
+  // residual statistics in pixels (zero when a camera has no inliers).
   std::vector<camera::CameraModel> model_in_masthead;
   // Per camera: K_o as the fit used it, in the rover frame of the camera calibration at its
   // calibration joints (before the rig-pose correction): the input model, or with refine_models

@@ -51,6 +51,16 @@ class CalibrateCli : public CliTest {
       EXPECT_TRUE(fs::is_regular_file(dir_ / "CAL" / f)) << f;
     }
   }
+  // The mast calibration again on the mast dataset and CAL, into dir_/out with the extra flags;
+  // its report.
+  json mast_again(const std::string& out, const std::vector<std::string>& flags) {
+    std::vector<std::string> args = {"calibrate", "mast", (dir_ / "mast").string(), "--cameras", (dir_ / "CAL").string(),
+                                     "--out", (dir_ / out).string()};
+    args.insert(args.end(), flags.begin(), flags.end());
+    const Result r = run(args);
+    EXPECT_EQ(r.status, 0) << r.err;
+    return read_json(dir_ / out / "mast_report.json");
+  }
   json cameras_, mast_, mast4_;
 };
 
@@ -74,14 +84,11 @@ TEST_F(CalibrateCli, NoiseFreeRecoversTheMastAndTheModels) {
     EXPECT_LT(std::abs(mast_["truth"]["rotation_error_mrad"][i].get<double>()), 0.05) << i;
   }
   // The models are refined by default (the camera calibration wrote every S and the pair's
-  // cross-covariance); held as calibrated (--models fixed) the mast projection error is five
-  // times larger (measured 0.0075 / 0.0077 px against 0.040 / 0.039 px).
+  // cross-covariance); held as calibrated (--models fixed) the mast projection error is more
+  // than twice as large (measured five times: 0.0075 / 0.0077 px against 0.040 / 0.039 px).
   EXPECT_TRUE(mast_["models"]["refined"].get<bool>());
   EXPECT_TRUE(mast_["models"]["cross_covariance"].get<bool>());
-  const path held = dir_ / "CAL-models-fixed";
-  must({"calibrate", "mast", (dir_ / "mast").string(), "--cameras", (dir_ / "CAL").string(), "--out", held.string(),
-        "--models", "fixed"});
-  const json mast_held = read_json(held / "mast_report.json");
+  const json mast_held = mast_again("CAL-models-fixed", {"--models", "fixed"});
   EXPECT_FALSE(mast_held["models"]["refined"].get<bool>());
   for (const char* cam : {"navcam_left", "navcam_right"}) {
     const double refined = mast_["truth"]["projection_rms_px"][cam].get<double>();
@@ -145,10 +152,7 @@ TEST_F(CalibrateCli, DefaultNoiseGivesTableVInForm) {
   // The readings held as exact (--joints fixed, the paper's eq. 9-10): their 0.06 mrad errors pass
   // into ψ (and the models), and the aligned error is nine times larger (measured 0.74 against
   // 0.08 px).
-  const path held = dir_ / "CAL-held";
-  must({"calibrate", "mast", (dir_ / "mast").string(), "--cameras", (dir_ / "CAL").string(), "--out", held.string(),
-        "--joints", "fixed"});
-  const json mast_held = read_json(held / "mast_report.json");
+  const json mast_held = mast_again("CAL-held", {"--joints", "fixed"});
   EXPECT_FALSE(mast_held["joints"]["refined"].get<bool>());
   for (const char* cam : {"navcam_left", "navcam_right"}) {
     std::printf("%s: aligned mast error %.3f px, %.3f px with the joints held\n", cam,
@@ -160,10 +164,7 @@ TEST_F(CalibrateCli, DefaultNoiseGivesTableVInForm) {
   // The models held as calibrated (--models fixed): the Navcams' calibration errors pass into ψ,
   // and the aligned error is more than twice as large (measured 0.208 / 0.225 px against 0.081 /
   // 0.084 px).
-  const path models_held = dir_ / "CAL-models-fixed";
-  must({"calibrate", "mast", (dir_ / "mast").string(), "--cameras", (dir_ / "CAL").string(), "--out", models_held.string(),
-        "--models", "fixed"});
-  const json mast_models_held = read_json(models_held / "mast_report.json");
+  const json mast_models_held = mast_again("CAL-models-fixed", {"--models", "fixed"});
   for (const char* cam : {"navcam_left", "navcam_right"}) {
     const double refined = mast_["truth"]["projection_rms_px_aligned"][cam].get<double>();
     const double fixed = mast_models_held["truth"]["projection_rms_px_aligned"][cam].get<double>();
