@@ -72,9 +72,8 @@ std::optional<OpenCvCalibration> opencv_calibrate(const io::Dataset& ds, const D
   out.views = static_cast<int>(object.size());
   cv::Mat k, dist;
   std::vector<cv::Mat> rvecs, tvecs;
-  const int model_flags = cal.spec.kind == camera::ModelKind::cahvore ? cv::CALIB_RATIONAL_MODEL : 0;
   try {
-    out.rms_px = cv::calibrateCamera(object, image, cv::Size(cal.spec.width, cal.spec.height), k, dist, rvecs, tvecs, model_flags,
+    out.rms_px = cv::calibrateCamera(object, image, cv::Size(cal.spec.width, cal.spec.height), k, dist, rvecs, tvecs, 0,
                                      cv::TermCriteria(cv::TermCriteria::COUNT + cv::TermCriteria::EPS, 100, 1e-12));
   } catch (const cv::Exception& e) {
     return fail(std::string("calibrateCamera failed: ") + e.what());
@@ -110,7 +109,7 @@ std::optional<OpenCvCalibration> opencv_calibrate(const io::Dataset& ds, const D
     const cv::Vec3d shift = r * cv::Vec3d(centre.x, centre.y, centre.z);
     std::vector<cv::Mat> rv{cv::Mat(rvec)}, tv{cv::Mat(tvec + shift)};
     out.rms_px = cv::calibrateCamera(obj3, img3, cv::Size(cal.spec.width, cal.spec.height), k, dist, rv, tv,
-                                     cv::CALIB_USE_INTRINSIC_GUESS | model_flags,
+                                     cv::CALIB_USE_INTRINSIC_GUESS,
                                      cv::TermCriteria(cv::TermCriteria::COUNT + cv::TermCriteria::EPS, 200, 1e-12));
     rvec = cv::Vec3d(rv[0]);
     cv::Rodrigues(rvec, r);
@@ -119,7 +118,7 @@ std::optional<OpenCvCalibration> opencv_calibrate(const io::Dataset& ds, const D
     return fail(std::string("OpenCV failed: ") + e.what());
   }
   out.k = cv::Matx33d(k);
-  for (int i = 0; i < static_cast<int>(dist.total()) && i < 8; ++i) out.dist[i] = dist.at<double>(i);
+  for (int i = 0; i < 5; ++i) out.dist[i] = dist.at<double>(i);
   out.cam_from_rover = from_rvec(rvec, tvec);
   double sum = 0;
   int n = 0;

@@ -1,9 +1,7 @@
 #pragma once
 // The peer a reader knows: OpenCV's calibrateCamera (Zhang's method; pinhole with radial k1, k2, k3
 // and tangential p1, p2 distortion) on exactly the detections the CAHVOR fit uses, one view per
-// board image. For a wide-angle camera (CAHVORE in the dataset) the radial part is OpenCV's
-// rational model (k4, k5, k6 too, CALIB_RATIONAL_MODEL): with k1-k3 alone the fit diverged on the
-// 120-degree Hazcams (hundreds of thousands of pixels against truth). Its camera pose in the rover frame then comes from solvePnP on all the camera's
+// board image. Its camera pose in the rover frame then comes from solvePnP on all the camera's
 // rover-frame dots with those intrinsics, so it can be scored against truth like our models.
 // OpenCV's pixel convention is ours: (0,0) is the centre of the top-left pixel.
 #include <optional>
@@ -17,7 +15,7 @@ namespace mastsim::calib {
 
 struct OpenCvCalibration {
   cv::Matx33d k = cv::Matx33d::eye();
-  cv::Vec<double, 8> dist{0, 0, 0, 0, 0, 0, 0, 0};  // k1, k2, p1, p2, k3, and k4, k5, k6 (rational model)
+  cv::Vec<double, 5> dist{0, 0, 0, 0, 0};  // k1, k2, p1, p2, k3
   Rigid3 cam_from_rover;
   double rms_px = 0;  // calibrateCamera's reprojection rms (its own board poses)
   double pnp_rms_px = 0;  // with the rover-frame pose

@@ -204,10 +204,7 @@ json calibrate_cameras(const CalibrateCamerasRequest& req) {
     for (size_t i = 0; i < cals.size(); ++i) {
       std::string why;
       peers[i] = calib::opencv_calibrate(ds, obs, cals[i], &why);
-      const bool rational = cals[i].spec.kind == camera::ModelKind::cahvore;  // as calib::opencv_calibrate fits it
-      json pj = {{"model", std::string(rational ? "pinhole k1 k2 p1 p2 k3 k4 k5 k6 (cv::calibrateCamera, CALIB_RATIONAL_MODEL)"
-                                                : "pinhole k1 k2 p1 p2 k3 (cv::calibrateCamera)") +
-                               ", pose by cv::solvePnP on the rover-frame dots"}};
+      json pj = {{"model", "pinhole k1 k2 p1 p2 k3 (cv::calibrateCamera), pose by cv::solvePnP on the rover-frame dots"}};
       if (peers[i]) {
         const auto& p = *peers[i];
         pj["views"] = p.views;
