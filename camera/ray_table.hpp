@@ -19,7 +19,7 @@
 // Stated accuracy: the table ray and the exact unprojection (unproject()) agree to 1e-6 px of
 // reprojection and 1e-9 rad of direction over the whole image for CAHV, CAHVOR and CAHVORE
 // (perspective, fish-eye and general), for realistic random models (camera/random_model.hpp) and
-// the flight models in ../shared/ref/flight-models (tests/camera/ray_table_test.cpp; measured at
+// the flight models in data/flight-models (tests/camera/ray_table_test.cpp; measured at
 // most 2e-10 px for random and 2e-9 px for flight models, docs/camera.md). measure_error() reports
 // it for any model.
 #include <algorithm>

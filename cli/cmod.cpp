@@ -41,7 +41,7 @@ void register_cmod(CLI::App& app, std::function<int()>& run) {
   auto args = std::make_shared<CmodArgs>();
   CmodArgs& a = *args;
   CLI::App* cmod = app.add_subcommand(
-      "cmod", "Camera-model tools.\nExample:\n  mastsim cmod info ../shared/ref/flight-models/k10_black_left.cahvor");
+      "cmod", "Camera-model tools.\nExample:\n  mastsim cmod info data/flight-models/k10_black_left.cahvor");
   cmod->require_subcommand(1);
 
   CLI::App* project = cmod->add_subcommand(

@@ -5,8 +5,7 @@
 set -euo pipefail
 BUILD=${1:-build}
 M="$BUILD/mastsim"
-FLIGHT="$(cd "$(dirname "$0")/.." && pwd)/../shared/ref/flight-models"
-[[ -d "$FLIGHT" ]] || FLIGHT="$(cd "$(dirname "$0")/.." && pwd)/tests/data/flight"
+FLIGHT="$(cd "$(dirname "$0")/.." && pwd)/data/flight-models"
 OUT=out/demo
 mkdir -p "$OUT"
 step() { echo "== $*" >&2; }

@@ -72,7 +72,7 @@ TEST(ModelFile, WritesWhatJplReadersLookFor) {
 }
 
 TEST(ModelFile, ReadsEveryFlightModel) {
-  const std::filesystem::path dir = std::filesystem::path(MASTSIM_SHARED_DIR) / "ref/flight-models";
+  const std::filesystem::path dir = std::filesystem::path(MASTSIM_SOURCE_DIR) / "data/flight-models";
   int n = 0;
   for (const auto& entry : std::filesystem::directory_iterator(dir)) {
     if (entry.path().extension() == ".md") continue;

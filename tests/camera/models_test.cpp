@@ -1,5 +1,5 @@
 // Property tests of CAHV / CAHVOR / CAHVORE over many random realistic models, and the worked
-// example of ../shared/ref/cahvor.md §7.2.
+// example of docs/ref/cahvor.md §7.2.
 #include <gtest/gtest.h>
 
 #include "camera/cahvore.hpp"
@@ -187,7 +187,7 @@ TEST(Models, FlightModelsRoundTrip) {
   // and inverse formulas are exact inverses only for a unit O (λ = d - ωO is then ⊥ O), so: with
   // O normalised the round trip holds to kRoundTripPx; as written, the gap is what |O| ≠ 1 costs
   // (largest, 5e-3 px, at the corners of the M2020 fish-eye Navcam with |O| - 1 = 7.6e-6).
-  const std::filesystem::path dir = std::filesystem::path(MASTSIM_SHARED_DIR) / "ref/flight-models";
+  const std::filesystem::path dir = std::filesystem::path(MASTSIM_SOURCE_DIR) / "data/flight-models";
   int files = 0;
   for (const auto& entry : std::filesystem::directory_iterator(dir)) {
     const auto ext = entry.path().extension();

@@ -5,7 +5,7 @@ Run (mrcal is importable only with the system interpreter):
 
     /usr/bin/python3 tests/camera/mrcal_crosscheck.py --mastsim /path/to/mastsim
 
-What is checked (see ../shared/ref/cahvor.md, sections 3, 4, 7.3 and 8):
+What is checked (see docs/ref/cahvor.md, sections 3, 4, 7.3 and 8):
 
 * Direction A (mrcal writes, mastsim reads). Seeded random but realistic models -- CAHV
   (LENSMODEL_PINHOLE), CAHVOR (LENSMODEL_CAHVOR) and CAHVORE with E = 0 for linearity 1, 0 and
@@ -26,7 +26,7 @@ What is checked (see ../shared/ref/cahvor.md, sections 3, 4, 7.3 and 8):
   `--mrcal22`, so types 1/2 come out as `CAHVORE3,<L> = general`); mrcal must read OUT as the same
   lens model, and mrcal's projection of the same points through OUT (rigid step from OUT's numbers,
   lens model from mrcal's reader) must agree with mastsim's projection of the original file.
-* Real flight models in ../shared/ref/flight-models/*.cahvor (CAHV and CAHVOR). They are slightly
+* Real flight models in data/flight-models/*.cahvor (CAHV and CAHVOR). They are slightly
   skewed (Theta != -90 deg) and |A|, |O| != 1, which mrcal's own extrinsics cannot represent, so
   the rigid step is done here as cahvor.md section 8 says (p_cam = M^T (p - C), M = [H' V' A] from
   the internal-parameter formulas of section 2.3) and mrcal gets only the lens model (fx = hs,
@@ -87,7 +87,7 @@ THETA_MAX = 1.40
 THETA_L_MARGIN = 0.15
 
 FLIGHT_DIR = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__file__)),
-                                           '..', '..', '..', 'shared', 'ref', 'flight-models'))
+                                           '..', '..', 'data', 'flight-models'))
 
 
 class CheckError(Exception):

@@ -75,7 +75,7 @@ TEST(RayTable, StatedErrorHoldsForEveryKind) {
 TEST(RayTable, StatedErrorHoldsForFlightModels) {
   // Real models: skewed, |A| and |O| up to 4e-4 from 1 (the table's normalisation g covers a
   // non-unit O exactly), CAHVORE fish-eyes with pupil terms, C up to 3.4e6 m from the origin.
-  const std::filesystem::path dir = std::filesystem::path(MASTSIM_SHARED_DIR) / "ref/flight-models";
+  const std::filesystem::path dir = std::filesystem::path(MASTSIM_SOURCE_DIR) / "data/flight-models";
   int files = 0;
   for (const auto& entry : std::filesystem::directory_iterator(dir)) {
     const auto ext = entry.path().extension();

@@ -26,7 +26,7 @@ namespace fs = std::filesystem;
 
 inline const fs::path kBadDir = fs::path(MASTSIM_SOURCE_DIR) / "tests" / "data" / "bad_models";
 inline const fs::path kGoodDir = fs::path(MASTSIM_SOURCE_DIR) / "tests" / "data" / "good_models";
-inline const fs::path kFlightDir = fs::path(MASTSIM_SHARED_DIR) / "ref" / "flight-models";
+inline const fs::path kFlightDir = fs::path(MASTSIM_SOURCE_DIR) / "data" / "flight-models";
 // The CAHVOR model of cahvor.md section 7.2; every committed bad file is this with one defect.
 inline const fs::path kExample = kGoodDir / "example.cahvor";
 inline const fs::path kExampleCahvore = kGoodDir / "example.cahvore";
