@@ -8,6 +8,7 @@
 #include "cli/commands.hpp"
 #include "core/error.hpp"
 #include "core/version.hpp"
+#include "render/embree_device.hpp"
 
 int main(int argc, char** argv) {
   // Ceres logs through glog: keep its warnings (a trial step that left a point without an image,
@@ -36,6 +37,8 @@ int main(int argc, char** argv) {
     return 2;
   }
   try {
+    // A bad MASTSIM_EMBREE_ISA is refused before any command writes anything.
+    mastsim::render::forced_embree_isa();
     return run ? run() : 2;
   } catch (const mastsim::InputError& e) {
     std::cerr << "mastsim: " << e.what() << "\n";

@@ -71,8 +71,13 @@ void register_render(CLI::App& app, std::function<int()>& run) {
   CLI::App* brender = bench->add_subcommand(
       "render",
       "Renderer rays per second against a bare Embree loop on the same rays, and the time of one full frame.\n"
-      "Example:\n  mastsim bench render --camera navcam_left --tilt -0.35");
+      "MASTSIM_EMBREE_ISA=sse2|sse4.2|avx|avx2|avx512 forces Embree's kernels (docs/render.md).\n"
+      "Example:\n  mastsim bench render --camera navcam_left --tilt -0.35\n"
+      "  MASTSIM_EMBREE_ISA=avx2 mastsim bench render --camera navcam_left");
   add_common(brender, *bargs);
+  brender->add_option("--packet-width", bargs->req.options.packet_width,
+                      "rays per Embree packet: 4, 8 or 16 (default: the native width of the ISA Embree runs)")
+      ->check(CLI::IsMember({4, 8, 16}));
   brender->callback([&run, bargs] {
     run = [bargs] {
       RenderArgs& r = *bargs;

@@ -9,6 +9,7 @@
 #include "harness/progress.hpp"
 #include "harness/rig_tools.hpp"
 #include "io/image_io.hpp"
+#include "render/embree_device.hpp"
 
 namespace mastsim::harness {
 namespace {
@@ -108,7 +109,14 @@ nlohmann::json bench_render(const RenderRequest& req) {
     frame_s = std::min(frame_s, seconds_since(t0));
   }
   const double renderer_rays = static_cast<double>(f.primary_rays + f.shadow_rays);
-  return {{"renderer_rays_per_s", renderer_rays / renderer_s},
+  // The ISA Embree runs: the forced one, or the best this CPU has (Debian's Embree is built for
+  // every x86 target up to AVX-512, and picks the best the CPU runs).
+  const std::string forced = render::forced_embree_isa();
+  const std::vector<std::string> isas = render::cpu_embree_isas();
+  return {{"embree_isa", forced.empty() ? (isas.empty() ? std::string("unknown") : isas.back()) : forced},
+          {"embree_isa_forced", !forced.empty()},
+          {"packet_width", req.options.packet_width == 0 ? world.packet_width() : req.options.packet_width},
+          {"renderer_rays_per_s", renderer_rays / renderer_s},
           {"embree_rays_per_s", static_cast<double>(bare_rays) / bare_s},
           {"renderer_fraction_of_embree", (renderer_rays / renderer_s) / (static_cast<double>(bare_rays) / bare_s)},
           {"frame_s", frame_s},

@@ -178,8 +178,34 @@ class Shader {
 // about 1e-7 of the distance.
 double shadow_offset(double t) { return 1e-4 + 2e-6 * t; }
 
-// Lane i of a 16-wide packet: a ray from `org` (camera-centred frame) along `dir`, unbounded.
-void set_lane(RTCRay16& r, int i, const Vec3d& org, const Vec3d& dir) {
+// Embree's packet types and calls for a packet width W (4, 8 or 16).
+template <int W>
+struct Packet;
+template <>
+struct Packet<4> {
+  using Ray = RTCRay4;
+  using RayHit = RTCRayHit4;
+  static void intersect(const int* v, RTCScene s, RTCIntersectContext* c, RayHit* r) { rtcIntersect4(v, s, c, r); }
+  static void occluded(const int* v, RTCScene s, RTCIntersectContext* c, Ray* r) { rtcOccluded4(v, s, c, r); }
+};
+template <>
+struct Packet<8> {
+  using Ray = RTCRay8;
+  using RayHit = RTCRayHit8;
+  static void intersect(const int* v, RTCScene s, RTCIntersectContext* c, RayHit* r) { rtcIntersect8(v, s, c, r); }
+  static void occluded(const int* v, RTCScene s, RTCIntersectContext* c, Ray* r) { rtcOccluded8(v, s, c, r); }
+};
+template <>
+struct Packet<16> {
+  using Ray = RTCRay16;
+  using RayHit = RTCRayHit16;
+  static void intersect(const int* v, RTCScene s, RTCIntersectContext* c, RayHit* r) { rtcIntersect16(v, s, c, r); }
+  static void occluded(const int* v, RTCScene s, RTCIntersectContext* c, Ray* r) { rtcOccluded16(v, s, c, r); }
+};
+
+// Lane i of a packet: a ray from `org` (camera-centred frame) along `dir`, unbounded.
+template <class Ray>
+void set_lane(Ray& r, int i, const Vec3d& org, const Vec3d& dir) {
   r.org_x[i] = static_cast<float>(org.x());
   r.org_y[i] = static_cast<float>(org.y());
   r.org_z[i] = static_cast<float>(org.z());
@@ -194,40 +220,58 @@ void set_lane(RTCRay16& r, int i, const Vec3d& org, const Vec3d& dir) {
   r.flags[i] = 0;
 }
 
+// Lane i of a packet, inactive: Embree's packet kernels narrower than the call (a 16-wide call
+// served by 8-wide AVX2 kernels) and its coherent traversal read every lane, valid or not, and its
+// debug assertions (on in Debian's build) require each to be a well-formed ray. So an inactive
+// lane is an empty interval (tnear 0 > tfar -inf) on a finite ray, hitting nothing.
+template <class Ray>
+void clear_lane(Ray& r, int i) {
+  set_lane(r, i, Vec3d::Zero(), Vec3d::UnitZ());
+  r.tfar[i] = -kInf;
+  r.mask[i] = 0;
+}
+
 struct PacketResult {
   float radiance[16];
   unsigned geom[16];
 };
 
+template <int W>
 class Tracer {
  public:
+  using P = Packet<W>;
+
   Tracer(const World& w, const camera::RayTable& table, bool shadows)
       : world_(w), table_(table), shader_(w), shadows_(shadows) {
     rtcInitIntersectContext(&ctx_);
     ctx_.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;  // a packet holds the samples of one pixel
   }
 
-  // Traces up to 16 samples; shading == false traces the same rays without any shading (bare).
+  // Traces up to W samples; shading == false traces the same rays without any shading (bare).
   void trace(const Sample* s, int n, PacketResult& out, uint64_t& primary, uint64_t& shadow, bool shading) {
-    alignas(64) int valid[16];
-    alignas(64) RTCRayHit16 rh;
-    Vec3d org[16], dir[16];
-    for (int i = 0; i < 16; ++i) {
+    alignas(64) int valid[W];
+    alignas(64) typename P::RayHit rh;
+    Vec3d org[W], dir[W];
+    for (int i = 0; i < W; ++i) {
       valid[i] = 0;
       out.radiance[i] = 0;
       out.geom[i] = 0;
-      if (i >= n) continue;
-      if (!load(s[i].x, s[i].y, rh, i, org[i], dir[i])) continue;
-      valid[i] = -1;
-      ++primary;
+      if (i < n && load(s[i].x, s[i].y, rh, i, org[i], dir[i])) {
+        valid[i] = -1;
+        ++primary;
+      } else {
+        clear(rh, i);
+      }
     }
-    rtcIntersect16(valid, world_.handle(), &ctx_, &rh);
+    P::intersect(valid, world_.handle(), &ctx_, &rh);
 
-    alignas(64) int svalid[16];
-    alignas(64) RTCRay16 sr;
-    float lit[16], base[16];
-    for (int i = 0; i < 16; ++i) {
+    alignas(64) int svalid[W];
+    alignas(64) typename P::Ray sr;
+    float lit[W], base[W];
+    bool any = false;
+    for (int i = 0; i < W; ++i) {
       svalid[i] = 0;
+      clear_lane(sr, i);
       if (!valid[i]) continue;
       const unsigned g = rh.hit.geomID[i];
       if (g == RTC_INVALID_GEOMETRY_ID) {
@@ -259,34 +303,37 @@ class Tracer {
       const Vec3d so = p + shadow_offset(rh.ray.tfar[i]) * nrm;
       svalid[i] = -1;
       set_lane(sr, i, so, shader_.to_sun());
+      any = true;
       ++shadow;
     }
-    bool any = false;
-    for (int i = 0; i < 16; ++i) any = any || svalid[i];
     if (!any) return;
-    rtcOccluded16(svalid, world_.handle(), &ctx_, &sr);
+    P::occluded(svalid, world_.handle(), &ctx_, &sr);
     if (!shading) return;
-    for (int i = 0; i < 16; ++i) {
+    for (int i = 0; i < W; ++i) {
       if (svalid[i] && sr.tfar[i] >= 0) out.radiance[i] += lit[i];  // occluded rays get tfar = -inf
     }
   }
 
-  // The pixel-centre rays of up to 16 pixels (x0 .. x0+n-1 of row y), as one coherent packet:
+  // The pixel-centre rays of up to W pixels (x0 .. x0+n-1 of row y), as one coherent packet:
   // object ids and exact ranges. shading == false: the same rays, bare (no surface evaluation).
   void centres(int x0, int y, int n, float* depth, uint16_t* id, uint64_t& rays, bool shading) {
-    alignas(64) int valid[16];
-    alignas(64) RTCRayHit16 rh;
-    Vec3d org[16], dir[16];
-    for (int i = 0; i < 16; ++i) {
+    alignas(64) int valid[W];
+    alignas(64) typename P::RayHit rh;
+    Vec3d org[W], dir[W];
+    for (int i = 0; i < W; ++i) {
       valid[i] = 0;
-      if (i >= n) continue;
-      depth[i] = kInf;
-      id[i] = 0;
-      if (!load(x0 + i, y, rh, i, org[i], dir[i])) continue;
-      valid[i] = -1;
-      ++rays;
+      if (i < n) {
+        depth[i] = kInf;
+        id[i] = 0;
+      }
+      if (i < n && load(x0 + i, y, rh, i, org[i], dir[i])) {
+        valid[i] = -1;
+        ++rays;
+      } else {
+        clear(rh, i);
+      }
     }
-    rtcIntersect16(valid, world_.handle(), &ctx_, &rh);
+    P::intersect(valid, world_.handle(), &ctx_, &rh);
     if (!shading) return;
     for (int i = 0; i < n; ++i) {
       const unsigned g = rh.hit.geomID[i];
@@ -301,14 +348,21 @@ class Tracer {
 
  private:
   // The exact ray of pixel (x, y) into lane i, camera-centred; false where the model has none.
-  bool load(double x, double y, RTCRayHit16& rh, int i, Vec3d& org, Vec3d& dir) const {
+  bool load(double x, double y, typename P::RayHit& rh, int i, Vec3d& org, Vec3d& dir) const {
     camera::Ray ray;
     if (!table_.lookup(x, y, ray)) return false;
     org = ray.origin - world_.origin();
     dir = ray.direction;
     set_lane(rh.ray, i, org, dir);
     rh.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
+    rh.hit.instID[0][i] = RTC_INVALID_GEOMETRY_ID;
     return true;
+  }
+
+  static void clear(typename P::RayHit& rh, int i) {
+    clear_lane(rh.ray, i);
+    rh.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
+    rh.hit.instID[0][i] = RTC_INVALID_GEOMETRY_ID;
   }
 
   const World& world_;
@@ -324,6 +378,9 @@ void check_options(const camera::CameraModel& m, const RenderOptions& o) {
   if (!m.has_size()) throw std::invalid_argument("the camera model has no image size");
   if (o.spp < 1 || o.spp > 1024) throw std::invalid_argument("spp must be from 1 to 1024");
   if (o.threads < 0) throw std::invalid_argument("threads must be 0 (all cores) or more");
+  if (o.packet_width != 0 && o.packet_width != 4 && o.packet_width != 8 && o.packet_width != 16) {
+    throw std::invalid_argument("packet width must be 0 (the device's native width), 4, 8 or 16");
+  }
 }
 
 template <class RowFn>
@@ -334,6 +391,107 @@ void for_rows(int height, int threads, RowFn&& fn) {
       for (int y = r.begin(); y < r.end(); ++y) fn(y);
     });
   });
+}
+
+// Renders rows with packets of W rays. The samples, their order and the sums over them do not
+// depend on W: a pixel's samples are traced W at a time, in order.
+template <int W>
+void render_rows(const World& world, const camera::RayTable& table, const RenderOptions& o, Frame& f,
+                 std::atomic<uint64_t>& primary, std::atomic<uint64_t>& shadow, std::atomic<uint64_t>& refined) {
+  const int w = f.width, h = f.height;
+  const CounterRng rng(stream_key(o.seed, o.item, "render/samples"));
+  const int k = grid_size(o.spp);
+  // Edge pixels: a grid twice as fine, at most 32 × 32 (the stratifier's limit).
+  const int k2 = std::min(2 * k, kMaxGrid);
+  std::atomic<int> rows_done{0};
+  std::mutex progress_mutex;
+
+  for_rows(h, o.threads, [&](int y) {
+    Tracer<W> tracer(world, table, o.shadows);
+    std::vector<Sample> samples(static_cast<size_t>(std::max(o.spp, k2 * k2)));
+    uint64_t np = 0, ns = 0, nr = 0;
+    PacketResult res;
+    for (int x = 0; x < w; ++x) {
+      const size_t pix = static_cast<size_t>(y) * w + x;
+      double sum = 0;
+      float lo = kInf, hi = -kInf;
+      unsigned first_geom = 0;
+      bool mixed = false;
+      const int n = stratified(rng, pix, 0, k, o.spp, x, y, samples.data());
+      for (int b = 0; b < n; b += W) {
+        const int m = std::min(W, n - b);
+        tracer.trace(&samples[static_cast<size_t>(b)], m, res, np, ns, true);
+        for (int i = 0; i < m; ++i) {
+          sum += res.radiance[i];
+          lo = std::min(lo, res.radiance[i]);
+          hi = std::max(hi, res.radiance[i]);
+          if (b + i == 0) first_geom = res.geom[i];
+          mixed = mixed || res.geom[i] != first_geom;
+        }
+      }
+      int total = n;
+      // An edge: different objects, or a spread beyond texture-level variation.
+      if (o.adaptive && (mixed || hi - lo > 0.02f + 0.15f * hi)) {
+        const int extra = stratified(rng, pix, 1, k2, k2 * k2, x, y, samples.data());
+        for (int b = 0; b < extra; b += W) {
+          const int m = std::min(W, extra - b);
+          tracer.trace(&samples[static_cast<size_t>(b)], m, res, np, ns, true);
+          for (int i = 0; i < m; ++i) sum += res.radiance[i];
+        }
+        total += extra;
+        ++nr;
+      }
+      f.radiance[pix] = static_cast<float>(sum / total);
+    }
+    const size_t row = static_cast<size_t>(y) * w;
+    for (int x = 0; x < w; x += W) {
+      tracer.centres(x, y, std::min(W, w - x), &f.depth[row + static_cast<size_t>(x)], &f.ids[row + static_cast<size_t>(x)], np, true);
+    }
+    primary += np;
+    shadow += ns;
+    refined += nr;
+    const int done = ++rows_done;
+    if (o.progress && (done % 16 == 0 || done == h)) {
+      std::lock_guard<std::mutex> lock(progress_mutex);
+      o.progress(static_cast<double>(done) / h);
+    }
+  });
+}
+
+template <int W>
+uint64_t bare_rows(const World& world, const camera::RayTable& table, const RenderOptions& o, int w, int h) {
+  const CounterRng rng(stream_key(o.seed, o.item, "render/samples"));
+  const int k = grid_size(o.spp);
+  std::atomic<uint64_t> rays{0};
+  for_rows(h, o.threads, [&](int y) {
+    Tracer<W> tracer(world, table, o.shadows);
+    std::vector<Sample> samples(static_cast<size_t>(o.spp));
+    uint64_t np = 0, ns = 0;
+    PacketResult res;
+    for (int x = 0; x < w; ++x) {
+      const size_t pix = static_cast<size_t>(y) * w + x;
+      const int n = stratified(rng, pix, 0, k, o.spp, x, y, samples.data());
+      for (int b = 0; b < n; b += W) tracer.trace(&samples[static_cast<size_t>(b)], std::min(W, n - b), res, np, ns, false);
+    }
+    float depth[W];
+    uint16_t id[W];
+    for (int x = 0; x < w; x += W) tracer.centres(x, y, std::min(W, w - x), depth, id, np, false);
+    rays += np + ns;
+  });
+  return rays;
+}
+
+// Calls fn.template operator()<W>() with the packet width of the options (0: the device's native one).
+template <class Fn>
+decltype(auto) with_packet_width(const World& world, const RenderOptions& o, Fn&& fn) {
+  switch (o.packet_width == 0 ? world.packet_width() : o.packet_width) {
+    case 4:
+      return fn.template operator()<4>();
+    case 8:
+      return fn.template operator()<8>();
+    default:
+      return fn.template operator()<16>();
+  }
 }
 
 }  // namespace
@@ -348,64 +506,8 @@ Frame render_frame(const World& world, const camera::CameraModel& model, const R
   f.radiance.assign(static_cast<size_t>(w) * h, 0);
   f.depth.assign(static_cast<size_t>(w) * h, kInf);
   f.ids.assign(static_cast<size_t>(w) * h, 0);
-  const CounterRng rng(stream_key(o.seed, o.item, "render/samples"));
-  const int k = grid_size(o.spp);
-  // Edge pixels: a grid twice as fine, at most 32 × 32 (the stratifier's limit).
-  const int k2 = std::min(2 * k, kMaxGrid);
   std::atomic<uint64_t> primary{0}, shadow{0}, refined{0};
-  std::atomic<int> rows_done{0};
-  std::mutex progress_mutex;
-
-  for_rows(h, o.threads, [&](int y) {
-    Tracer tracer(world, table, o.shadows);
-    std::vector<Sample> samples(static_cast<size_t>(std::max(o.spp, k2 * k2)));
-    uint64_t np = 0, ns = 0, nr = 0;
-    PacketResult res;
-    for (int x = 0; x < w; ++x) {
-      const size_t pix = static_cast<size_t>(y) * w + x;
-      double sum = 0;
-      float lo = kInf, hi = -kInf;
-      unsigned first_geom = 0;
-      bool mixed = false;
-      const int n = stratified(rng, pix, 0, k, o.spp, x, y, samples.data());
-      for (int b = 0; b < n; b += 16) {
-        const int m = std::min(16, n - b);
-        tracer.trace(&samples[static_cast<size_t>(b)], m, res, np, ns, true);
-        for (int i = 0; i < m; ++i) {
-          sum += res.radiance[i];
-          lo = std::min(lo, res.radiance[i]);
-          hi = std::max(hi, res.radiance[i]);
-          if (b + i == 0) first_geom = res.geom[i];
-          mixed = mixed || res.geom[i] != first_geom;
-        }
-      }
-      int total = n;
-      // An edge: different objects, or a spread beyond texture-level variation.
-      if (o.adaptive && (mixed || hi - lo > 0.02f + 0.15f * hi)) {
-        const int extra = stratified(rng, pix, 1, k2, k2 * k2, x, y, samples.data());
-        for (int b = 0; b < extra; b += 16) {
-          const int m = std::min(16, extra - b);
-          tracer.trace(&samples[static_cast<size_t>(b)], m, res, np, ns, true);
-          for (int i = 0; i < m; ++i) sum += res.radiance[i];
-        }
-        total += extra;
-        ++nr;
-      }
-      f.radiance[pix] = static_cast<float>(sum / total);
-    }
-    const size_t row = static_cast<size_t>(y) * w;
-    for (int x = 0; x < w; x += 16) {
-      tracer.centres(x, y, std::min(16, w - x), &f.depth[row + static_cast<size_t>(x)], &f.ids[row + static_cast<size_t>(x)], np, true);
-    }
-    primary += np;
-    shadow += ns;
-    refined += nr;
-    const int done = ++rows_done;
-    if (o.progress && (done % 16 == 0 || done == h)) {
-      std::lock_guard<std::mutex> lock(progress_mutex);
-      o.progress(static_cast<double>(done) / h);
-    }
-  });
+  with_packet_width(world, o, [&]<int W>() { render_rows<W>(world, table, o, f, primary, shadow, refined); });
   f.primary_rays = primary;
   f.shadow_rays = shadow;
   f.refined_pixels = refined;
@@ -416,26 +518,7 @@ Frame render_frame(const World& world, const camera::CameraModel& model, const R
 uint64_t trace_bare(const World& world, const camera::CameraModel& model, const RenderOptions& o) {
   check_options(model, o);
   const camera::RayTable table(model);
-  const int w = model.width, h = model.height;
-  const CounterRng rng(stream_key(o.seed, o.item, "render/samples"));
-  const int k = grid_size(o.spp);
-  std::atomic<uint64_t> rays{0};
-  for_rows(h, o.threads, [&](int y) {
-    Tracer tracer(world, table, o.shadows);
-    std::vector<Sample> samples(static_cast<size_t>(o.spp));
-    uint64_t np = 0, ns = 0;
-    PacketResult res;
-    for (int x = 0; x < w; ++x) {
-      const size_t pix = static_cast<size_t>(y) * w + x;
-      const int n = stratified(rng, pix, 0, k, o.spp, x, y, samples.data());
-      for (int b = 0; b < n; b += 16) tracer.trace(&samples[static_cast<size_t>(b)], std::min(16, n - b), res, np, ns, false);
-    }
-    float depth[16];
-    uint16_t id[16];
-    for (int x = 0; x < w; x += 16) tracer.centres(x, y, std::min(16, w - x), depth, id, np, false);
-    rays += np + ns;
-  });
-  return rays;
+  return with_packet_width(world, o, [&]<int W>() { return bare_rows<W>(world, table, o, model.width, model.height); });
 }
 
 }  // namespace mastsim::render

@@ -2,10 +2,12 @@
 // Renders one frame of a World through an exact camera model.
 //
 // Every sample's primary ray comes from the camera model itself (through its RayTable, exact to
-// 2e-9 px measured, 1e-6 px stated and tested). Each pixel takes `spp` stratified, jittered samples, traced by Embree as coherent
-// 16-wide packets; where they disagree (an edge: different objects, or a radiance spread), the
-// pixel gets (2k)² more samples on a finer grid (k = ceil(√spp); at most 32 × 32). Shading: a sun with shadow
-// rays, sky ambient, Lambertian albedo; reflective tape (on boards and bricks) and prisms are
+// 2e-9 px measured, 1e-6 px stated and tested). Each pixel takes `spp` stratified, jittered
+// samples, traced by Embree as coherent packets of the device's native width (16 on AVX-512, 8 on
+// AVX and AVX2, 4 on SSE; the samples, their order and their sums do not depend on it). Where they
+// disagree (an edge: different objects, or a radiance spread), the pixel gets (2k)² more samples
+// on a finer grid (k = ceil(√spp); at most 32 × 32). Shading: a sun with shadow rays, sky
+// ambient, Lambertian albedo; reflective tape (on boards and bricks) and prisms are
 // retro-reflective, brighter than white. Flat objects (boards, brick faces) are intersected again
 // in double precision, so dot edges and their depth are exact. Samples are addressed by counters
 // (seed, item, pixel, sample): the output does not depend on thread count or tile order.
@@ -24,6 +26,7 @@ struct RenderOptions {
   uint64_t seed = 1;
   uint64_t item = 0;   // frame id within a dataset: its own random streams
   int threads = 0;     // 0: all cores
+  int packet_width = 0;  // rays per Embree packet call: 4, 8 or 16; 0: the device's native width
   // A white board facing the sun reads about 0.65 of full well, reflective tape saturates.
   SensorSpec sensor = [] {
     SensorSpec s;

@@ -3,6 +3,8 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "render/embree_device.hpp"
+
 namespace mastsim::render {
 namespace {
 
@@ -15,8 +17,8 @@ void embree_error(void* message, RTCError code, const char* str) {
 }  // namespace
 
 World::World(const scenes::Scene& scene, const Vec3d& origin) : scene_ref_(scene), origin_(origin) {
-  device_ = rtcNewDevice(nullptr);  // Embree builds on TBB, which is also what renders
-  if (!device_) throw std::runtime_error("Embree: cannot create a device");
+  device_ = new_embree_device();
+  packet_width_ = native_packet_width(device_);
   rtcSetDeviceErrorFunction(device_, embree_error, &error_);
   scene_ = rtcNewScene(device_);
   rtcSetSceneBuildQuality(scene_, RTC_BUILD_QUALITY_HIGH);

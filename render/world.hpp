@@ -34,6 +34,8 @@ class World {
   World& operator=(const World&) = delete;
 
   RTCScene handle() const { return scene_; }
+  // The packet width whose kernels are native on this World's device (render/embree_device.hpp).
+  int packet_width() const { return packet_width_; }
   const Vec3d& origin() const { return origin_; }
   const scenes::Scene& scene() const { return scene_ref_; }
   const Object& object(unsigned geom_id) const { return objects_[geom_id]; }
@@ -50,6 +52,7 @@ class World {
   Vec3d origin_;
   RTCDevice device_ = nullptr;
   RTCScene scene_ = nullptr;
+  int packet_width_ = 16;
   std::vector<Object> objects_;
   size_t triangles_ = 0;
   std::string error_;

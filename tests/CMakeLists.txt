@@ -16,7 +16,6 @@ function(mastsim_test folder)
   target_compile_options(${target} PRIVATE ${MASTSIM_WARNINGS})
   target_compile_definitions(${target} PRIVATE
     MASTSIM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-    MASTSIM_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared"
     MASTSIM_BINARY="$<TARGET_FILE:mastsim>")
   gtest_discover_tests(${target} WORKING_DIRECTORY ${PROJECT_BINARY_DIR} DISCOVERY_TIMEOUT 60)
 endfunction()
@@ -28,7 +27,7 @@ mastsim_test(camera DEPS mastsim_camera Ceres::ceres)
 mastsim_test(scenes DEPS mastsim_scenes apriltag::apriltag-utils)
 mastsim_test(harness DEPS mastsim_harness)
 mastsim_test(cli DEPS mastsim_camera mastsim_io)
-mastsim_test(e2e DEPS mastsim_io)
+mastsim_test(e2e DEPS mastsim_io mastsim_render)
 mastsim_test(io DEPS mastsim_io)
 mastsim_test(render DEPS mastsim_render)
 mastsim_test(rover DEPS mastsim_rover)
@@ -44,3 +43,10 @@ endforeach()
 add_test(NAME mrcal_crosscheck
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/camera/mrcal_crosscheck.py
           --mastsim $<TARGET_FILE:mastsim>)
+
+# A user's clone has only the repository: no tracked file may refer to a path outside it
+# (scripts/check-outside-paths.py); its self-test shows it catching a deliberate reference.
+add_test(NAME outside_paths
+  COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/scripts/check-outside-paths.py --root ${PROJECT_SOURCE_DIR})
+add_test(NAME outside_paths_self_test
+  COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/scripts/check-outside-paths.py --self-test)

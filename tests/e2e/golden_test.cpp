@@ -1,9 +1,13 @@
 // Image-in-the-loop: re-render the golden views through the CLI and compare with golden/
-// (regenerate with `bash scripts/regenerate-golden.sh`).
+// (regenerate with `bash scripts/regenerate-golden.sh`), once through each of Embree's ISAs that
+// this CPU runs (MASTSIM_EMBREE_ISA): so an AVX-512 machine also runs the AVX2 and SSE kernels
+// that most users' CPUs run, and the thresholds must hold across all of them.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -11,14 +15,16 @@
 #include <unistd.h>
 
 #include "io/image_io.hpp"
+#include "render/embree_device.hpp"
 
 namespace {
 
 namespace fs = std::filesystem;
 
-// The renderer is deterministic, so on this platform the bytes are identical. The thresholds
-// leave room for another libm rounding a few edge samples differently: a flipped edge sample
-// moves a pixel by at most 1/9 of the contrast (9 spp), about 30 DN.
+// The renderer is deterministic, so on this platform and ISA the bytes are identical. The
+// thresholds leave room for another libm, or another ISA's kernels, deciding a few edge samples
+// differently: a flipped edge sample moves a pixel by at most 1/9 of the contrast (9 spp), about
+// 30 DN.
 constexpr double kMaxChangedFraction = 0.005;  // pixels whose DN differs at all
 constexpr int kMaxDnChange = 40;
 constexpr double kMaxMeanDnChange = 0.1;
@@ -38,14 +44,15 @@ const View kViews[] = {{"cahv", "mast_cahv", "0.0", "-0.35"},
 
 void PrintTo(const View& v, std::ostream* os) { *os << v.name; }
 
-class Golden : public ::testing::TestWithParam<View> {};
+class Golden : public ::testing::TestWithParam<std::tuple<View, std::string>> {};
 
 TEST_P(Golden, MatchesTheReferenceRender) {
-  const View& v = GetParam();
+  const auto& [v, isa] = GetParam();
   const fs::path golden = fs::path(MASTSIM_SOURCE_DIR) / "golden";
-  const fs::path out = fs::temp_directory_path() / (std::string("mastsim_golden_") + v.name + "_" + std::to_string(::getpid()));
+  const fs::path out = fs::temp_directory_path() /
+                       (std::string("mastsim_golden_") + v.name + "_" + isa + "_" + std::to_string(::getpid()));
   fs::remove_all(out);
-  const std::string cmd = std::string(MASTSIM_BINARY) + " render " + (golden / "scene.json").string() + " --camera " +
+  const std::string cmd = "MASTSIM_EMBREE_ISA=" + isa + " " + MASTSIM_BINARY + " render " + (golden / "scene.json").string() + " --camera " +
                           v.camera + " --pan " + v.pan + " --tilt " + v.tilt + " --spp 9 --seed 3 --out " +
                           out.string() + " 2>/dev/null";
   ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
@@ -67,6 +74,10 @@ TEST_P(Golden, MatchesTheReferenceRender) {
   EXPECT_LE(changed / n, kMaxChangedFraction) << v.name;
   EXPECT_LE(max_change, kMaxDnChange) << v.name;
   EXPECT_LE(sum / n, kMaxMeanDnChange) << v.name;
+  RecordProperty("changed_fraction", std::to_string(changed / n));
+  RecordProperty("max_dn_change", max_change);
+  std::printf("%s through %s: %.5f of pixels changed, at most %d DN, mean %.4f DN\n", v.name, isa.c_str(), changed / n,
+              max_change, sum / n);
 
   const auto dref = mastsim::io::read_exr_float(golden / v.name / "depth.exr");
   const auto dimg = mastsim::io::read_exr_float(out / "depth.exr");
@@ -100,7 +111,16 @@ TEST_P(Golden, MatchesTheReferenceRender) {
   fs::remove_all(out);
 }
 
-INSTANTIATE_TEST_SUITE_P(Views, Golden, ::testing::ValuesIn(kViews),
-                         [](const ::testing::TestParamInfo<View>& p) { return std::string(p.param.name); });
+// Test names may hold only letters, digits and underscores: sse4.2 -> sse4_2.
+std::string test_name(const ::testing::TestParamInfo<std::tuple<View, std::string>>& p) {
+  std::string isa = std::get<1>(p.param);
+  std::replace(isa.begin(), isa.end(), '.', '_');
+  return std::string(std::get<0>(p.param).name) + "_" + isa;
+}
+
+INSTANTIATE_TEST_SUITE_P(Views, Golden,
+                         ::testing::Combine(::testing::ValuesIn(kViews),
+                                            ::testing::ValuesIn(mastsim::render::cpu_embree_isas())),
+                         test_name);
 
 }  // namespace
