@@ -29,6 +29,22 @@ if(MASTSIM_WERROR)
   list(APPEND MASTSIM_WARNINGS -Werror)
 endif()
 
+# Build time (docs/building.md): a target's files are compiled a few at a time as one translation
+# unit (CMake's unity build), so the headers they share (Eigen, Ceres, nlohmann/json, CLI11) are
+# parsed and instantiated once per batch. Files that are each a long compile of their own stay
+# alone (MASTSIM_UNITY_SKIP), so the two cores can share them.
+set(MASTSIM_UNITY_BATCH 4 CACHE STRING "source files per translation unit (1: no unity build)")
+set(MASTSIM_UNITY_SKIP calib/mast_fit.cpp calib/cahvor_fit.cpp scenes/gltf.cpp)
+function(mastsim_unity target)
+  set_target_properties(${target} PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE ${MASTSIM_UNITY_BATCH})
+endfunction()
+foreach(f ${MASTSIM_UNITY_SKIP})
+  set_source_files_properties(${PROJECT_SOURCE_DIR}/${f} PROPERTIES SKIP_UNITY_BUILD_INCLUSION ON)
+endforeach()
+# scenes/gltf.cpp compiles tinygltf's and stb's implementations: file I/O, not a hot loop, and
+# half a minute at -O3.
+set_source_files_properties(${PROJECT_SOURCE_DIR}/scenes/gltf.cpp PROPERTIES COMPILE_OPTIONS -O1)
+
 # One library target per top-level folder: mastsim_<folder>, built from <folder>/*.cpp.
 # A folder depends only on the folders listed in DEPS (see docs/architecture.md for the layers).
 function(mastsim_library folder)
@@ -40,6 +56,7 @@ function(mastsim_library folder)
     target_include_directories(${target} PUBLIC ${PROJECT_SOURCE_DIR})
     target_link_libraries(${target} PUBLIC ${ARG_DEPS})
     target_compile_options(${target} PRIVATE ${MASTSIM_WARNINGS})
+    mastsim_unity(${target})
   else()
     add_library(${target} INTERFACE)
     target_include_directories(${target} INTERFACE ${PROJECT_SOURCE_DIR})
@@ -106,6 +123,7 @@ file(GLOB cli_sources CONFIGURE_DEPENDS "${PROJECT_SOURCE_DIR}/cli/*.cpp")
 add_executable(mastsim ${cli_sources})
 target_link_libraries(mastsim PRIVATE mastsim_harness CLI11::CLI11)
 target_compile_options(mastsim PRIVATE ${MASTSIM_WARNINGS})
+mastsim_unity(mastsim)
 set_target_properties(mastsim PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
 
 if(MASTSIM_BUILD_TESTS)

@@ -189,6 +189,24 @@ struct MastCost {
     res[1] = ((*r)[1] - T(q[1])) * T(inv_sigma);
     return true;
   }
+  // The whitened residual at y (in K_o's frame) for the model of m's kind with parameters k, and
+  // its derivatives by y and by k: one pass of Jets over y and k together.
+  template <class M>
+  bool residual_by_point_and_model(const M& m, const double* k, const Vec3d& y, double* res,
+                                   Eigen::Matrix<double, 2, 3>& by_y,
+                                   Eigen::Matrix<double, 2, M::kNumParams>& by_k) const {
+    using K = ceres::Jet<double, 3 + M::kNumParams>;
+    std::array<K, M::kNumParams> kk;
+    for (int i = 0; i < M::kNumParams; ++i) kk[static_cast<size_t>(i)] = K(k[i], 3 + i);
+    K r[2];
+    if (!project_residual(with_params(m, kk.data()), Vec3<K>(K(y[0], 0), K(y[1], 1), K(y[2], 2)), r)) return false;
+    for (int row = 0; row < 2; ++row) {
+      res[row] = r[row].a;
+      by_y.row(row) = r[row].v.template head<3>().transpose();
+      by_k.row(row) = r[row].v.template tail<M::kNumParams>().transpose();
+    }
+    return true;
+  }
   // The whitened residual at the blocks' values: pose null for a fixed point, d null for G at
   // the readings, k (K_o's parameters) null for *model as given; false when the point has no image.
   bool value(const double* psi, const double* pose, const double* d, const double* k, double* res) const {
@@ -255,18 +273,11 @@ class ObservationCost final : public ceres::CostFunction {
         [&](const auto& m) {
           using M = std::decay_t<decltype(m)>;
           if (k) {
-            using K = ceres::Jet<double, 3 + M::kNumParams>;
-            std::array<K, M::kNumParams> kk;
-            for (int i = 0; i < M::kNumParams; ++i) kk[static_cast<size_t>(i)] = K(k[i], 3 + i);
-            K r[2];
-            if (!c_.project_residual(with_params(m, kk.data()), Vec3<K>(K(y[0].a, 0), K(y[1].a, 1), K(y[2].a, 2)), r)) return false;
-            for (int row = 0; row < 2; ++row) {
-              res[row] = r[row].a;
-              by_y.row(row) = r[row].v.template head<3>().transpose();
-              if (jac[k_at]) {
-                Eigen::Map<Eigen::RowVectorXd>(jac[k_at] + row * M::kNumParams, M::kNumParams) =
-                    r[row].v.template tail<M::kNumParams>().transpose();
-              }
+            Eigen::Matrix<double, 2, M::kNumParams> by_k;
+            if (!c_.residual_by_point_and_model(m, k, Vec3d(y[0].a, y[1].a, y[2].a), res, by_y, by_k)) return false;
+            if (jac[k_at]) {
+              Eigen::Map<Eigen::Matrix<double, 2, M::kNumParams, Eigen::RowMajor>> out(jac[k_at]);
+              out = by_k;
             }
           } else {
             using K = ceres::Jet<double, 3>;
@@ -344,17 +355,13 @@ std::optional<Eigen::MatrixXd> residual_by_model(const MastCost& c, const Params
   return std::visit(
       [&](const auto& m) -> std::optional<Eigen::MatrixXd> {
         constexpr int n = std::decay_t<decltype(m)>::kNumParams;
-        using J = ceres::Jet<double, n>;
-        std::array<double, n> x{};
-        m.to_params(x.data());
-        std::array<J, n> k;
-        for (int i = 0; i < n; ++i) k[static_cast<size_t>(i)] = J(x[static_cast<size_t>(i)], i);
-        const auto q = camera::project(with_params(m, k.data()), Vec3<J>(y.cast<J>()));
-        if (!q) return std::nullopt;
-        Eigen::MatrixXd out(2, n);
-        out.row(0) = (*q)[0].v.transpose() * c.inv_sigma;
-        out.row(1) = (*q)[1].v.transpose() * c.inv_sigma;
-        return out;
+        std::array<double, n> k{};
+        m.to_params(k.data());
+        double res[2];
+        Eigen::Matrix<double, 2, 3> by_y;
+        Eigen::Matrix<double, 2, n> by_k;
+        if (!c.residual_by_point_and_model(m, k.data(), y, res, by_y, by_k)) return std::nullopt;
+        return Eigen::MatrixXd(by_k);
       },
       *c.model);
 }

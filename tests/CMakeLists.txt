@@ -13,7 +13,11 @@ function(mastsim_test folder)
   add_executable(${target} ${sources})
   target_link_libraries(${target} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gtest_main)
   target_include_directories(${target} PRIVATE ${PROJECT_SOURCE_DIR})
-  target_compile_options(${target} PRIVATE ${MASTSIM_WARNINGS})
+  # Build time (docs/building.md): the test code itself is compiled at -O1, and a folder's files
+  # a few at a time as one translation unit, so GoogleTest's, Eigen's and the project's headers
+  # are parsed and instantiated once per batch. The libraries under test keep -O3.
+  target_compile_options(${target} PRIVATE ${MASTSIM_WARNINGS} -O1)
+  mastsim_unity(${target})
   target_compile_definitions(${target} PRIVATE
     MASTSIM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     MASTSIM_BINARY="$<TARGET_FILE:mastsim>")

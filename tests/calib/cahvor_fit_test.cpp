@@ -17,6 +17,7 @@
 #include "camera/random_model.hpp"
 #include "calib/scoring.hpp"
 #include "geometry/triangulate.hpp"
+#include "tests/calib/calib_test_util.hpp"
 
 namespace mastsim::calib {
 namespace {
@@ -30,9 +31,7 @@ struct Data {
   std::vector<int> board;  // which board each point is on
 };
 
-bool inside(const CameraModel& m, const Vec2d& q) {
-  return q[0] >= -0.5 && q[0] <= m.width - 0.5 && q[1] >= -0.5 && q[1] <= m.height - 0.5;
-}
+using test_util::inside;
 
 // Eight boards: each a plane through the point seen at a board-centre pixel at a random range of
 // 2-10 m, tilted up to 35° from facing the camera; its points are where the rays of a 10x10 pixel
@@ -103,9 +102,7 @@ std::vector<Vec3d> dense_grid(const CameraModel& m, double min_range = 1.0) {
   return out;
 }
 
-struct Score {
-  double rms = 0, max = 0;
-};
+using test_util::Score;
 
 Score projection_error(const CameraModel& fit, const CameraModel& truth,
                        const std::vector<Vec3d>& pts) {

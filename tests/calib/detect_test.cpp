@@ -59,14 +59,14 @@ BoardLayout layout_of(const scenes::Board& b) {
   return {b.rows, b.cols, b.spacing, b.dot_diameter, b.margin, b.tag_size};
 }
 
-struct Score {
+struct DetectionScore {
   int visible = 0, found = 0, found_visible = 0;
   double rms = 0, max = 0, rms_raw = 0, max_raw = 0;
 };
 
 // Scores the one detection against truth; every detected dot must be a visible truth dot.
-Score score(const Shot& s, const BoardDetection& d, const std::string& label) {
-  Score sc;
+DetectionScore score(const Shot& s, const BoardDetection& d, const std::string& label) {
+  DetectionScore sc;
   const std::string prefix = s.scene.boards[0].name + "/";  // feature ids: <board name>/dot/<row>/<col>
   for (const auto& [id, t] : s.truth) {
     if (t.feature.kind == "dot" && t.visible) ++sc.visible;
@@ -108,7 +108,7 @@ const BoardDetection* only_board(const std::vector<BoardDetection>& all) {
 // through partially covered pixels of the faint antialiased fringe, and the perspective
 // correction using one board-wide homography for a camera with 4 px of CAHVOR distortion (its
 // second-order effect over one dot is ~1e-3 px).
-void expect_accurate(const Score& sc, double rms, double max) {
+void expect_accurate(const DetectionScore& sc, double rms, double max) {
   EXPECT_EQ(sc.found_visible, sc.visible);
   EXPECT_LT(sc.rms, rms);
   EXPECT_LT(sc.max, max);
@@ -146,7 +146,7 @@ TEST(DetectBoards, ObliqueCloseBoardAndPerspectiveCorrection) {
   ASSERT_TRUE(d);
   EXPECT_EQ(d->tag_id, 0);
   for (const auto& r : d->rejected) ADD_FAILURE() << r;
-  const Score sc = score(s, *d, "oblique 40° 1.05 m");
+  const DetectionScore sc = score(s, *d, "oblique 40° 1.05 m");
   expect_accurate(sc, 0.05, 0.15);
   // The correction matters here: the raw centroids are measurably worse.
   EXPECT_LT(sc.rms, 0.5 * sc.rms_raw);
@@ -180,7 +180,7 @@ TEST(DetectBoards, PartlyOutOfFrameRejectsWithReasons) {
   EXPECT_GT(outside, 10);
   if (!d->rejected.empty()) std::printf("e.g. rejected \"%s\"\n", d->rejected.front().c_str());
   // No wrong ones: every detection is a visible dot, accurately placed.
-  const Score sc = score(s, *d, "partly out of frame");
+  const DetectionScore sc = score(s, *d, "partly out of frame");
   EXPECT_GT(sc.found, 40);
   EXPECT_LT(sc.rms, 0.05);
   EXPECT_LT(sc.max, 0.15);
@@ -204,7 +204,7 @@ TEST(DetectBoards, SensorNoiseAtEachPose) {
     ASSERT_TRUE(d) << label;
     EXPECT_EQ(d->tag_id, 0);
     for (const auto& r : d->rejected) ADD_FAILURE() << label << ": " << r;
-    const Score sc = score(s, *d, label);
+    const DetectionScore sc = score(s, *d, label);
     EXPECT_EQ(sc.found_visible, sc.visible) << label;
     EXPECT_LT(sc.rms, 0.15) << label;
   }
@@ -269,7 +269,7 @@ TEST(DetectBoards, OccludedDotsAreRejectedAndTwoBoardsFound) {
   const BoardDetection& d = all[0].tag_id == 0 ? all[0] : all[1];
   ASSERT_EQ(d.tag_id, 0);
   EXPECT_EQ((all[0].tag_id == 0 ? all[1] : all[0]).tag_id, 5);
-  const Score sc = score(s, d, "main board, occluded");
+  const DetectionScore sc = score(s, d, "main board, occluded");
   EXPECT_LT(sc.visible, 100);
   EXPECT_GT(sc.found, 40);
   EXPECT_LT(sc.rms, 0.05);

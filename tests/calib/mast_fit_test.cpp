@@ -19,6 +19,7 @@
 #include "camera/move.hpp"
 #include "geometry/triangulate.hpp"
 #include "core/random.hpp"
+#include "tests/calib/calib_test_util.hpp"
 
 namespace mastsim::calib {
 namespace {
@@ -36,9 +37,7 @@ MastParams true_mast() {
   return m;
 }
 
-bool inside(const CameraModel& m, const Vec2d& q) {
-  return q[0] >= -0.5 && q[0] <= m.width - 0.5 && q[1] >= -0.5 && q[1] <= m.height - 0.5;
-}
+using test_util::inside;
 
 // Unit direction of masthead +x at (pan, tilt) for an upright mast: Rz(pan) Ry(tilt) x.
 Vec3d look(double pan, double tilt) {
@@ -178,9 +177,7 @@ double chi2(const MastFitResult& r, const MastParams& truth, int params, bool to
   return x.dot(c.ldlt().solve(x));
 }
 
-struct Score {
-  double rms = 0, max = 0;
-};
+using test_util::Score;
 
 // Rover-frame projections of the fitted rig (fitted_rig + Rig::model_in_rover) against the true
 // ones at joints outside the calibration range, for points at 1-20 m over the whole image.
