@@ -44,6 +44,15 @@ endforeach()
 # scenes/gltf.cpp compiles tinygltf's and stb's implementations: file I/O, not a hot loop, and
 # half a minute at -O3.
 set_source_files_properties(${PROJECT_SOURCE_DIR}/scenes/gltf.cpp PROPERTIES COMPILE_OPTIONS -O1)
+# Optimisation: -O3 (Release) where the renderer's inner loop is (camera models, ray tables, the
+# tracer), -O2 elsewhere: a fifth less compile time, and the calibration runs as fast (measured
+# in docs/building.md). Neither changes floating-point results (no -ffast-math, no FMA contraction).
+set(MASTSIM_O3_FOLDERS core geometry camera render)
+function(mastsim_optimise target folder)
+  if(NOT folder IN_LIST MASTSIM_O3_FOLDERS AND CMAKE_BUILD_TYPE STREQUAL "Release")
+    target_compile_options(${target} PRIVATE -O2)
+  endif()
+endfunction()
 
 # One library target per top-level folder: mastsim_<folder>, built from <folder>/*.cpp.
 # A folder depends only on the folders listed in DEPS (see docs/architecture.md for the layers).
@@ -57,6 +66,7 @@ function(mastsim_library folder)
     target_link_libraries(${target} PUBLIC ${ARG_DEPS})
     target_compile_options(${target} PRIVATE ${MASTSIM_WARNINGS})
     mastsim_unity(${target})
+    mastsim_optimise(${target} ${folder})
   else()
     add_library(${target} INTERFACE)
     target_include_directories(${target} INTERFACE ${PROJECT_SOURCE_DIR})
@@ -124,6 +134,7 @@ add_executable(mastsim ${cli_sources})
 target_link_libraries(mastsim PRIVATE mastsim_harness CLI11::CLI11)
 target_compile_options(mastsim PRIVATE ${MASTSIM_WARNINGS})
 mastsim_unity(mastsim)
+mastsim_optimise(mastsim cli)
 set_target_properties(mastsim PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
 
 if(MASTSIM_BUILD_TESTS)
