@@ -175,8 +175,8 @@ TEST(BadModelTable, EveryCommittedFileIsInTheTable) {
 // The base the bad files are derived from must itself be accepted.
 TEST_F(CliTest, GoodBaseModelsAreAccepted) {
   for (const auto& p : {kExample, kExampleCahvore}) {
-    const std::string json = ok({"cmod", "info", p.string()});
-    EXPECT_EQ(json_string(json, "kind"), p.extension() == ".cahvore" ? "CAHVORE" : "CAHVOR");
+    const std::string info = ok({"cmod", "info", p.string()});
+    EXPECT_EQ(json_string(info, "kind"), p.extension() == ".cahvore" ? "CAHVORE" : "CAHVOR");
   }
   // CRLF line ends are accepted too.
   std::string crlf;
@@ -305,24 +305,24 @@ TEST_F(CliTest, UnprojectThenProjectRoundTrips) {
 // cmod info.
 
 TEST_F(CliTest, InfoPrintsJsonWithInternalParameters) {
-  const std::string json = ok({"cmod", "info", kExample.string()});
-  ASSERT_FALSE(json.empty());
-  EXPECT_EQ(json.front(), '{');
-  EXPECT_EQ(json[json.find_last_not_of(" \n")], '}');
+  const std::string info = ok({"cmod", "info", kExample.string()});
+  ASSERT_FALSE(info.empty());
+  EXPECT_EQ(info.front(), '{');
+  EXPECT_EQ(info[info.find_last_not_of(" \n")], '}');
   for (const char* key : {"kind", "width", "height", "hs", "hc", "vs", "vc", "theta", "hfov", "vfov"}) {
-    EXPECT_TRUE(json_has(json, key)) << key << " missing in\n" << json;
+    EXPECT_TRUE(json_has(info, key)) << key << " missing in\n" << info;
   }
-  EXPECT_EQ(json_string(json, "kind"), "CAHVOR");
-  EXPECT_EQ(json_number(json, "width"), 1024);
-  EXPECT_EQ(json_number(json, "height"), 1024);
-  EXPECT_NEAR(json_number(json, "hs"), 2375.286399814, 1e-6);
-  EXPECT_NEAR(json_number(json, "hc"), 528.041141414712, 1e-6);
-  EXPECT_NEAR(json_number(json, "vs"), 2394.156330599230, 1e-6);
-  EXPECT_NEAR(json_number(json, "vc"), 495.012431399435, 1e-6);
-  EXPECT_NEAR(json_number(json, "theta"), -1.570796326795, 1e-6);
+  EXPECT_EQ(json_string(info, "kind"), "CAHVOR");
+  EXPECT_EQ(json_number(info, "width"), 1024);
+  EXPECT_EQ(json_number(info, "height"), 1024);
+  EXPECT_NEAR(json_number(info, "hs"), 2375.286399814, 1e-6);
+  EXPECT_NEAR(json_number(info, "hc"), 528.041141414712, 1e-6);
+  EXPECT_NEAR(json_number(info, "vs"), 2394.156330599230, 1e-6);
+  EXPECT_NEAR(json_number(info, "vc"), 495.012431399435, 1e-6);
+  EXPECT_NEAR(json_number(info, "theta"), -1.570796326795, 1e-6);
   // About 2 atan(512 / 2380) ~ 0.42 rad each way, a little changed by the distortion.
-  EXPECT_NEAR(json_number(json, "hfov"), 2 * std::atan(512 / 2375.286399814), 0.02);
-  EXPECT_NEAR(json_number(json, "vfov"), 2 * std::atan(512 / 2394.156330599230), 0.02);
+  EXPECT_NEAR(json_number(info, "hfov"), 2 * std::atan(512 / 2375.286399814), 0.02);
+  EXPECT_NEAR(json_number(info, "vfov"), 2 * std::atan(512 / 2394.156330599230), 0.02);
 }
 
 TEST_F(CliTest, InfoOnFlightModels) {
