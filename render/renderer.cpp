@@ -271,7 +271,6 @@ class Tracer {
     bool any = false;
     for (int i = 0; i < W; ++i) {
       svalid[i] = 0;
-      clear_lane(sr, i);
       if (!valid[i]) continue;
       const unsigned g = rh.hit.geomID[i];
       if (g == RTC_INVALID_GEOMETRY_ID) {
@@ -307,6 +306,9 @@ class Tracer {
       ++shadow;
     }
     if (!any) return;
+    for (int i = 0; i < W; ++i) {
+      if (!svalid[i]) clear_lane(sr, i);
+    }
     P::occluded(svalid, world_.handle(), &ctx_, &sr);
     if (!shading) return;
     for (int i = 0; i < W; ++i) {
