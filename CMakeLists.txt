@@ -65,7 +65,11 @@ function(mastsim_library folder)
     target_include_directories(${target} PUBLIC ${PROJECT_SOURCE_DIR})
     target_link_libraries(${target} PUBLIC ${ARG_DEPS})
     target_compile_options(${target} PRIVATE ${MASTSIM_WARNINGS})
-    mastsim_unity(${target})
+    # The hot folders stay one file per unit: in a unity unit GCC's inlining budget is shared, and
+    # the renderer lost its texture lookup's inlining (Mesh::albedo_at, 12 % of a frame).
+    if(NOT folder IN_LIST MASTSIM_O3_FOLDERS)
+      mastsim_unity(${target})
+    endif()
     mastsim_optimise(${target} ${folder})
   else()
     add_library(${target} INTERFACE)

@@ -10,6 +10,7 @@
 #include <limits>
 #include <mutex>
 #include <stdexcept>
+#include <type_traits>
 
 #include "camera/ray_table.hpp"
 #include "core/random.hpp"
@@ -180,27 +181,28 @@ double shadow_offset(double t) { return 1e-4 + 2e-6 * t; }
 
 // Embree's packet types and calls for a packet width W (4, 8 or 16).
 template <int W>
-struct Packet;
-template <>
-struct Packet<4> {
-  using Ray = RTCRay4;
-  using RayHit = RTCRayHit4;
-  static void intersect(const int* v, RTCScene s, RTCIntersectContext* c, RayHit* r) { rtcIntersect4(v, s, c, r); }
-  static void occluded(const int* v, RTCScene s, RTCIntersectContext* c, Ray* r) { rtcOccluded4(v, s, c, r); }
-};
-template <>
-struct Packet<8> {
-  using Ray = RTCRay8;
-  using RayHit = RTCRayHit8;
-  static void intersect(const int* v, RTCScene s, RTCIntersectContext* c, RayHit* r) { rtcIntersect8(v, s, c, r); }
-  static void occluded(const int* v, RTCScene s, RTCIntersectContext* c, Ray* r) { rtcOccluded8(v, s, c, r); }
-};
-template <>
-struct Packet<16> {
-  using Ray = RTCRay16;
-  using RayHit = RTCRayHit16;
-  static void intersect(const int* v, RTCScene s, RTCIntersectContext* c, RayHit* r) { rtcIntersect16(v, s, c, r); }
-  static void occluded(const int* v, RTCScene s, RTCIntersectContext* c, Ray* r) { rtcOccluded16(v, s, c, r); }
+struct Packet {
+  static_assert(W == 4 || W == 8 || W == 16);
+  using Ray = std::conditional_t<W == 4, RTCRay4, std::conditional_t<W == 8, RTCRay8, RTCRay16>>;
+  using RayHit = std::conditional_t<W == 4, RTCRayHit4, std::conditional_t<W == 8, RTCRayHit8, RTCRayHit16>>;
+  static void intersect(const int* v, RTCScene s, RTCIntersectContext* c, RayHit* r) {
+    if constexpr (W == 4) {
+      rtcIntersect4(v, s, c, r);
+    } else if constexpr (W == 8) {
+      rtcIntersect8(v, s, c, r);
+    } else {
+      rtcIntersect16(v, s, c, r);
+    }
+  }
+  static void occluded(const int* v, RTCScene s, RTCIntersectContext* c, Ray* r) {
+    if constexpr (W == 4) {
+      rtcOccluded4(v, s, c, r);
+    } else if constexpr (W == 8) {
+      rtcOccluded8(v, s, c, r);
+    } else {
+      rtcOccluded16(v, s, c, r);
+    }
+  }
 };
 
 // Lane i of a packet: a ray from `org` (camera-centred frame) along `dir`, unbounded.
