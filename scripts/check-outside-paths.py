@@ -86,6 +86,7 @@ def check(root):
 
 def self_test():
     """A repository with one deliberate outside reference fails, naming it; without it, passes."""
+    up = "../" + "sibling"  # a folder beside the checkout (spelt in two pieces so that this file has none)
     with tempfile.TemporaryDirectory() as tmp:
         repo = os.path.join(tmp, "repo")
         os.makedirs(os.path.join(repo, "tests", "data"))
@@ -98,15 +99,15 @@ def self_test():
             f.write('#include "../core/x.hpp"\nconst char* model = "data/model.cahv";\nauto m = "../tests/data/model.cahv";\n')
         bad = os.path.join(repo, "scripts.sh")
         with open(bad, "w") as f:
-            f.write("#!/bin/sh\nF=../shared/ref/flight-models\n")
+            f.write(f"#!/bin/sh\nF={up}/ref/flight-models\n")
         found = list(findings(repo))
-        if found != [("scripts.sh", 2, "../shared/ref/flight-models")]:
+        if found != [("scripts.sh", 2, f"{up}/ref/flight-models")]:
             print(f"self-test: expected one finding at scripts.sh:2, got {found}", file=sys.stderr)
             return 1
         os.remove(bad)
         with open(os.path.join(repo, "tests", "c_test.cpp"), "w") as f:
-            f.write('const char* dir = "../shared/ref/flight-models";\nauto d = SRC "/../shared";\n'
-                    'set(D "${PROJECT_SOURCE_DIR}/../shared")\n')
+            f.write(f'const char* dir = "{up}/ref/flight-models";\nauto d = SRC "/{up}";\n'
+                    f'set(D "${{PROJECT_SOURCE_DIR}}/{up}")\n')
         found = list(findings(repo))
         if [(f, n) for f, n, _ in found] != [("tests/c_test.cpp", 1), ("tests/c_test.cpp", 2), ("tests/c_test.cpp", 3)]:
             print(f"self-test: expected findings at tests/c_test.cpp:1-3, got {found}", file=sys.stderr)
@@ -122,7 +123,7 @@ def self_test():
         if list(findings(repo)):
             print("self-test: a clean repository was reported", file=sys.stderr)
             return 1
-    print("self-test: a deliberate ../shared reference and a /work path were caught; a clean tree passed")
+    print("self-test: deliberate references beside the checkout and a /work path were caught; a clean tree passed")
     return 0
 
 
