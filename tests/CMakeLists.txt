@@ -15,7 +15,7 @@ function(mastsim_test folder)
   target_include_directories(${target} PRIVATE ${PROJECT_SOURCE_DIR})
   # Build time (docs/building.md): the test code itself is compiled at -O1, and a folder's files
   # a few at a time as one translation unit, so GoogleTest's, Eigen's and the project's headers
-  # are parsed and instantiated once per batch. The libraries under test keep -O3.
+  # are parsed and instantiated once per batch. The libraries under test keep their own levels.
   target_compile_options(${target} PRIVATE ${MASTSIM_WARNINGS} -O1)
   mastsim_unity(${target})
   target_compile_definitions(${target} PRIVATE

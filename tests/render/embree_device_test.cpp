@@ -135,11 +135,11 @@ TEST(Render, EveryIsaThisCpuRunsRendersTheSameFrame) {
     const World world(fx.scene, fx.model.c());
     ASSERT_EQ(world.packet_width(), expected_width(isa));
     const Frame f = render_frame(world, fx.model, options(5, 0));
-    for (const int w : {4, 8, 16}) {
-      // Every packet call on every ISA: a 16-wide call on AVX2 is served by 8-wide kernels.
-      uint64_t rays = trace_bare(world, fx.model, options(5, w));
-      EXPECT_GT(rays, 0u) << isa << " width " << w;
-    }
+    // Every packet call on every ISA (a 16-wide call on AVX2 is served by 8-wide kernels): the
+    // same rays whatever the width, so the same count.
+    const uint64_t rays16 = trace_bare(world, fx.model, options(5, 16));
+    EXPECT_GT(rays16, f.primary_rays / 2) << isa;
+    for (const int w : {4, 8}) EXPECT_EQ(trace_bare(world, fx.model, options(5, w)), rays16) << isa << " width " << w;
     // Kernels of different widths may order a triangle's edge tests differently, so a sample
     // that grazes an edge between two triangles may land on the other one: a few pixels' object
     // ids and radiance may differ, not more than 0.5 % of them (the golden bound).
