@@ -130,7 +130,10 @@ find_package(OpenCV REQUIRED COMPONENTS core imgproc calib3d)
 target_link_libraries(mastsim_calib PUBLIC ${OpenCV_LIBS} apriltag::apriltag)
 target_include_directories(mastsim_calib SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 mastsim_library(pointing DEPS mastsim_rover)
-mastsim_library(harness DEPS mastsim_render mastsim_calib mastsim_pointing mastsim_camera
+# The image matcher that pointing, handoff and tracking share (NCC search, Lucas-Kanade).
+mastsim_library(match DEPS mastsim_camera ${OpenCV_LIBS})
+target_include_directories(mastsim_match SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
+mastsim_library(harness DEPS mastsim_render mastsim_calib mastsim_pointing mastsim_match mastsim_camera
   nlohmann_json::nlohmann_json)
 
 file(GLOB cli_sources CONFIGURE_DEPENDS "${PROJECT_SOURCE_DIR}/cli/*.cpp")

@@ -1,5 +1,8 @@
 #include "camera/move.hpp"
 
+#include <cmath>
+#include <stdexcept>
+
 namespace mastsim::camera {
 
 CameraModel move_model(const CameraModel& m, const geometry::Rigid3& new_from_old) {
@@ -21,6 +24,23 @@ CameraModel move_model(const CameraModel& m, const geometry::Rigid3& new_from_ol
     for (int i = 0; i < rotated_blocks; ++i) b.block<3, 3>(3 * i, 3 * i) = rot;
     out.covariance = (b * *out.covariance * b.transpose()).eval();
   }
+  return out;
+}
+
+CameraModel subframe(const CameraModel& m, double x0, double y0, int width, int height) {
+  if (width < 1 || height < 1) throw std::invalid_argument("subframe: size must be positive");
+  if (!std::isfinite(x0) || !std::isfinite(y0)) throw std::invalid_argument("subframe: offset must be finite");
+  CameraModel out = m;
+  std::visit(
+      [&](auto& p) {
+        p.h -= x0 * p.a;
+        p.v -= y0 * p.a;
+      },
+      out.params);
+  out.width = width;
+  out.height = height;
+  out.covariance.reset();
+  out.internal_covariance.reset();
   return out;
 }
 

@@ -1,6 +1,5 @@
-// The pointing experiment's pieces against ground truth: subframes are exact, the image matcher
-// recovers known sub-pixel shifts (analytic images and rendered terrain), and the rendered
-// Table VI experiment (few trials, low spp) meets the bounds.
+// The rendered Table VI experiment (few trials, low spp) against ground truth: it meets the
+// issue's bounds. (Its image matcher is tested in tests/match/.)
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -24,115 +23,6 @@ namespace {
 namespace fs = std::filesystem;
 using camera::Vec2d;
 using geometry::Vec3d;
-
-// Renders the subframe of `full` at (x0, y0) (possibly fractional) and labels it as the window
-// at (lx, ly) of the image.
-GreyWindow render_window(const render::World& world, const camera::CameraModel& full, double x0, double y0, int w,
-                         int h, int lx, int ly, uint64_t item, int spp, bool noise) {
-  render::RenderOptions o;
-  o.spp = spp;
-  o.item = item;
-  o.sensor.noise = noise;
-  const render::Frame f = render::render_frame(world, subframe(full, x0, y0, w, h), o);
-  GreyWindow g;
-  g.x0 = lx;
-  g.y0 = ly;
-  g.width = w;
-  g.height = h;
-  g.v.assign(f.image.dn.begin(), f.image.dn.end());
-  return g;
-}
-
-// A subframe is the same camera: its pixel (x, y) is the model's pixel (x0 + x, y0 + y), exactly.
-// Tolerance 1e-9 px: projection through two parameter sets that differ by x0·A, y0·A (rounding of
-// H and V at ~1e-16 relative, times |H| ~ 1e4).
-TEST(Subframe, PixelsAreShiftedExactly) {
-  const scenes::Scene scene = scenes::default_scene();
-  const camera::CameraModel cam = scene.camera_in_site("navcam_left", 0.3, -0.4);
-  const camera::CameraModel sub = subframe(cam, 317, 205.25, 64, 48);
-  EXPECT_EQ(sub.width, 64);
-  EXPECT_EQ(sub.height, 48);
-  for (const Vec3d& d : {Vec3d(1, 0.2, 0.3), Vec3d(1, -0.1, 0.5), Vec3d(1, 0.3, 0.1)}) {
-    const Vec3d p = cam.c() + 10 * (scene.rover.site_from_rover.rotation * d);
-    const auto a = camera::project(cam, p), b = camera::project(sub, p);
-    ASSERT_TRUE(a && b);
-    EXPECT_NEAR(b->x(), a->x() - 317, 1e-9);
-    EXPECT_NEAR(b->y(), a->y() - 205.25, 1e-9);
-  }
-  const auto r0 = camera::unproject(cam, Vec2d(400.5, 300)), r1 = camera::unproject(sub, Vec2d(83.5, 94.75));
-  ASSERT_TRUE(r0 && r1);
-  EXPECT_LT((r0->direction - r1->direction).norm(), 1e-12);
-}
-
-// An analytic band-limited image (wavelengths 17-42 px) sampled on the pixel grid and on the grid
-// shifted by δ: the match lands at q - δ. Tolerance 0.005 px: the cubic-convolution
-// interpolation error at these frequencies is ~1e-3 of a wavelength's phase (measured 0.002 px).
-TEST(Match, RecoversShiftsOfAnAnalyticImage) {
-  auto f = [](double x, double y) {
-    const double k[][4] = {{0.3, 0.1, 20, 0.1}, {-0.15, 0.35, 15, 1.3}, {0.25, 0.2, 10, 2.0}};
-    double v = 100;
-    for (const auto& c : k) v += c[2] * std::sin(c[0] * x + c[1] * y + c[3]);
-    return v;
-  };
-  auto window = [&](const Vec2d& d) {
-    GreyWindow g;
-    g.x0 = 100;
-    g.y0 = 100;
-    g.width = g.height = 101;
-    for (int y = 0; y < g.height; ++y)
-      for (int x = 0; x < g.width; ++x) g.v.push_back(static_cast<float>(f(g.x0 + x + d.x(), g.y0 + y + d.y())));
-    return g;
-  };
-  const GreyWindow a = window({0, 0});
-  for (const Vec2d& d : {Vec2d(0.37, -0.21), Vec2d(-0.45, 0.12), Vec2d(0.05, 0.48), Vec2d(1.6, -2.3)}) {
-    const Vec2d q(150, 150);
-    const MatchResult m = match_patch(a, q, window(d), Eigen::Matrix2d::Identity(), {q - d}, 4, MatchOptions{});
-    ASSERT_TRUE(m.ok) << m.reason;
-    EXPECT_LT((m.pixel - (q - d)).norm(), 0.005) << d.transpose();
-    EXPECT_GT(m.refined_ncc, 0.999);
-  }
-  // A predicted warp is honoured: the same image scaled by 1.1 about q.
-  GreyWindow scaled = a;
-  const Vec2d q(150, 150);
-  for (int y = 0; y < scaled.height; ++y)
-    for (int x = 0; x < scaled.width; ++x) {
-      const Vec2d p = q + (Vec2d(scaled.x0 + x, scaled.y0 + y) - q) / 1.1;
-      scaled.v[static_cast<size_t>(y) * scaled.width + x] = static_cast<float>(f(p.x(), p.y()));
-    }
-  const MatchResult m = match_patch(a, q, scaled, 1.1 * Eigen::Matrix2d::Identity(), {q}, 4, MatchOptions{});
-  ASSERT_TRUE(m.ok) << m.reason;
-  EXPECT_LT((m.pixel - q).norm(), 0.005);
-}
-
-// Rendered terrain: a render and a render of the subframe shifted by a fraction of a pixel show
-// the same ground moved by that fraction. Without sensor noise (16 spp) the 41 × 41 matcher
-// recovers the shift to 0.03 px rms (measured); the bound, 0.06 px, is twice that. The floor is
-// the foreshortened texture's aliasing (texels smaller than a pixel vertically, which a
-// sub-pixel shift samples differently); with sensor noise the shot noise on the low-contrast
-// ground dominates (~0.1 px: the experiment's detection figures).
-TEST(Match, RecoversSubPixelShiftsOfRenderedTerrain) {
-  const scenes::Scene scene = scenes::default_scene();
-  const camera::CameraModel cam = scene.camera_in_site("navcam_left", 0.0, -0.22);
-  const render::World world(scene, cam.c());
-  double s2 = 0;
-  int n = 0;
-  for (int k = 0; k < 12; ++k) {
-    const Vec2d q(420 + (k * 137) % 500, 420 + (k * 71) % 280);  // right of the board: ground only
-    const Vec2d d(-0.5 + std::fmod(k * 0.618, 1.0), -0.5 + std::fmod(k * 0.382 + 0.2, 1.0));
-    const int x0 = static_cast<int>(q.x()) - 40, y0 = static_cast<int>(q.y()) - 40;
-    const GreyWindow a = render_window(world, cam, x0, y0, 81, 81, x0, y0, 100 + k, 16, false);
-    // b's pixel (i, j) shows the image at (x0 + d.x + i, y0 + d.y + j); labelled as the window at
-    // (x0, y0), the content of image point p sits at p - d.
-    const GreyWindow b = render_window(world, cam, x0 + d.x(), y0 + d.y(), 81, 81, x0, y0, 200 + k, 16, false);
-    const MatchResult m = match_patch(a, q, b, Eigen::Matrix2d::Identity(), {q - d}, 4, MatchOptions{});
-    ASSERT_TRUE(m.ok) << m.reason;
-    s2 += (m.pixel - (q - d)).squaredNorm();
-    ++n;
-  }
-  const double rms = std::sqrt(s2 / n);
-  std::printf("[ match ] rendered terrain, sub-pixel shifts: rms %.4f px over %d\n", rms, n);
-  EXPECT_LT(rms, 0.06);
-}
 
 class ExperimentRun : public ::testing::Test {
  protected:

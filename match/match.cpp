@@ -1,0 +1,454 @@
+#include "match/match.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+
+#include <Eigen/Cholesky>
+#include <Eigen/LU>
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
+
+namespace mastsim::match {
+
+namespace {
+
+std::string fmt(const char* f, double x) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, f, x);
+  return buf;
+}
+
+// Keys' cubic convolution kernel (a = -0.5) and its derivative.
+inline void keys(double t, double w[4], double dw[4]) {
+  // Taps at offsets -1, 0, 1, 2 from floor(x); t = x - floor(x) in [0, 1).
+  constexpr double a = -0.5;
+  const double d[4] = {t + 1, t, 1 - t, 2 - t};  // distances to the taps
+  for (int k = 0; k < 4; ++k) {
+    const double s = d[k];
+    double v, dv;  // value and derivative with respect to the distance
+    if (s <= 1) {
+      v = ((a + 2) * s - (a + 3)) * s * s + 1;
+      dv = (3 * (a + 2) * s - 2 * (a + 3)) * s;
+    } else {
+      v = ((a * s - 5 * a) * s + 8 * a) * s - 4 * a;
+      dv = (3 * a * s - 10 * a) * s + 8 * a;
+    }
+    w[k] = v;
+    // d(distance)/dx: +1 for the taps left of x (k = 0, 1), -1 for those right of it.
+    dw[k] = k < 2 ? dv : -dv;
+  }
+}
+
+double distance_to_polyline(const Vec2d& p, const std::vector<Vec2d>& line) {
+  if (line.size() == 1) return (p - line[0]).norm();
+  double best = std::numeric_limits<double>::infinity();
+  for (size_t i = 0; i + 1 < line.size(); ++i) {
+    const Vec2d a = line[i], ab = line[i + 1] - line[i];
+    const double len2 = ab.squaredNorm();
+    const double t = len2 > 0 ? std::clamp((p - a).dot(ab) / len2, 0.0, 1.0) : 0.0;
+    best = std::min(best, (p - (a + t * ab)).norm());
+  }
+  return best;
+}
+
+}  // namespace
+
+bool sample_bicubic(const GreyWindow& im, double x, double y, double& value, double* gx, double* gy) {
+  const double lx = x - im.x0, ly = y - im.y0;
+  if (!(std::abs(lx) < 1e9 && std::abs(ly) < 1e9)) return false;  // NaN or absurd: no sample
+  const double fx = std::floor(lx), fy = std::floor(ly);
+  const int ix = static_cast<int>(fx), iy = static_cast<int>(fy);
+  if (ix < 1 || iy < 1 || ix + 2 > im.width - 1 || iy + 2 > im.height - 1) return false;
+  double wx[4], dwx[4], wy[4], dwy[4];
+  keys(lx - fx, wx, dwx);
+  keys(ly - fy, wy, dwy);
+  double v = 0, vx = 0, vy = 0;
+  for (int j = 0; j < 4; ++j) {
+    const float* row = &im.v[static_cast<size_t>(iy - 1 + j) * im.width + (ix - 1)];
+    double r = 0, rx = 0;
+    for (int i = 0; i < 4; ++i) {
+      r += wx[i] * row[i];
+      rx += dwx[i] * row[i];
+    }
+    v += wy[j] * r;
+    vx += wy[j] * rx;
+    vy += dwy[j] * r;
+  }
+  value = v;
+  if (gx) *gx = vx;
+  if (gy) *gy = vy;
+  return true;
+}
+
+double correlation(const std::vector<double>& a, const std::vector<double>& b) {
+  const double n = static_cast<double>(a.size());
+  if (a.empty() || a.size() != b.size()) return 0;
+  double ma = 0, mb = 0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    ma += a[i];
+    mb += b[i];
+  }
+  ma /= n;
+  mb /= n;
+  double sab = 0, saa = 0, sbb = 0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    sab += (a[i] - ma) * (b[i] - mb);
+    saa += (a[i] - ma) * (a[i] - ma);
+    sbb += (b[i] - mb) * (b[i] - mb);
+  }
+  return saa > 0 && sbb > 0 ? sab / std::sqrt(saa * sbb) : 0;
+}
+
+GreyWindow blurred_crop(const GreyWindow& im, double x_lo, double y_lo, double x_hi, double y_hi, double sigma) {
+  const int m = static_cast<int>(std::ceil(3 * sigma)) + 1;
+  GreyWindow out;
+  if (!(std::isfinite(x_lo) && std::isfinite(y_lo) && std::isfinite(x_hi) && std::isfinite(y_hi)) || im.v.empty())
+    return out;
+  const auto clampi = [](double v) { return static_cast<int>(std::clamp(v, -1e8, 1e8)); };
+  const int gx0 = std::max(0, clampi(std::floor(x_lo)) - im.x0 - m);
+  const int gy0 = std::max(0, clampi(std::floor(y_lo)) - im.y0 - m);
+  const int gx1 = std::min(im.width - 1, clampi(std::ceil(x_hi)) - im.x0 + m);
+  const int gy1 = std::min(im.height - 1, clampi(std::ceil(y_hi)) - im.y0 + m);
+  if (gx1 - gx0 < 2 * m + 4 || gy1 - gy0 < 2 * m + 4) return out;
+  const cv::Mat whole(im.height, im.width, CV_32F, const_cast<float*>(im.v.data()));
+  cv::Mat blurred;
+  cv::GaussianBlur(whole(cv::Rect(gx0, gy0, gx1 - gx0 + 1, gy1 - gy0 + 1)), blurred, cv::Size(0, 0), sigma, sigma,
+                   cv::BORDER_REPLICATE);
+  // Keep only what lies at least m pixels inside the source window.
+  const int kx0 = std::max(gx0, m), ky0 = std::max(gy0, m);
+  const int kx1 = std::min(gx1, im.width - 1 - m), ky1 = std::min(gy1, im.height - 1 - m);
+  if (kx1 < kx0 || ky1 < ky0) return out;
+  out.x0 = im.x0 + kx0;
+  out.y0 = im.y0 + ky0;
+  out.width = kx1 - kx0 + 1;
+  out.height = ky1 - ky0 + 1;
+  out.v.resize(static_cast<size_t>(out.width) * out.height);
+  for (int y = 0; y < out.height; ++y)
+    for (int x = 0; x < out.width; ++x)
+      out.v[static_cast<size_t>(y) * out.width + x] = blurred.at<float>(ky0 - gy0 + y, kx0 - gx0 + x);
+  return out;
+}
+
+double Template::valid_fraction() const {
+  if (valid.empty()) return 0;
+  size_t k = 0;
+  for (const uint8_t b : valid) k += b != 0;
+  return static_cast<double>(k) / static_cast<double>(valid.size());
+}
+
+Peak ncc_search(const Template& t, const GreyWindow& dst, const std::vector<Vec2d>& band, double band_px,
+                const SearchOptions& opt) {
+  Peak res;
+  const int h = t.half, n = t.n();
+  if (h < 1 || t.v.size() != static_cast<size_t>(n) * n || t.valid.size() != t.v.size()) {
+    res.reason = "malformed template";
+    return res;
+  }
+  // Candidate centres: within band_px of the band, with the whole template (and the refinement's
+  // margin) inside the dst window.
+  const int margin = h + 4;
+  double bx0 = dst.x0 + margin, by0 = dst.y0 + margin;
+  double bx1 = dst.x0 + dst.width - 1 - margin, by1 = dst.y0 + dst.height - 1 - margin;
+  if (!band.empty()) {
+    double lx = std::numeric_limits<double>::infinity(), ly = lx, hx = -lx, hy = -lx;
+    for (const Vec2d& p : band) {
+      lx = std::min(lx, p.x());
+      ly = std::min(ly, p.y());
+      hx = std::max(hx, p.x());
+      hy = std::max(hy, p.y());
+    }
+    bx0 = std::max(bx0, lx - band_px);
+    by0 = std::max(by0, ly - band_px);
+    bx1 = std::min(bx1, hx + band_px);
+    by1 = std::min(by1, hy + band_px);
+  }
+  if (!(bx0 <= bx1 && by0 <= by1)) {
+    res.reason = "the search region is outside the image";
+    return res;
+  }
+  const int cx0 = static_cast<int>(std::ceil(bx0)), cy0 = static_cast<int>(std::ceil(by0));
+  const int cx1 = static_cast<int>(std::floor(bx1)), cy1 = static_cast<int>(std::floor(by1));
+  if (cx1 < cx0 || cy1 < cy0) {
+    res.reason = "the search region is outside the image";
+    return res;
+  }
+  bool holes = false;
+  cv::Mat tm(n, n, CV_32F), mask(n, n, CV_32F);
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < n; ++i) {
+      const size_t k = static_cast<size_t>(j) * n + i;
+      const bool ok = t.valid[k] != 0;
+      holes |= !ok;
+      tm.at<float>(j, i) = ok ? static_cast<float>(t.v[k]) : 0.f;
+      mask.at<float>(j, i) = ok ? 1.f : 0.f;
+    }
+  cv::Mat region(cy1 - cy0 + n, cx1 - cx0 + n, CV_32F);
+  for (int y = 0; y < region.rows; ++y)
+    for (int x = 0; x < region.cols; ++x) region.at<float>(y, x) = dst.at(cx0 - h - dst.x0 + x, cy0 - h - dst.y0 + y);
+  cv::Mat score;
+  if (holes)
+    cv::matchTemplate(region, tm, score, cv::TM_CCOEFF_NORMED, mask);
+  else
+    cv::matchTemplate(region, tm, score, cv::TM_CCOEFF_NORMED);
+  // Admissible positions, then the best, the second best outside the exclusion radius.
+  cv::Mat admissible(score.rows, score.cols, CV_8U, cv::Scalar(0));
+  double best = -2;
+  int px = -1, py = -1;
+  for (int y = 0; y < score.rows; ++y)
+    for (int x = 0; x < score.cols; ++x) {
+      const double s = score.at<float>(y, x);
+      if (!std::isfinite(s)) continue;
+      if (!band.empty() && distance_to_polyline(Vec2d(cx0 + x, cy0 + y), band) > band_px) continue;
+      admissible.at<uint8_t>(y, x) = 1;
+      if (s > best) {
+        best = s;
+        px = x;
+        py = y;
+      }
+    }
+  if (px < 0) {
+    res.reason = "no admissible position in the search region";
+    return res;
+  }
+  res.pixel = Vec2d(cx0 + px, cy0 + py);
+  res.score = best;
+  double second = -1, ring = 0;
+  int ring_n = 0;
+  bool border = false;
+  for (int y = 0; y < score.rows; ++y)
+    for (int x = 0; x < score.cols; ++x) {
+      if (!admissible.at<uint8_t>(y, x)) continue;
+      const double s = score.at<float>(y, x);
+      const int dx = x - px, dy = y - py;
+      const double d = std::sqrt(static_cast<double>(dx * dx + dy * dy));
+      if (d > opt.exclusion_px) second = std::max(second, s);
+      if (std::max(std::abs(dx), std::abs(dy)) == 2) {
+        ring += s;
+        ++ring_n;
+      }
+      if (d == 0) {
+        // On the border: a neighbour of the peak is not admissible.
+        for (int ny = y - 1; ny <= y + 1; ++ny)
+          for (int nx = x - 1; nx <= x + 1; ++nx)
+            if (nx < 0 || ny < 0 || nx >= score.cols || ny >= score.rows || !admissible.at<uint8_t>(ny, nx)) border = true;
+      }
+    }
+  res.second = second;
+  res.sharpness = ring_n > 0 ? best - ring / ring_n : 0;
+  res.on_border = border;
+  res.ok = true;
+  return res;
+}
+
+Refinement refine(const Template& tp, const GreyWindow& dst, const Vec2d& start, const Eigen::Matrix2d& warp,
+                  const RefineOptions& opt) {
+  Refinement res;
+  const int h = tp.half, n = tp.n();
+  if (h < 1 || tp.v.size() != static_cast<size_t>(n) * n || tp.valid.size() != tp.v.size()) {
+    res.reason = "malformed template";
+    return res;
+  }
+  Vec2d t = start;
+  Eigen::Matrix2d A = warp;
+  double g = 1, b = 0;
+  const int np = 2 + (opt.affine ? 4 : 0) + (opt.photometric ? 2 : 0);
+  std::vector<double> vals(tp.v.size());
+  Eigen::MatrixXd H(np, np);
+  Eigen::VectorXd r(np), J(np);
+  auto gather = [&](bool grad) {
+    if (grad) {
+      H.setZero();
+      r.setZero();
+    }
+    for (int j = -h; j <= h; ++j)
+      for (int i = -h; i <= h; ++i) {
+        const size_t k = static_cast<size_t>(j + h) * n + (i + h);
+        if (!tp.valid[k]) continue;
+        const Vec2d p = t + A * Vec2d(i, j);
+        double v, gx, gy;
+        if (!sample_bicubic(dst, p.x(), p.y(), v, grad ? &gx : nullptr, grad ? &gy : nullptr)) return false;
+        vals[k] = v;
+        if (!grad) continue;
+        J[0] = gx;
+        J[1] = gy;
+        int c = 2;
+        if (opt.affine) {
+          J[c++] = gx * i;
+          J[c++] = gx * j;
+          J[c++] = gy * i;
+          J[c++] = gy * j;
+        }
+        if (opt.photometric) {
+          J[c++] = -tp.v[k];
+          J[c++] = -1;
+        }
+        const double e = v - (g * tp.v[k] + b);
+        H.noalias() += J * J.transpose();
+        r.noalias() += J * e;
+      }
+    return true;
+  };
+  if (!gather(false)) {
+    res.reason = "the match is too close to the image edge";
+    return res;
+  }
+  bool converged = false;
+  int it = 0;
+  for (; it < opt.max_iterations; ++it) {
+    if (!gather(true)) {
+      res.reason = "the refinement left the image";
+      return res;
+    }
+    const Eigen::VectorXd step = -H.ldlt().solve(r);
+    if (!step.allFinite()) {
+      res.reason = "the refinement is singular (no texture?)";
+      return res;
+    }
+    t += step.head<2>();
+    int c = 2;
+    double da = 0;
+    if (opt.affine) {
+      A(0, 0) += step[c];
+      A(0, 1) += step[c + 1];
+      A(1, 0) += step[c + 2];
+      A(1, 1) += step[c + 3];
+      da = step.segment(c, 4).norm();
+      c += 4;
+    }
+    if (opt.photometric) {
+      g += step[c];
+      b += step[c + 1];
+    }
+    if ((t - start).norm() > opt.max_move_px) {
+      res.reason = "the refinement moved " + fmt("%.2f", (t - start).norm()) + " px from its start";
+      return res;
+    }
+    if (step.head<2>().norm() < 1e-4 && da < 1e-5) {
+      converged = true;
+      ++it;
+      break;
+    }
+  }
+  res.iterations = it;
+  if (!converged) {
+    res.reason = "the refinement did not converge";
+    return res;
+  }
+  if (!gather(false) || !(A.determinant() > 0.25 * std::abs(warp.determinant()))) {
+    res.reason = "the refined warp is implausible";
+    return res;
+  }
+  std::vector<double> a, bv;
+  for (size_t k = 0; k < tp.v.size(); ++k)
+    if (tp.valid[k]) {
+      a.push_back(tp.v[k]);
+      bv.push_back(vals[k]);
+    }
+  res.ncc = correlation(a, bv);
+  res.pixel = t;
+  res.warp = A;
+  res.gain = g;
+  res.bias = b;
+  res.ok = true;
+  return res;
+}
+
+MatchResult match_patch(const GreyWindow& src_in, const Vec2d& src_pixel, const GreyWindow& dst_in,
+                        const Eigen::Matrix2d& predicted, const std::vector<Vec2d>& band, double band_px,
+                        const MatchOptions& opt) {
+  MatchResult res;
+  const int h = opt.half, n = 2 * h + 1;
+  if (!(std::abs(predicted.determinant()) > 1e-6) || !predicted.allFinite()) {
+    res.reason = "the predicted warp is singular";
+    return res;
+  }
+  GreyWindow src_b, dst_b;
+  const GreyWindow* srcp = &src_in;
+  const GreyWindow* dstp = &dst_in;
+  if (opt.blur_sigma > 0) {
+    // Only what the template and the search need.
+    const double rs = 1.5 * h * std::max(1.0, predicted.inverse().norm()) + 4;
+    src_b = blurred_crop(src_in, src_pixel.x() - rs, src_pixel.y() - rs, src_pixel.x() + rs, src_pixel.y() + rs,
+                         opt.blur_sigma);
+    double lx = dst_in.x0, ly = dst_in.y0, hx = dst_in.x0 + dst_in.width - 1, hy = dst_in.y0 + dst_in.height - 1;
+    if (!band.empty()) {
+      double bx = std::numeric_limits<double>::infinity(), by = bx, ex = -bx, ey = -bx;
+      for (const Vec2d& p : band) {
+        bx = std::min(bx, p.x());
+        by = std::min(by, p.y());
+        ex = std::max(ex, p.x());
+        ey = std::max(ey, p.y());
+      }
+      const double rd = band_px + 1.5 * h * std::max(1.0, predicted.norm()) + opt.max_refine_px + 8;
+      lx = std::max(lx, bx - rd);
+      ly = std::max(ly, by - rd);
+      hx = std::min(hx, ex + rd);
+      hy = std::min(hy, ey + rd);
+    }
+    dst_b = blurred_crop(dst_in, lx, ly, hx, hy, opt.blur_sigma);
+    if (src_b.v.empty() || dst_b.v.empty()) {
+      res.reason = "the patch or the search region is outside the image";
+      return res;
+    }
+    srcp = &src_b;
+    dstp = &dst_b;
+  }
+  const GreyWindow& src = *srcp;
+  const GreyWindow& dst = *dstp;
+  // The template in src geometry, T(u) = src(src_pixel + u) (refined with A starting at the
+  // prediction), and warped into dst geometry for the coarse search, T'(v) = src(src_pixel + A⁻¹ v).
+  const Eigen::Matrix2d inv = predicted.inverse();
+  Template tmpl, warped;
+  tmpl.half = warped.half = h;
+  tmpl.v.resize(static_cast<size_t>(n) * n);
+  warped.v.resize(tmpl.v.size());
+  tmpl.valid.assign(tmpl.v.size(), 1);
+  warped.valid.assign(tmpl.v.size(), 1);
+  for (int j = -h; j <= h; ++j)
+    for (int i = -h; i <= h; ++i) {
+      const size_t k = static_cast<size_t>(j + h) * n + (i + h);
+      double v = 0;
+      if (!sample_bicubic(src, src_pixel.x() + i, src_pixel.y() + j, v)) {
+        res.reason = "the patch around the source pixel is not inside the source image";
+        return res;
+      }
+      tmpl.v[k] = v;
+      const Vec2d s = src_pixel + inv * Vec2d(i, j);
+      if (!sample_bicubic(src, s.x(), s.y(), v)) {
+        res.reason = "the warped patch is not inside the source image";
+        return res;
+      }
+      // The coarse search's template is single precision, as OpenCV takes it.
+      warped.v[k] = static_cast<float>(v);
+    }
+  const Peak peak = ncc_search(warped, dst, band, band_px);
+  res.peak = peak;
+  if (!peak.ok) {
+    res.reason = peak.reason;
+    return res;
+  }
+  res.ncc = peak.score;
+  if (!(peak.score >= opt.min_ncc)) {
+    res.reason = "no match: best NCC " + fmt("%.3f", peak.score) + " below " + fmt("%.2f", opt.min_ncc);
+    return res;
+  }
+  RefineOptions ro;
+  ro.affine = opt.affine;
+  ro.photometric = opt.photometric;
+  ro.max_iterations = opt.max_iterations;
+  ro.max_move_px = opt.max_refine_px;
+  const Refinement r = refine(tmpl, dst, peak.pixel, predicted, ro);
+  if (!r.ok) {
+    res.reason = r.reason;
+    if (res.reason.rfind("the refinement moved", 0) == 0) res.reason += " (NCC peak)";
+    return res;
+  }
+  res.refined_ncc = r.ncc;
+  res.pixel = r.pixel;
+  res.ok = true;
+  return res;
+}
+
+}  // namespace mastsim::match

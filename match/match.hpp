@@ -1,0 +1,140 @@
+#pragma once
+// Image matching shared by the solvers (pointing, handoff, tracking): windows of grey images,
+// bicubic sampling with gradients, normalised cross-correlation search (OpenCV matchTemplate,
+// TM_CCOEFF_NORMED, masked where a template has holes) with the evidence a caller needs to judge
+// a peak, and Lucas-Kanade refinement (Gauss-Newton on translation, optionally the 2×2 part of an
+// affine warp and a gain and bias) of a template against an image, on bicubic samples.
+//
+// Coordinates are image pixels in the project's convention ((0,0) is the centre of the top-left
+// pixel, x right, y down); a GreyWindow carries its offset in the image, so every position in and
+// out of these functions is in the whole image's coordinates.
+//
+// A template is a square of (2·half+1)² values in the DESTINATION image's geometry, centred on the
+// point sought: match_patch builds one from a source image and a predicted affine warp; the
+// handoff's warped template builds one from stereo depth (handoff/). The sub-pixel step is the
+// iterative refinement, not a parabola on the NCC peak (which locks towards integer pixels by
+// ~0.1 px).
+#include <Eigen/Core>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace mastsim::match {
+
+using Vec2d = Eigen::Vector2d;
+
+// A window of a grey camera image: pixel (x, y) of the window is (x0 + x, y0 + y) of the image.
+struct GreyWindow {
+  int x0 = 0, y0 = 0, width = 0, height = 0;
+  std::vector<float> v;  // row-major
+  float at(int x, int y) const { return v[static_cast<size_t>(y) * width + x]; }
+  bool empty() const { return v.empty(); }
+};
+
+// Bicubic (Keys, a = -0.5) value and gradient at image coordinates (x, y); false within 1 px
+// (left/top) or 2 px (right/bottom) of the window's edge.
+bool sample_bicubic(const GreyWindow& im, double x, double y, double& value, double* gx = nullptr,
+                    double* gy = nullptr);
+
+// The part of `im` covering image pixels [x_lo, x_hi] × [y_lo, y_hi] (clipped), blurred by a
+// Gaussian of `sigma` px (OpenCV GaussianBlur); pixels within 3σ of the source window's edge
+// (where the blur would see the border) are dropped. Empty when too little is left.
+GreyWindow blurred_crop(const GreyWindow& im, double x_lo, double y_lo, double x_hi, double y_hi, double sigma);
+
+// Pearson correlation of two equally long sample vectors (0 when either is constant).
+double correlation(const std::vector<double>& a, const std::vector<double>& b);
+
+// A template in destination geometry: n × n values, n = 2·half + 1, row-major, centred on the
+// point sought; pixels with valid = 0 (no source sample, no depth) take no part.
+struct Template {
+  int half = 15;
+  std::vector<double> v;
+  std::vector<uint8_t> valid;
+  int n() const { return 2 * half + 1; }
+  double valid_fraction() const;
+};
+
+// What a correlation peak looks like, so a caller can tell when not to trust it.
+struct Peak {
+  bool ok = false;
+  Vec2d pixel{0, 0};      // integer image position of the template centre at the peak
+  double score = -2;      // NCC at the peak
+  // The best NCC outside `exclusion_px` of the peak (-1 when the search region has no other
+  // position): a repeated or ambiguous pattern shows as a ratio second / score near 1.
+  double second = -1;
+  // Peak minus the mean NCC on the ring at 2 px: a flat (untextured or blurred) peak is low.
+  double sharpness = 0;
+  bool on_border = false;  // the peak is on the edge of the searched region (the target may lie outside it)
+  std::string reason;      // when !ok
+};
+
+struct SearchOptions {
+  double exclusion_px = 3;  // the second peak is sought outside this radius of the first
+};
+
+// NCC of the template centred at every integer pixel whose distance to the polyline `band`
+// (image coordinates; one point: a disc) is at most `band_px`, with the whole template inside
+// `dst` (OpenCV matchTemplate, TM_CCOEFF_NORMED; masked when the template has invalid pixels).
+Peak ncc_search(const Template& t, const GreyWindow& dst, const std::vector<Vec2d>& band, double band_px,
+                const SearchOptions& options = {});
+
+struct RefineOptions {
+  // What the refinement estimates besides the translation: the 2×2 part of the affine warp
+  // (otherwise it stays the given one), and a gain and bias (otherwise intensities are taken as
+  // equal: same sensor, exposure and Lambertian shading). A bias makes a shift of a smooth
+  // intensity ramp unobservable, so it is off unless the images differ photometrically.
+  bool affine = true;
+  bool photometric = false;
+  int max_iterations = 50;
+  double max_move_px = 4;  // the refined position may move at most this far from the start
+};
+
+struct Refinement {
+  bool ok = false;
+  Vec2d pixel{0, 0};  // where the template's centre lands
+  Eigen::Matrix2d warp = Eigen::Matrix2d::Identity();  // template offsets to dst offsets
+  double gain = 1, bias = 0;
+  double ncc = 0;  // of the template and the refined, warped destination samples
+  int iterations = 0;
+  std::string reason;  // when !ok
+};
+
+// Lucas-Kanade: dst(t + A u) ≈ g·T(u) + b over the template's valid pixels, Gauss-Newton on t
+// and, when asked, A and (g, b), from t = start and A = warp.
+Refinement refine(const Template& t, const GreyWindow& dst, const Vec2d& start, const Eigen::Matrix2d& warp,
+                  const RefineOptions& options = {});
+
+// ---- the patch matcher: a patch of one image found in another ---------------------------------
+
+struct MatchOptions {
+  int half = 20;                // template half-side: (2·half+1)² pixels
+  double min_ncc = 0.5;         // below this the coarse peak is rejected
+  double max_refine_px = 4;     // the refined position may move at most this far from the coarse peak
+  int max_iterations = 50;
+  bool affine = true;           // RefineOptions::affine
+  bool photometric = false;     // RefineOptions::photometric
+  // Both images are smoothed by a Gaussian of this sigma (px) before matching: cubic
+  // interpolation is biased for detail near the pixel pitch, which the smoothing removes (the
+  // same blur on both sides keeps the geometry).
+  double blur_sigma = 1.0;
+};
+
+struct MatchResult {
+  bool ok = false;
+  Vec2d pixel{0, 0};       // in image coordinates: where the template's centre lands
+  double ncc = 0;          // of the coarse peak
+  double refined_ncc = 0;  // of the refined, warped patch
+  Peak peak;               // the coarse search's evidence
+  std::string reason;      // when !ok
+};
+
+// Finds the patch of `src` centred on `src_pixel` (image coordinates, may be sub-pixel) in `dst`.
+// `predicted` maps src offsets to dst offsets to first order (the local affine warp expected from
+// geometry; identity when unknown). The coarse search is NCC of the predicted-warped patch over
+// the dst window, restricted to pixels within `band_px` of the polyline `band` (image
+// coordinates; empty: the whole window); the refinement is refine() from the coarse peak.
+MatchResult match_patch(const GreyWindow& src, const Vec2d& src_pixel, const GreyWindow& dst,
+                        const Eigen::Matrix2d& predicted, const std::vector<Vec2d>& band, double band_px,
+                        const MatchOptions& options = {});
+
+}  // namespace mastsim::match
