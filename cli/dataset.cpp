@@ -10,7 +10,7 @@ namespace mastsim::cli {
 namespace {
 
 struct DatasetArgs {
-  std::string scene, plan, out, noise = "default", shard = "1/1", merge_dir;
+  std::string scene, plan, out, noise = "default", shard = "1/1", merge_dir, clicks = "integer";
   uint64_t seed = 1;
   bool resume = false;
   int threads = 0;
@@ -32,15 +32,19 @@ void register_dataset(CLI::App& app, std::function<int()>& run) {
       "dataset",
       "Generate a calibration dataset (images, joint log, total-station measurements, truth/ apart; docs/dataset.md).\n"
       "Example:\n  mastsim dataset --plan mast-cal --out out/mast-cal\n"
-      "  mastsim dataset --plan mast-cal --out out/mc --shard 2/3   (then: mastsim dataset merge out/mc)");
+      "  mastsim dataset --plan mast-cal --out out/mc --shard 2/3   (then: mastsim dataset merge out/mc)\n"
+      "  mastsim dataset --plan handoff-pancam-navcam --clicks exact --out out/hpn   (docs/handoff.md)");
   ds->add_option("SCENE", a.scene, "scene file; default: the embedded default scene");
-  ds->add_option("--plan", a.plan, "camera-cal, mast-cal, pointing, or a plan file");
+  ds->add_option("--plan", a.plan, "camera-cal, mast-cal, pointing, handoff-pancam-navcam, handoff-navcam-hazcam, or a plan file");
   ds->add_option("--out", a.out, "dataset folder");
   ds->add_option("--seed", a.seed, "master seed");
   ds->add_option("--noise", a.noise, "default, or off (no total-station, sensor or encoder noise)")
       ->check(CLI::IsMember({"default", "off"}));
   ds->add_option("--shard", a.shard, "K/N: write only items i with i mod N = K-1 (merge the shards afterwards)");
   ds->add_option("--spp", a.spp, "samples per pixel (default: the plan's)")->check(CLI::Range(1, 1024));
+  ds->add_option("--clicks", a.clicks,
+                 "handoff plans: the current pair's target points as integer clicks (default), detected tape centroids, "
+                 "or exact");
   ds->add_flag("--resume", a.resume, "skip items whose files match their records");
   ds->add_option("--threads", a.threads, "worker threads (0: all cores)")->check(CLI::NonNegativeNumber);
   CLI::App* merge = ds->add_subcommand(
@@ -57,7 +61,7 @@ void register_dataset(CLI::App& app, std::function<int()>& run) {
     if (ds->got_subcommand("merge")) return;
     run = [args] {
       const DatasetArgs& d = *args;
-      if (d.plan.empty()) throw InputError("--plan", 0, "", "required (camera-cal, mast-cal, pointing, or a plan file)");
+      if (d.plan.empty()) throw InputError("--plan", 0, "", "required (camera-cal, mast-cal, pointing, handoff-pancam-navcam, handoff-navcam-hazcam, or a plan file)");
       if (d.out.empty()) throw InputError("--out", 0, "", "required");
       harness::DatasetRequest r;
       if (!d.scene.empty()) r.scene = d.scene;
@@ -69,6 +73,7 @@ void register_dataset(CLI::App& app, std::function<int()>& run) {
       r.resume = d.resume;
       r.threads = d.threads;
       r.spp = d.spp;
+      r.clicks = d.clicks;
       r.progress = true;
       report(harness::generate_dataset(r), "dataset " + d.out);
       return 0;

@@ -12,6 +12,7 @@
 #include "core/error.hpp"
 #include "core/hash.hpp"
 #include "core/version.hpp"
+#include "harness/handoff_dataset.hpp"
 #include "harness/render_job.hpp"
 #include "harness/rig_tools.hpp"
 #include "io/image_io.hpp"
@@ -42,10 +43,10 @@ void put(const fs::path& dir, const std::string& rel, const std::string& text, j
 }
 
 // The folder's identity: what makes two runs the same dataset.
-json identity(const scenes::Scene& scene, const scenes::Plan& plan, uint64_t seed, bool noise) {
+json identity(const scenes::Scene& scene, const scenes::Plan& plan, uint64_t seed, bool noise, Clicks clicks) {
   json items = json::array();
   for (const auto& it : plan.items) items.push_back(it.id);
-  return {{"mastsim_dataset", kDatasetVersion},
+  json ident = {{"mastsim_dataset", kDatasetVersion},
           {"software", std::string("mastsim ") + kVersion},
           {"scene", {{"name", scene.name}, {"hash", hash_hex(hash_bytes(scene.text))}}},
           {"plan", {{"name", plan.name}, {"hash", hash_hex(hash_bytes(plan.text))}}},
@@ -54,6 +55,8 @@ json identity(const scenes::Scene& scene, const scenes::Plan& plan, uint64_t see
           {"spp", plan.spp},
           {"pixel_convention", kPixelConvention},
           {"items", items}};
+  if (plan.handoff) ident["handoff"] = {{"from", plan.handoff->from}, {"to", plan.handoff->to}, {"clicks", clicks_name(clicks)}};
+  return ident;
 }
 
 // An item is complete when its record exists and every file it lists has the recorded hash.
@@ -133,7 +136,7 @@ void write_static_files(const fs::path& dir, const scenes::Scene& scene, const j
 // Renders one item and writes its files, then its record (last, so an interrupted item is
 // simply redone).
 int write_item(const fs::path& dir, const scenes::Scene& scene, const scenes::Plan& plan, size_t index, uint64_t seed,
-               bool noise, int threads) {
+               bool noise, Clicks clicks, int threads) {
   const scenes::PlanItem& item = plan.items[index];
   const scenes::Scene s = scenes::scene_for_item(scene, item);
   const camera::CameraModel first = s.camera_in_site(item.cameras.front(), item.pan, item.tilt);
@@ -144,6 +147,9 @@ int write_item(const fs::path& dir, const scenes::Scene& scene, const scenes::Pl
     features.push_back({"target/" + std::to_string(k), "target", item.targets[k], geometry::Vec3d::Zero()});
   }
   const io::Metadata meta = {{"pixel_convention", kPixelConvention}, {"Software", std::string("mastsim ") + kVersion}};
+  // A handoff item keeps its frames: its targets are chosen from them.
+  std::map<std::string, render::Frame> frames;
+  std::map<std::string, HandoffView> views;
   for (size_t c = 0; c < item.cameras.size(); ++c) {
     const std::string& cam = item.cameras[c];
     const camera::CameraModel model = s.camera_in_site(cam, item.pan, item.tilt);
@@ -153,7 +159,7 @@ int write_item(const fs::path& dir, const scenes::Scene& scene, const scenes::Pl
     o.item = index * 64 + c;
     o.threads = threads;
     o.sensor.noise = noise;
-    const render::Frame f = render::render_frame(world, model, o);
+    render::Frame f = render::render_frame(world, model, o);
     const std::string img = "images/" + item.id + "/" + cam + ".png";
     fs::create_directories((dir / img).parent_path());
     io::write_png(dir / img, f.width, f.height, f.image.dn.data(), f.image.bits, meta);
@@ -173,6 +179,18 @@ int write_item(const fs::path& dir, const scenes::Scene& scene, const scenes::Pl
     put(dir, "truth/" + item.id + "/" + cam + ".json",
         dump({{"camera", cam}, {"model", cam + ext}, {"frame", "site"}, {"pixel_convention", kPixelConvention},
               {"width", model.width}, {"height", model.height}, {"features", feats}}),
+        files);
+    if (plan.handoff) {
+      views[cam].model = model;
+      frames.emplace(cam, std::move(f));
+    }
+  }
+  json handoff_targets;
+  if (plan.handoff) {
+    for (auto& [cam, v] : views) v.frame = &frames.at(cam);
+    HandoffTargets t = choose_handoff_targets(world, s, *plan.handoff, item, index, seed, clicks, views);
+    handoff_targets = std::move(t.targets);
+    put(dir, "truth/" + item.id + "/targets.json", dump({{"pixel_convention", kPixelConvention}, {"frame", "rover"}, {"rows", t.truth}}),
         files);
   }
   // The joints as the encoders read them, and what the total station sees.
@@ -207,6 +225,7 @@ int write_item(const fs::path& dir, const scenes::Scene& scene, const scenes::Pl
   json record = {{"id", item.id},       {"index", index},  {"cameras", item.cameras},
                  {"pan_rad", pan},      {"tilt_rad", tilt}, {"total_station", shots},
                  {"boards", boards},    {"files", files}};
+  if (plan.handoff) record["targets"] = handoff_targets;
   fs::create_directories(dir / "items");
   write_file_atomic(dir / "items" / (item.id + ".json"), dump(record));
   return static_cast<int>(item.cameras.size());
@@ -225,6 +244,10 @@ void finish(const fs::path& dir, const json& ident) {
   remove_atomic_temporaries(dir);
   std::string joints = "item,camera,pan_rad,tilt_rad\n";
   std::string ts = "item,target,kind,x_m,y_m,z_m\n";
+  // Handoff datasets: the targets as a user gives them, and their truth (docs/handoff.md).
+  const bool handoff = ident.contains("handoff");
+  std::string targets = "target,kind,left_u,left_v,right_u,right_v\n";
+  std::string truth_targets = "target,camera,u,v,x,y,z,range_m,texture,edge_px,view_change_deg,visible\n";
   json items = json::array();
   std::vector<std::string> missing;
   for (const auto& id_json : ident["items"]) {
@@ -241,6 +264,21 @@ void finish(const fs::path& dir, const json& ident) {
       ts += id + "," + s["target"].get<std::string>() + "," + s["kind"].get<std::string>() + "," + csv_number(s["xyz_m"][0]) +
             "," + csv_number(s["xyz_m"][1]) + "," + csv_number(s["xyz_m"][2]) + "\n";
     }
+    if (handoff) {
+      for (const auto& t : rec.value("targets", json::array())) {
+        targets += t["target"].get<std::string>() + "," + t["kind"].get<std::string>() + "," + csv_number(t["left"][0]) + "," +
+                   csv_number(t["left"][1]) + "," + csv_number(t["right"][0]) + "," + csv_number(t["right"][1]) + "\n";
+      }
+      const json tt = json::parse(read_file(dir / "truth" / id / "targets.json"));
+      for (const auto& r : tt["rows"]) {
+        const bool has_uv = r["uv"].is_array();
+        truth_targets += r["target"].get<std::string>() + "," + r["camera"].get<std::string>() + "," +
+                         (has_uv ? csv_number(r["uv"][0]) : "") + "," + (has_uv ? csv_number(r["uv"][1]) : "") + "," +
+                         csv_number(r["xyz"][0]) + "," + csv_number(r["xyz"][1]) + "," + csv_number(r["xyz"][2]) + "," +
+                         csv_number(r["range_m"]) + "," + csv_number(r["texture"]) + "," + csv_number(r["edge_px"]) + "," +
+                         csv_number(r["view_change_deg"]) + "," + (r["visible"].get<bool>() ? "1" : "0") + "\n";
+      }
+    }
     items.push_back({{"id", id}, {"index", rec["index"]}, {"record", "items/" + id + ".json"},
                      {"record_hash", hash_hex(hash_bytes(read_file(dir / "items" / (id + ".json"))))},
                      {"files", rec["files"]}});
@@ -255,6 +293,10 @@ void finish(const fs::path& dir, const json& ident) {
   json files = json::object();
   put(dir, "joints.csv", joints, files);
   put(dir, "total_station.csv", ts, files);
+  if (handoff) {
+    put(dir, "targets.csv", targets, files);
+    put(dir, "truth/targets.csv", truth_targets, files);
+  }
   for (const char* f : {"dataset.json", "rig.json", "truth/rig.json"}) files[f] = hash_hex(hash_bytes(read_file(dir / f)));
   for (const auto& e : fs::directory_iterator(dir / "truth" / "models")) {
     files["truth/models/" + e.path().filename().string()] = hash_hex(hash_bytes(read_file(e.path())));
@@ -288,7 +330,10 @@ DatasetSummary generate_dataset(const DatasetRequest& req) {
   const scenes::Scene scene = load_scene_or_default(req.scene);
   scenes::Plan plan = scenes::load_plan(req.plan, scene);
   if (req.spp > 0) plan.spp = req.spp;
-  const json ident = identity(scene, plan, req.seed, req.noise);
+  const Clicks clicks = parse_clicks(req.clicks);
+  if (!plan.handoff && clicks != Clicks::integer)
+    throw InputError("--clicks", 0, "", "only a handoff plan has target clicks (plan '" + plan.name + "' is not one)");
+  const json ident = identity(scene, plan, req.seed, req.noise, clicks);
   const std::string ident_text = dump(ident);
   // The folder: new, empty, or holding this very dataset.
   std::error_code ec;
@@ -338,7 +383,7 @@ DatasetSummary generate_dataset(const DatasetRequest& req) {
                    std::string(static_cast<size_t>(width - filled), ' ').c_str(), k, todo.size(), plan.items[todo[k]].id.c_str());
       std::fflush(stderr);
     }
-    sum.images += write_item(req.out, scene, plan, todo[k], req.seed, req.noise, req.threads);
+    sum.images += write_item(req.out, scene, plan, todo[k], req.seed, req.noise, clicks, req.threads);
     ++sum.written;
   }
   if (tty) std::fprintf(stderr, "\rdataset %s [%s] %zu/%zu %-24s\n", plan.name.c_str(), std::string(30, '#').c_str(), todo.size(), todo.size(), "done");

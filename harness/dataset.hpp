@@ -20,6 +20,9 @@ struct DatasetRequest {
   uint64_t seed = 1;
   bool noise = true;  // false: no total-station, sensor or encoder noise
   int spp = 0;        // samples per pixel; 0: the plan's
+  // Handoff plans: how the current pair's target points are given (integer, detected, exact;
+  // docs/handoff.md). Part of the dataset's identity.
+  std::string clicks = "integer";
   Shard shard;
   bool resume = false;
   int threads = 0;

@@ -1,5 +1,7 @@
 #include "scenes/plan.hpp"
 
+#include <algorithm>
+
 #include <filesystem>
 #include <fstream>
 #include <set>
@@ -32,7 +34,7 @@ Plan parse_plan(const std::string& text, const std::string& source, const Scene&
   using detail::Node;
   const json j = detail::parse_json(text, source);
   const Node root(j, "", source);
-  root.allow_only({"mastsim_plan", "name", "description", "spp", "items"});
+  root.allow_only({"mastsim_plan", "name", "description", "spp", "items", "handoff"});
   if (!root.has("mastsim_plan")) root.at("mastsim_plan");
   const int version = root.integer("mastsim_plan", 0, 0, 1000);
   if (version != kPlanVersion) root.at("mastsim_plan").fail("plan version " + std::to_string(version) + " is not supported");
@@ -42,6 +44,27 @@ Plan parse_plan(const std::string& text, const std::string& source, const Scene&
   plan.name = root.string("name", "plan");
   plan.description = root.string("description", "");
   plan.spp = root.integer("spp", 16, 1, 1024);
+  if (root.has("handoff")) {
+    const Node h = root.at("handoff");
+    h.allow_only({"from", "to", "rock_points", "terrain_points"});
+    HandoffSpec spec;
+    spec.from = h.string("from", "");
+    spec.to = h.string("to", "");
+    for (const char* field : {"from", "to"}) {
+      const std::string base = std::string(field) == "from" ? spec.from : spec.to;
+      for (const char* side : {"_left", "_right"}) {
+        try {
+          scene.rover.rig.camera(base + side);
+        } catch (const std::invalid_argument& e) {
+          h.at(field).fail("'" + base + "' is not a stereo pair of the rig: " + e.what());
+        }
+      }
+    }
+    if (spec.from == spec.to) h.at("to").fail("the next pair must differ from the current one");
+    spec.rock_points = h.integer("rock_points", 0, 0, 1000);
+    spec.terrain_points = h.integer("terrain_points", 0, 0, 1000);
+    plan.handoff = spec;
+  }
   const Node items = root.at("items");
   items.require_array();
   if (items.size() == 0) items.fail("a plan needs at least one item");
@@ -98,6 +121,11 @@ Plan parse_plan(const std::string& text, const std::string& source, const Scene&
         const double x = p.at(size_t{0}).number(), y = p.at(size_t{1}).number();
         it.targets.emplace_back(x, y, p.size() == 3 ? p.at(size_t{2}).number() : scene.ground_z(x, y));
       }
+    }
+    if (plan.handoff) {
+      for (const std::string& c : plan.handoff->cameras())
+        if (std::find(it.cameras.begin(), it.cameras.end(), c) == it.cameras.end())
+          n.at("cameras").fail("a handoff item must show " + c);
     }
     plan.items.push_back(std::move(it));
   }

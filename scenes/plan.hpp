@@ -20,6 +20,19 @@ struct PlanItem {
   std::vector<Vec3d> targets;             // pointing targets, site frame (on the ground)
 };
 
+// A handoff benchmark plan (docs/handoff.md): every item shows targets to the current stereo
+// pair `from` (<from>_left, <from>_right) and the next pair `to`, all four cameras at the item's
+// joints. Besides the bricks' tapes, each item samples points on rocks and on the terrain in the
+// current-left image.
+struct HandoffSpec {
+  std::string from, to;   // camera pair bases: pancam, navcam, hazcam
+  int rock_points = 0;    // per item
+  int terrain_points = 0; // per item
+  std::vector<std::string> cameras() const {
+    return {from + "_left", from + "_right", to + "_left", to + "_right"};
+  }
+};
+
 struct Plan {
   std::string name;
   std::string source;  // file path or "<built-in NAME>"
@@ -27,6 +40,7 @@ struct Plan {
   std::string description;
   int spp = 16;
   std::vector<PlanItem> items;
+  std::optional<HandoffSpec> handoff;
 };
 
 // A built-in plan name (camera-cal, mast-cal, pointing) or a plan file. Throws InputError naming
