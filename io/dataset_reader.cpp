@@ -1,4 +1,5 @@
 #include "io/dataset_reader.hpp"
+#include "io/csv.hpp"
 
 #include <cmath>
 #include <set>
@@ -13,58 +14,6 @@ namespace fs = std::filesystem;
 namespace {
 
 // CSV with a fixed header; calls row(line_number, fields) for each data line.
-template <class F>
-void read_csv(const fs::path& p, const std::vector<std::string>& header, F row) {
-  std::istringstream in(read_text_file(p, p.filename().string()));
-  std::string line;
-  int n = 0;
-  auto split = [](const std::string& s) {
-    std::vector<std::string> out;
-    std::string cur;
-    for (char c : s) {
-      if (c == ',') {
-        out.push_back(cur);
-        cur.clear();
-      } else if (c != '\r') {
-        cur += c;
-      }
-    }
-    out.push_back(cur);
-    return out;
-  };
-  while (std::getline(in, line)) {
-    ++n;
-    const auto f = split(line);
-    if (n == 1) {
-      if (f != header) {
-        std::string h;
-        for (const auto& x : header) h += (h.empty() ? "" : ",") + x;
-        throw InputError(p.string(), 1, "header", "expected '" + h + "'");
-      }
-      continue;
-    }
-    if (line.empty()) continue;
-    if (f.size() != header.size()) {
-      throw InputError(p.string(), n, "columns", "expected " + std::to_string(header.size()) + " fields, found " +
-                                                     std::to_string(f.size()));
-    }
-    row(n, f);
-  }
-  if (n == 0) throw InputError(p.string(), 1, "header", "file is empty");
-}
-
-double csv_double(const fs::path& p, int line, const std::string& field, const std::string& s) {
-  size_t used = 0;
-  double v = 0;
-  try {
-    v = std::stod(s, &used);
-  } catch (const std::exception&) {
-    used = 0;
-  }
-  if (used == 0 || used != s.size() || !std::isfinite(v)) throw InputError(p.string(), line, field, "'" + s + "' is not a finite number");
-  return v;
-}
-
 BoardDrawing parse_board(const JsonNode& o) {
   o.require_object();
   BoardDrawing b;

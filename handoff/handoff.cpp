@@ -1,0 +1,454 @@
+#include "handoff/handoff.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include <Eigen/Dense>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/video/tracking.hpp>
+
+#include "camera/warp.hpp"
+#include "geometry/triangulate.hpp"
+
+namespace mastsim::handoff {
+
+namespace {
+
+std::optional<Vec2d> proj(const CameraModel& m, const Vec3d& p) { return camera::project(m, p); }
+
+}  // namespace
+
+// ---- geometric ------------------------------------------------------------------------------
+
+Triangulation triangulate_midpoint(const CameraModel& left, const CameraModel& right, const Vec2d& pl, const Vec2d& pr) {
+  Triangulation t;
+  const auto a = camera::unproject(left, pl), b = camera::unproject(right, pr);
+  if (!a || !b) {
+    t.reason = "a point has no ray in its camera";
+    return t;
+  }
+  const auto m = geometry::triangulate_midpoint(a->origin, a->direction, b->origin, b->direction);
+  if (!m) {
+    t.reason = "the rays are parallel or meet behind a camera";
+    return t;
+  }
+  t.ok = true;
+  t.point = m->point;
+  t.gap_m = m->gap;
+  return t;
+}
+
+Triangulation triangulate_optimal(const CameraModel& left, const CameraModel& right, const Vec2d& pl, const Vec2d& pr,
+                                  double sigma_px) {
+  Triangulation t = triangulate_midpoint(left, right, pl, pr);
+  if (!t.ok) return t;
+  Vec3d x = t.point;
+  auto residual = [&](const Vec3d& p, Eigen::Vector4d& r) {
+    const auto a = proj(left, p), b = proj(right, p);
+    if (!a || !b) return false;
+    r << a->x() - pl.x(), a->y() - pl.y(), b->x() - pr.x(), b->y() - pr.y();
+    return true;
+  };
+  Eigen::Matrix<double, 4, 3> J;
+  Eigen::Vector4d r;
+  for (int it = 0; it < 20; ++it) {
+    if (!residual(x, r)) {
+      t.ok = false;
+      t.reason = "the point has no image in a camera";
+      return t;
+    }
+    // Central differences: the models are smooth; a step of 1e-7 of the range leaves truncation
+    // (~1e-14 relative) and rounding (~1e-9 px / 1e-7) far below a pixel's millionth.
+    const double h = 1e-7 * std::max(1.0, (x - left.c()).norm());
+    for (int k = 0; k < 3; ++k) {
+      Vec3d dp = Vec3d::Zero();
+      dp[k] = h;
+      Eigen::Vector4d rp, rm;
+      if (!residual(x + dp, rp) || !residual(x - dp, rm)) {
+        t.ok = false;
+        t.reason = "the point has no image in a camera";
+        return t;
+      }
+      J.col(k) = (rp - rm) / (2 * h);
+    }
+    const Eigen::Matrix3d JtJ = J.transpose() * J;
+    const Vec3d step = -JtJ.ldlt().solve(J.transpose() * r);
+    if (!step.allFinite()) {
+      t.ok = false;
+      t.reason = "the triangulation is singular (parallel rays)";
+      return t;
+    }
+    x += step;
+    if (step.norm() < 1e-12 * std::max(1.0, x.norm())) break;
+  }
+  if (!residual(x, r)) {
+    t.ok = false;
+    t.reason = "the point has no image in a camera";
+    return t;
+  }
+  const Eigen::Matrix3d JtJ = J.transpose() * J;
+  t.point = x;
+  t.rms_px = std::sqrt(r.squaredNorm() / 2);
+  t.covariance = sigma_px * sigma_px * JtJ.inverse();
+  if (!t.covariance.allFinite()) {
+    t.ok = false;
+    t.reason = "the triangulation is singular (parallel rays)";
+  }
+  return t;
+}
+
+// ---- dense stereo ---------------------------------------------------------------------------
+
+StereoPatch::StereoPatch(const CameraModel& left, const CameraModel& right, const GreyWindow& li, const GreyWindow& ri,
+                         const Vec3d& centre, int half)
+    : left_(left), right_(right) {
+  try {
+    std::tie(rect_left_, rect_right_) = camera::rectify(left, right);
+  } catch (const std::invalid_argument& e) {
+    reason_ = std::string("rectification: ") + e.what();
+    return;
+  }
+  const auto cl = proj(rect_left_, centre), cr = proj(rect_right_, centre), cn = proj(left, centre);
+  const auto ray = camera::unproject(left, cn ? *cn : Vec2d(0, 0));
+  if (!cl || !cr || !cn || !ray) {
+    reason_ = "the predicted point has no image in the rectified pair";
+    return;
+  }
+  range_ = (centre - ray->origin).norm();
+  // The region: the next-left template and its search, in rectified pixels (their scale may
+  // differ from the camera's: a fish-eye's linearisation).
+  const auto c1 = camera::unproject(left, *cn + Vec2d(1, 0));
+  double scale = 1;
+  if (c1) {
+    const auto q1 = proj(rect_left_, c1->origin + range_ * c1->direction);
+    if (q1) scale = std::max(0.25, (*q1 - *cl).norm());
+  }
+  const int r = static_cast<int>(std::ceil(half * scale)) + 4;
+  const double d0 = cl->x() - cr->x();
+  const double spread = std::max(16.0, 0.3 * std::abs(d0));
+  const int dmin = static_cast<int>(std::floor(d0 - spread));
+  const int ndisp = 16 * static_cast<int>(std::ceil(2 * spread / 16));
+  const int dmax = dmin + ndisp - 1;
+  const int block = 5;
+  const int xa = static_cast<int>(std::lround(cl->x())) - r, xb = static_cast<int>(std::lround(cl->x())) + r;
+  const int ya = static_cast<int>(std::lround(cl->y())) - r - block, yb = static_cast<int>(std::lround(cl->y())) + r + block;
+  // Both patches cover the columns [xa - dmax - 1, xb - dmin + 1] (the left region's matches,
+  // and the right region's), rows [ya, yb].
+  x0_ = xa - std::max(dmax, 0) - block;
+  const int x1 = xb + std::max(-dmin, 0) + block;
+  y0_ = ya;
+  w_ = x1 - x0_ + 1;
+  h_ = yb - ya + 1;
+  if (w_ > 4096 || h_ > 4096 || w_ < 8 || h_ < 8) {
+    reason_ = "the stereo region is implausible";
+    return;
+  }
+  cv::Mat pl(h_, w_, CV_32F), pr(h_, w_, CV_32F);
+  for (int side = 0; side < 2; ++side) {
+    const CameraModel& rect = side == 0 ? rect_left_ : rect_right_;
+    const CameraModel& cam = side == 0 ? left : right;
+    const GreyWindow& im = side == 0 ? li : ri;
+    cv::Mat& out = side == 0 ? pl : pr;
+    for (int y = 0; y < h_; ++y)
+      for (int x = 0; x < w_; ++x) {
+        float v = std::numeric_limits<float>::quiet_NaN();
+        const auto ry = camera::unproject(rect, Vec2d(x0_ + x, y0_ + y));
+        if (ry) {
+          const auto q = proj(cam, ry->origin + range_ * ry->direction);
+          double s;
+          if (q && match::sample_bicubic(im, q->x(), q->y(), s)) v = static_cast<float>(s);
+        }
+        out.at<float>(y, x) = v;
+      }
+  }
+  // 8-bit for SGBM, over the two patches' joint range.
+  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+  for (const cv::Mat* m : {&pl, &pr})
+    for (int y = 0; y < h_; ++y)
+      for (int x = 0; x < w_; ++x) {
+        const float v = m->at<float>(y, x);
+        if (std::isfinite(v)) {
+          lo = std::min(lo, static_cast<double>(v));
+          hi = std::max(hi, static_cast<double>(v));
+        }
+      }
+  if (!(hi > lo)) {
+    reason_ = "the stereo region has no contrast";
+    return;
+  }
+  cv::Mat l8(h_, w_, CV_8U), r8(h_, w_, CV_8U);
+  for (int y = 0; y < h_; ++y)
+    for (int x = 0; x < w_; ++x) {
+      const float a = pl.at<float>(y, x), b = pr.at<float>(y, x);
+      l8.at<uint8_t>(y, x) = static_cast<uint8_t>(std::isfinite(a) ? std::lround(255 * (a - lo) / (hi - lo)) : 0);
+      r8.at<uint8_t>(y, x) = static_cast<uint8_t>(std::isfinite(b) ? std::lround(255 * (b - lo) / (hi - lo)) : 0);
+    }
+  const cv::Ptr<cv::StereoSGBM> sgbm =
+      cv::StereoSGBM::create(dmin, ndisp, block, 8 * block * block, 32 * block * block, 1, 31, 10, 50, 2, cv::StereoSGBM::MODE_SGBM);
+  // Left-referenced, and right-referenced by the mirror trick (flip both, swap them).
+  cv::Mat dl, dr, fl, fr, dfr;
+  sgbm->compute(l8, r8, dl);
+  cv::flip(r8, fl, 1);
+  cv::flip(l8, fr, 1);
+  sgbm->compute(fl, fr, dfr);
+  cv::flip(dfr, dr, 1);
+  int valid = 0, total = 0;
+  for (int side = 0; side < 2; ++side) {
+    const cv::Mat& d = side == 0 ? dl : dr;
+    disp_[side].assign(static_cast<size_t>(w_) * h_, std::numeric_limits<float>::quiet_NaN());
+    for (int y = 0; y < h_; ++y)
+      for (int x = 0; x < w_; ++x) {
+        const int16_t v = d.at<int16_t>(y, x);
+        const bool ok = v >= dmin * 16 && v != (dmin - 1) * 16;
+        if (ok) disp_[side][static_cast<size_t>(y) * w_ + x] = v / 16.0f;
+        if (side == 0 && x + x0_ >= xa && x + x0_ <= xb && y + y0_ >= ya + block && y + y0_ <= yb - block) {
+          ++total;
+          valid += ok;
+        }
+      }
+  }
+  valid_fraction_ = total > 0 ? static_cast<double>(valid) / total : 0;
+  ok_ = true;
+}
+
+std::optional<Vec3d> StereoPatch::point(int side, const Vec2d& pixel) const {
+  if (!ok_) return std::nullopt;
+  const CameraModel& cam = side == 0 ? left_ : right_;
+  const CameraModel& rect = side == 0 ? rect_left_ : rect_right_;
+  const auto ray = camera::unproject(cam, pixel);
+  if (!ray) return std::nullopt;
+  const auto r = proj(rect, ray->origin + range_ * ray->direction);
+  if (!r) return std::nullopt;
+  const int x = static_cast<int>(std::lround(r->x())) - x0_, y = static_cast<int>(std::lround(r->y())) - y0_;
+  if (x < 0 || y < 0 || x >= w_ || y >= h_) return std::nullopt;
+  const float d = disp_[side][static_cast<size_t>(y) * w_ + x];
+  if (!std::isfinite(d)) return std::nullopt;
+  const Vec2d rl = side == 0 ? *r : Vec2d(r->x() + d, r->y());
+  const Vec2d rr = side == 0 ? Vec2d(r->x() - d, r->y()) : *r;
+  const auto a = camera::unproject(rect_left_, rl), b = camera::unproject(rect_right_, rr);
+  if (!a || !b) return std::nullopt;
+  const auto m = geometry::triangulate_midpoint(a->origin, a->direction, b->origin, b->direction);
+  if (!m) return std::nullopt;
+  return m->point;
+}
+
+// ---- refinement -----------------------------------------------------------------------------
+
+namespace {
+
+// The destination around the prediction, blurred.
+GreyWindow destination(const GreyWindow& im, const Vec2d& predicted, const RefineOptions& o) {
+  const double r = o.half + o.search_px + 10;
+  return match::blurred_crop(im, predicted.x() - r, predicted.y() - r, predicted.x() + r, predicted.y() + r, o.blur_sigma);
+}
+
+// Search, refine and judge a template in destination geometry.
+Refined search_and_refine(const match::Template& t, const GreyWindow& dst, const Vec2d& predicted,
+                          const RefineOptions& o, Evidence ev) {
+  Refined out;
+  out.pixel = predicted;
+  if (dst.empty()) {
+    out.status = "outside_image";
+    out.evidence = ev;
+    return out;
+  }
+  const match::Peak peak = match::ncc_search(t, dst, {predicted}, o.search_px);
+  if (!peak.ok) {
+    out.status = "outside_image";
+    out.evidence = ev;
+    return out;
+  }
+  ev.peak_score = peak.score;
+  ev.sharpness = peak.sharpness;
+  ev.second_ratio = peak.score > 0 && peak.second > -1 ? std::max(0.0, peak.second) / peak.score : 0;
+  match::RefineOptions ro;
+  ro.affine = true;
+  ro.photometric = true;  // another camera: another gain and offset
+  ro.max_move_px = 3;
+  const match::Refinement r = match::refine(t, dst, peak.pixel, Eigen::Matrix2d::Identity(), ro);
+  out.pixel = r.ok ? r.pixel : peak.pixel;
+  ev.score = r.ok ? r.ncc : peak.score;
+  ev.moved_px = (out.pixel - predicted).norm();
+  ev.left_window = peak.on_border || ev.moved_px > o.search_px + 1;
+  out.evidence = ev;
+  if (!r.ok) out.status = "not_converged";
+  else if (ev.left_window) out.status = "left_window";
+  else if (ev.score < o.min_score) out.status = "low_score";
+  else if (ev.second_ratio > o.max_second_ratio) out.status = "ambiguous";
+  else if (ev.sharpness < o.min_sharpness) out.status = "flat_peak";
+  else if (ev.occluding_edge) out.status = "occlusion";
+  return out;
+}
+
+}  // namespace
+
+Refined refine_warped(const Source& src, const CameraModel& next, const GreyWindow& next_image, const Vec2d& predicted,
+                      const PointSource& points, const RefineOptions& o) {
+  (void)next;
+  Refined out;
+  out.pixel = predicted;
+  const int h = o.half, n = 2 * h + 1;
+  std::vector<Vec2d> c(static_cast<size_t>(n) * n);
+  std::vector<double> range(c.size(), 0);
+  std::vector<uint8_t> has(c.size(), 0);
+  int valid = 0;
+  for (int j = -h; j <= h; ++j)
+    for (int i = -h; i <= h; ++i) {
+      const size_t k = static_cast<size_t>(j + h) * n + (i + h);
+      const auto x = points(predicted + Vec2d(i, j));
+      if (!x) continue;
+      const auto q = proj(src.model, *x);
+      if (!q) continue;
+      c[k] = *q;
+      range[k] = (*x - src.model.c()).norm();
+      has[k] = 1;
+      ++valid;
+    }
+  Evidence ev;
+  ev.valid_fraction = static_cast<double>(valid) / static_cast<double>(c.size());
+  if (ev.valid_fraction < o.min_valid_fraction) {
+    out.status = "no_depth";
+    out.evidence = ev;
+    return out;
+  }
+  // c(v) ≈ c0 + J v by least squares over the valid pixels: c0 anchors the template on the target
+  // (T(v) = I(p + c(v) - c0)), J sets the source blur (the scale between the cameras).
+  Eigen::Matrix3d A = Eigen::Matrix3d::Zero();
+  Eigen::Matrix<double, 3, 2> B = Eigen::Matrix<double, 3, 2>::Zero();
+  for (int j = -h; j <= h; ++j)
+    for (int i = -h; i <= h; ++i) {
+      const size_t k = static_cast<size_t>(j + h) * n + (i + h);
+      if (!has[k]) continue;
+      const Eigen::Vector3d f(1, i, j);
+      A += f * f.transpose();
+      B += f * c[k].transpose();
+    }
+  const Eigen::Matrix<double, 3, 2> fit = A.ldlt().solve(B);
+  const Vec2d c0 = fit.row(0).transpose();
+  Eigen::Matrix2d J;
+  J.col(0) = fit.row(1).transpose();
+  J.col(1) = fit.row(2).transpose();
+  if (!fit.allFinite() || !(std::abs(J.determinant()) > 1e-6)) {
+    out.status = "no_depth";
+    out.evidence = ev;
+    return out;
+  }
+  // An occluding edge: neighbouring template pixels whose points' ranges jump by over 5 %.
+  for (int j = 0; j < n && !ev.occluding_edge; ++j)
+    for (int i = 0; i + 1 < n; ++i) {
+      const size_t k = static_cast<size_t>(j) * n + i;
+      for (const size_t m : {k + 1, k + static_cast<size_t>(n)}) {
+        if (m >= c.size() || !has[k] || !has[m]) continue;
+        if (std::abs(range[k] - range[m]) > 0.05 * std::min(range[k], range[m])) ev.occluding_edge = true;
+      }
+    }
+  const double scale = std::sqrt(std::abs(J.determinant()));
+  const double reach = (J.cwiseAbs() * Vec2d(h, h)).maxCoeff() + (c0 - src.pixel).norm() + 8;
+  const GreyWindow sb = match::blurred_crop(*src.image, src.pixel.x() - reach, src.pixel.y() - reach, src.pixel.x() + reach,
+                                            src.pixel.y() + reach, o.blur_sigma * std::max(1.0, scale));
+  match::Template t;
+  t.half = h;
+  t.v.assign(c.size(), 0);
+  t.valid.assign(c.size(), 0);
+  for (size_t k = 0; k < c.size(); ++k) {
+    if (!has[k]) continue;
+    const Vec2d s = src.pixel + (c[k] - c0);
+    double v;
+    if (sb.empty() || !match::sample_bicubic(sb, s.x(), s.y(), v)) continue;
+    t.v[k] = v;
+    t.valid[k] = 1;
+  }
+  ev.valid_fraction = t.valid_fraction();
+  if (ev.valid_fraction < o.min_valid_fraction) {
+    out.status = sb.empty() ? "outside_image" : "no_depth";
+    out.evidence = ev;
+    return out;
+  }
+  return search_and_refine(t, destination(next_image, predicted, o), predicted, o, ev);
+}
+
+Refined refine_ncc(const Source& src, const GreyWindow& next_image, const Vec2d& predicted, const RefineOptions& o) {
+  const int h = o.half, n = 2 * h + 1;
+  const double reach = h + 8;
+  const GreyWindow sb = match::blurred_crop(*src.image, src.pixel.x() - reach, src.pixel.y() - reach, src.pixel.x() + reach,
+                                            src.pixel.y() + reach, o.blur_sigma);
+  match::Template t;
+  t.half = h;
+  t.v.assign(static_cast<size_t>(n) * n, 0);
+  t.valid.assign(t.v.size(), 0);
+  Evidence ev;
+  for (int j = -h; j <= h; ++j)
+    for (int i = -h; i <= h; ++i) {
+      const size_t k = static_cast<size_t>(j + h) * n + (i + h);
+      double v;
+      if (sb.empty() || !match::sample_bicubic(sb, src.pixel.x() + i, src.pixel.y() + j, v)) continue;
+      t.v[k] = v;
+      t.valid[k] = 1;
+    }
+  ev.valid_fraction = t.valid_fraction();
+  if (ev.valid_fraction < 1) {
+    Refined out;
+    out.pixel = predicted;
+    out.status = "outside_image";
+    out.evidence = ev;
+    return out;
+  }
+  return search_and_refine(t, destination(next_image, predicted, o), predicted, o, ev);
+}
+
+Refined refine_ecc(const Source& src, const GreyWindow& next_image, const Vec2d& predicted, const RefineOptions& o) {
+  Refined out;
+  out.pixel = predicted;
+  const int h = o.half, n = 2 * h + 1;
+  cv::Mat tm(n, n, CV_32F);
+  for (int j = -h; j <= h; ++j)
+    for (int i = -h; i <= h; ++i) {
+      double v;
+      if (!match::sample_bicubic(*src.image, src.pixel.x() + i, src.pixel.y() + j, v)) {
+        out.status = "outside_image";
+        return out;
+      }
+      tm.at<float>(j + h, i + h) = static_cast<float>(v);
+    }
+  const int r = h + static_cast<int>(std::ceil(o.search_px)) + 6;
+  const int cx = static_cast<int>(std::lround(predicted.x())), cy = static_cast<int>(std::lround(predicted.y()));
+  const int x0 = cx - r - next_image.x0, y0 = cy - r - next_image.y0, m = 2 * r + 1;
+  if (!predicted.allFinite() || x0 < 0 || y0 < 0 || x0 + m > next_image.width || y0 + m > next_image.height) {
+    out.status = "outside_image";
+    return out;
+  }
+  const cv::Mat whole(next_image.height, next_image.width, CV_32F, const_cast<float*>(next_image.v.data()));
+  const cv::Mat input = whole(cv::Rect(x0, y0, m, m)).clone();
+  // The warp maps template pixels to input pixels: the template centre starts at the prediction.
+  cv::Mat warp = (cv::Mat_<float>(2, 3) << 1, 0, static_cast<float>(predicted.x() - next_image.x0 - x0 - h), 0, 1,
+                  static_cast<float>(predicted.y() - next_image.y0 - y0 - h));
+  double rho = 0;
+  try {
+    rho = cv::findTransformECC(tm, input, warp, cv::MOTION_AFFINE,
+                               cv::TermCriteria(cv::TermCriteria::COUNT + cv::TermCriteria::EPS, 100, 1e-6), cv::noArray(), 5);
+  } catch (const cv::Exception&) {
+    out.status = "not_converged";
+    return out;
+  }
+  const Vec2d c(warp.at<float>(0, 0) * h + warp.at<float>(0, 1) * h + warp.at<float>(0, 2),
+                warp.at<float>(1, 0) * h + warp.at<float>(1, 1) * h + warp.at<float>(1, 2));
+  out.pixel = c + Vec2d(next_image.x0 + x0, next_image.y0 + y0);
+  out.evidence.score = rho;
+  out.evidence.peak_score = rho;
+  out.evidence.moved_px = (out.pixel - predicted).norm();
+  out.evidence.left_window = out.evidence.moved_px > o.search_px;
+  if (!out.pixel.allFinite()) {
+    out.pixel = predicted;
+    out.status = "not_converged";
+  } else if (out.evidence.left_window) {
+    out.status = "left_window";
+  } else if (rho < o.min_score) {
+    out.status = "low_score";
+  }
+  return out;
+}
+
+}  // namespace mastsim::handoff

@@ -1,0 +1,135 @@
+#pragma once
+// Camera handoff (the paper's section V; docs/handoff.md): a target given in the current stereo
+// pair (its left and right image points) is found in the next pair.
+//
+//  - geometric: triangulate from the current pair (midpoint of the common normal, then the
+//    reprojection-optimal point with its covariance from the image-point noise) and project into
+//    the next pair's cameras at their joints.
+//  - ncc-warped: the paper's refinement. Dense stereo of the next pair near the geometric
+//    prediction (OpenCV StereoSGBM on the pair rectified by camera::rectify) gives the 3-D point
+//    each next-camera pixel sees; projected into the current-left camera, these points map the
+//    current image's neighbourhood of the target into the next camera's geometry (the warped
+//    template). NCC over a search window around the prediction, then Lucas-Kanade (translation,
+//    affine, gain and bias) for the sub-pixel position.
+//  - ncc (peer): the same search and refinement with the unwarped current-left patch
+//    (matchTemplate TM_CCOEFF_NORMED).
+//  - ecc (peer): OpenCV findTransformECC (affine), started at the geometric prediction.
+//
+// Every refinement returns a status and its evidence, so a caller can tell when not to trust it.
+// Models are in the rover frame; this layer reads images and models only (never the renderer).
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "camera/camera_model.hpp"
+#include "match/match.hpp"
+
+namespace mastsim::handoff {
+
+using camera::CameraModel;
+using camera::Vec2d;
+using Vec3d = Eigen::Vector3d;
+using match::GreyWindow;
+
+// ---- geometric ------------------------------------------------------------------------------
+
+struct Triangulation {
+  bool ok = false;
+  Vec3d point = Vec3d::Zero();  // rover frame
+  Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();  // from the image-point noise (optimal only)
+  double gap_m = 0;       // midpoint: distance between the rays
+  double rms_px = 0;      // optimal: rms reprojection residual
+  std::string reason;     // when !ok
+};
+
+// Midpoint of the common normal of the two pixel rays.
+Triangulation triangulate_midpoint(const CameraModel& left, const CameraModel& right, const Vec2d& pl, const Vec2d& pr);
+
+// The point minimising the squared reprojection error in both images (Gauss-Newton from the
+// midpoint, the models' own Jacobians); covariance σ² (JᵀJ)⁻¹ for isotropic image noise σ px.
+Triangulation triangulate_optimal(const CameraModel& left, const CameraModel& right, const Vec2d& pl, const Vec2d& pr,
+                                  double sigma_px = 0.5);
+
+// ---- refinement -----------------------------------------------------------------------------
+
+struct Evidence {
+  double score = 0;           // the refined NCC (ECC: its correlation coefficient)
+  double peak_score = 0;      // the NCC search's peak
+  double sharpness = 0;       // the peak above its 2-px ring
+  double second_ratio = 0;    // second peak / peak (1: ambiguous)
+  double valid_fraction = 1;  // template pixels with a source sample (warped: with valid depth)
+  bool occluding_edge = false;  // a depth discontinuity crosses the template (warped only)
+  bool left_window = false;     // the result is outside the search window
+  double moved_px = 0;        // |result - prediction|
+};
+
+struct Refined {
+  std::string status = "ok";  // ok, or one word: no_depth, low_score, flat_peak, ambiguous, occlusion,
+                              // left_window, not_converged, outside_image, behind_camera
+  Vec2d pixel{0, 0};
+  Evidence evidence;
+  bool ok() const { return status == "ok"; }
+};
+
+struct RefineOptions {
+  int half = 15;          // template half side: 31 × 31
+  double search_px = 8;   // ± search around the prediction
+  double min_score = 0.7; // refined NCC below this: low_score
+  double min_sharpness = 0.01;
+  double max_second_ratio = 0.95;
+  double min_valid_fraction = 0.6;
+  double blur_sigma = 1.0;  // of the destination image; the source is blurred to match its scale
+};
+
+// The current view: the current-left image, its model and the target's point in it.
+struct Source {
+  const GreyWindow* image = nullptr;
+  CameraModel model;  // current-left, rover frame
+  Vec2d pixel{0, 0};  // the target in the current-left image
+};
+
+// Dense stereo of the next pair around a point, from SGBM on the rectified pair; gives the 3-D
+// point (rover frame) that a pixel of either next camera sees.
+class StereoPatch {
+ public:
+  // `centre` is the predicted 3-D target (rover frame); `half` the half side of the region of
+  // the next-left image (around its projection) whose depth is needed.
+  StereoPatch(const CameraModel& left, const CameraModel& right, const GreyWindow& left_image,
+              const GreyWindow& right_image, const Vec3d& centre, int half);
+  bool ok() const { return ok_; }
+  const std::string& reason() const { return reason_; }
+  // The point the pixel of camera `side` (0 left, 1 right) sees; none without valid disparity.
+  std::optional<Vec3d> point(int side, const Vec2d& pixel) const;
+  double valid_fraction() const { return valid_fraction_; }
+
+ private:
+  CameraModel left_, right_, rect_left_, rect_right_;
+  int x0_ = 0, y0_ = 0, w_ = 0, h_ = 0;  // the rectified region (rectified-left pixels)
+  std::vector<float> disp_[2];           // per side, referenced to that side's rectified pixels
+  int dx_[2] = {0, 0};                   // column offset of side's map in rectified coordinates
+  double range_ = 1;
+  double valid_fraction_ = 0;
+  bool ok_ = false;
+  std::string reason_;
+};
+
+// A source of 3-D points for the pixels of a next camera (StereoPatch, or an oracle).
+using PointSource = std::function<std::optional<Vec3d>(const Vec2d& pixel)>;
+
+// The paper's refinement: the current image's neighbourhood warped into the next camera through
+// the 3-D points `points`, found by NCC within search_px of `predicted`, then refined.
+Refined refine_warped(const Source& src, const CameraModel& next, const GreyWindow& next_image, const Vec2d& predicted,
+                      const PointSource& points, const RefineOptions& options = {});
+
+// Peer: the unwarped current-left patch (NCC search and the same refinement).
+Refined refine_ncc(const Source& src, const GreyWindow& next_image, const Vec2d& predicted,
+                   const RefineOptions& options = {});
+
+// Peer: OpenCV findTransformECC (affine), started at the prediction.
+Refined refine_ecc(const Source& src, const GreyWindow& next_image, const Vec2d& predicted,
+                   const RefineOptions& options = {});
+
+}  // namespace mastsim::handoff
