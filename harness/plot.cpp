@@ -145,18 +145,117 @@ std::string fmt_g(double v) {
   return buf;
 }
 
-void draw_legend(cv::Mat& img, const std::vector<std::pair<std::string, Marker>>& entries, double right, double top) {
+// A clipped, optionally dashed stroke of one polyline piece (pixel coordinates, all finite).
+// `phase` carries the dash pattern's position along the line across its segments.
+constexpr double kDashOn = 7, kDashOff = 4;
+
+// Liang-Barsky: clips the segment a-b to the box; false when nothing is left.
+bool clip_segment(Point& a, Point& b, double x0, double y0, double x1, double y1) {
+  double t0 = 0, t1 = 1;
+  const Point d = b - a;
+  const double p[4] = {-d.x(), d.x(), -d.y(), d.y()};
+  const double q[4] = {a.x() - x0, x1 - a.x(), a.y() - y0, y1 - a.y()};
+  for (int i = 0; i < 4; ++i) {
+    if (p[i] == 0) {
+      if (q[i] < 0) return false;
+      continue;
+    }
+    const double r = q[i] / p[i];
+    if (p[i] < 0) {
+      t0 = std::max(t0, r);
+    } else {
+      t1 = std::min(t1, r);
+    }
+    if (t0 > t1) return false;
+  }
+  const Point a0 = a;
+  a = a0 + t0 * d;
+  b = a0 + t1 * d;
+  return true;
+}
+
+void stroke(cv::Mat& img, const std::vector<Point>& piece, const LineStyle& s) {
+  const cv::Scalar colour(std::clamp(s.grey, 0, 255));
+  const int thick = std::max(1, s.thickness);
+  // Clip box: the image plus a margin, so fixed-point coordinates stay small.
+  const double x0 = -16, y0 = -16, x1 = img.cols + 16.0, y1 = img.rows + 16.0;
+  double along = 0;  // distance from the piece's start, plot pixels
+  for (size_t i = 1; i < piece.size(); ++i) {
+    const Point a = piece[i - 1], b = piece[i];
+    const double len = (b - a).norm();
+    if (!s.dashed) {
+      Point ca = a, cb = b;
+      if (clip_segment(ca, cb, x0, y0, x1, y1)) cv::line(img, fixed(ca), fixed(cb), colour, thick, cv::LINE_AA, kShift);
+      continue;
+    }
+    // Dashes: on for kDashOn, off for kDashOff, continuing the pattern from the previous segment.
+    double t = 0;
+    while (t < len) {
+      const double period_pos = std::fmod(along + t, kDashOn + kDashOff);
+      const bool on = period_pos < kDashOn;
+      const double step = std::min(len - t, on ? kDashOn - period_pos : kDashOn + kDashOff - period_pos);
+      if (on && step > 0) {
+        Point ca = a + (b - a) * (t / len), cb = a + (b - a) * ((t + step) / len);
+        if (clip_segment(ca, cb, x0, y0, x1, y1)) cv::line(img, fixed(ca), fixed(cb), colour, thick, cv::LINE_AA, kShift);
+      }
+      t += std::max(step, 1e-9);
+    }
+    along += len;
+  }
+}
+
+// Draws a line in the frame: consecutive finite points joined, a non-finite point (in data or,
+// for extreme values, in pixels) breaking it.
+void draw_line(cv::Mat& img, const Frame& f, const Line& line) {
+  std::vector<Point> piece;
+  auto flush = [&] {
+    if (piece.size() >= 2) stroke(img, piece, line.style);
+    piece.clear();
+  };
+  for (const Point& p : line.points) {
+    const Point px = finite(p) ? f.to_pixel(p) : Point(NAN, NAN);
+    if (!finite(px)) {
+      flush();
+      continue;
+    }
+    piece.push_back(px);
+  }
+  flush();
+  if (line.vertices) {
+    for (const Point& p : line.points) {
+      if (!finite(p)) continue;
+      const Point px = f.to_pixel(p);
+      if (px.x() > -1e6 && px.x() < 1e6 && px.y() > -1e6 && px.y() < 1e6) draw_marker(img, px, *line.vertices);
+    }
+  }
+}
+
+struct LegendEntry {
+  std::string label;
+  std::optional<Marker> marker;
+  std::optional<LineStyle> line;
+};
+
+void draw_legend(cv::Mat& img, const std::vector<LegendEntry>& entries, const Frame& f, Corner corner) {
   if (entries.empty()) return;
   int wmax = 0;
-  for (const auto& e : entries) wmax = std::max(wmax, text_size(e.first, kFontScale).width);
-  const double row = 17, w = wmax + 34, h = row * static_cast<double>(entries.size()) + 8;
-  const double x0 = right - w - 6, y0 = top + 6;
+  bool any_line = false;
+  for (const auto& e : entries) {
+    wmax = std::max(wmax, text_size(e.label, kFontScale).width);
+    any_line = any_line || e.line.has_value();
+  }
+  const double extra = any_line ? 12 : 0;  // room for a line sample
+  const double row = 17, w = wmax + 34 + extra, h = row * static_cast<double>(entries.size()) + 8;
+  const bool right = corner == Corner::top_right || corner == Corner::bottom_right;
+  const bool top = corner == Corner::top_right || corner == Corner::top_left;
+  const double x0 = right ? f.right - w - 6 : f.left + 6, y0 = top ? f.top + 6 : f.bottom - h - 6;
   cv::rectangle(img, fixed({x0, y0}), fixed({x0 + w, y0 + h}), cv::Scalar(255), cv::FILLED, cv::LINE_8, kShift);
   cv::rectangle(img, fixed({x0, y0}), fixed({x0 + w, y0 + h}), cv::Scalar(120), 1, cv::LINE_8, kShift);
   for (size_t i = 0; i < entries.size(); ++i) {
     const double cy = y0 + 4 + row * (static_cast<double>(i) + 0.5);
-    draw_marker(img, {x0 + 13, cy}, entries[i].second);
-    text(img, entries[i].first, x0 + 26, cy + 5);
+    if (entries[i].line) stroke(img, {{x0 + 4, cy}, {x0 + 22 + extra, cy}}, *entries[i].line);
+    if (entries[i].marker) draw_marker(img, {x0 + 13 + extra / 2, cy}, *entries[i].marker);
+    text(img, entries[i].label, x0 + 26 + extra, cy + 5);
   }
 }
 
@@ -169,6 +268,15 @@ Marker marker(int i) {
   m.filled = (i / 6) % 2 == 1;
   m.grey = ((i / 12) % 3) * 70;
   return m;
+}
+
+LineStyle line_style(int i) {
+  static const int kGreys[] = {0, 110, 165};
+  LineStyle s;
+  s.grey = kGreys[i % 3];
+  s.dashed = (i / 3) % 2 == 1;
+  s.thickness = (i / 6) % 2 == 0 ? 2 : 1;
+  return s;
 }
 
 double nice_step(double span, int target) {
@@ -205,7 +313,19 @@ Frame scatter_frame(const ScatterPlot& plot) {
   };
   for (const Series& s : plot.series)
     for (const Point& p : s.points) grow(p);
+  for (const Line& l : plot.lines)
+    for (const Point& p : l.points) grow(p);
   if (plot.include_references) {
+    for (const RefLine& r : plot.ref_lines) {
+      if (!std::isfinite(r.value)) continue;
+      if (r.axis == Axis::x) {
+        xlo = std::min(xlo, r.value);
+        xhi = std::max(xhi, r.value);
+      } else {
+        ylo = std::min(ylo, r.value);
+        yhi = std::max(yhi, r.value);
+      }
+    }
     for (const RefCircle& c : plot.circles) {
       grow(c.centre - Point(c.radius, c.radius));
       grow(c.centre + Point(c.radius, c.radius));
@@ -279,6 +399,23 @@ Image render_scatter(const ScatterPlot& plot) {
     cv::rectangle(area, fixed(lo), fixed(hi), cv::Scalar(90), 1, cv::LINE_AA, kShift);
     if (!b.label.empty()) text(area, b.label, lo.x() + 3, lo.y() - 4, kFontScale, 90);
   }
+  for (const RefLine& r : plot.ref_lines) {
+    if (!std::isfinite(r.value)) continue;
+    const bool vertical = r.axis == Axis::x;
+    const Point p = f.to_pixel(vertical ? Point(r.value, f.y.lo) : Point(f.x.lo, r.value));
+    const double at = vertical ? p.x() : p.y();
+    if (!(std::abs(at) < 1e6)) continue;
+    const Point a = vertical ? Point(at, f.top) : Point(f.left, at), b = vertical ? Point(at, f.bottom) : Point(f.right, at);
+    cv::line(area, fixed(a), fixed(b), cv::Scalar(150), 1, cv::LINE_8, kShift);
+    if (!r.label.empty()) {
+      if (vertical) {
+        text(area, r.label, at + 3, f.top + 14, kFontScale, 90);
+      } else {
+        text(area, r.label, f.right - 4 - text_size(r.label, kFontScale).width, at - 4, kFontScale, 90);
+      }
+    }
+  }
+  for (const Line& l : plot.lines) draw_line(area, f, l);
   for (const Series& s : plot.series)
     for (const Point& p : s.points)
       if (finite(p)) {
@@ -295,10 +432,12 @@ Image render_scatter(const ScatterPlot& plot) {
   if (!plot.x_label.empty()) text_centred(img, plot.x_label, 0.5 * (f.left + f.right), plot.height - 10);
   if (!plot.y_label.empty()) text_vertical(img, plot.y_label, 14, 0.5 * (f.top + f.bottom));
   if (plot.legend) {
-    std::vector<std::pair<std::string, Marker>> entries;
+    std::vector<LegendEntry> entries;
     for (const Series& s : plot.series)
-      if (!s.label.empty()) entries.emplace_back(s.label, s.style);
-    draw_legend(img, entries, f.right, f.top);
+      if (!s.label.empty()) entries.push_back({s.label, s.style, std::nullopt});
+    for (const Line& l : plot.lines)
+      if (!l.label.empty()) entries.push_back({l.label, l.vertices, l.style});
+    draw_legend(img, entries, f, plot.legend_corner);
   }
   return to_image(img);
 }
@@ -398,6 +537,23 @@ Image hconcat(const std::vector<Image>& images) {
       std::copy_n(im.grey.data() + static_cast<size_t>(y) * im.width, im.width,
                   out.grey.data() + static_cast<size_t>(y) * out.width + x0);
     x0 += im.width;
+  }
+  return out;
+}
+
+Image vconcat(const std::vector<Image>& images) {
+  Image out;
+  for (const Image& im : images) {
+    out.width = std::max(out.width, im.width);
+    out.height += im.height;
+  }
+  out.grey.assign(static_cast<size_t>(out.width) * out.height, 255);
+  int y0 = 0;
+  for (const Image& im : images) {
+    for (int y = 0; y < im.height; ++y)
+      std::copy_n(im.grey.data() + static_cast<size_t>(y) * im.width, im.width,
+                  out.grey.data() + static_cast<size_t>(y + y0) * out.width);
+    y0 += im.height;
   }
   return out;
 }

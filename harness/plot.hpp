@@ -5,7 +5,10 @@
 // Two kinds:
 //  - ScatterPlot: several labelled series of 2-D points in data units, axes with "nice" ticks
 //    (1, 2, 5 × 10^k) and labels, a title, a legend, and optional reference circles and boxes
-//    (e.g. a 1-px circle, the image outline). E.g. pointing landing errors (dx, dy).
+//    (e.g. a 1-px circle, the image outline). E.g. pointing landing errors (dx, dy). It also
+//    draws polylines (connected series, solid or dashed, with optional vertex markers; a
+//    non-finite point breaks the line) and reference lines across the plot (x = c or y = c),
+//    and need not be equal-aspect: e.g. error per target index, or precision curves.
 //  - ResidualPlot: an image-sized frame (the camera's W × H, scaled to fit max_side), an arrow
 //    from each point along its residual multiplied by arrow_scale, and a scale legend. E.g. a
 //    camera's calibration residuals over its image.
@@ -21,6 +24,12 @@
 //   p.series.push_back({"10 m", points, plot::marker(0)});
 //   p.circles.push_back({{0, 0}, 1.3, "1.3 px"});
 //   plot::write_png(out / "landing.png", plot::render_scatter(p));
+//
+//   plot::ScatterPlot c;  // curves: share against threshold, axes of different units
+//   c.equal_aspect = false; c.x_range = plot::Range{0, 10}; c.y_range = plot::Range{0, 1};
+//   c.lines.push_back({"method a", curve, plot::line_style(0), std::nullopt});
+//   c.ref_lines.push_back({plot::Axis::x, 2.5, "2.5 px"});
+//   c.legend_corner = plot::Corner::bottom_right;
 //
 //   plot::ResidualPlot r;
 //   r.title = "navcam_left residuals"; r.image_width = 1024; r.image_height = 768;
@@ -64,6 +73,36 @@ struct RefCircle {
   std::string label;  // shown next to the circle (empty: none)
 };
 
+// How a polyline is stroked.
+struct LineStyle {
+  int grey = 0;        // 0 (black) .. 200 (light grey)
+  int thickness = 1;   // plot pixels
+  bool dashed = false; // 7 px on, 4 px off, measured along the line from its first point
+};
+// A distinct default line style for line i (cycles through grey levels, then dashing, then
+// thickness).
+LineStyle line_style(int i);
+
+// A connected series: consecutive finite points are joined in order; a non-finite point (NaN)
+// ends one piece of the line and the next finite point starts another.
+struct Line {
+  std::string label;
+  std::vector<Point> points;  // data units
+  LineStyle style;
+  std::optional<Marker> vertices;  // a marker at every finite point (nullopt: the line only)
+};
+
+enum class Axis { x, y };
+// A thin grey reference line across the whole plot area: x = value (Axis::x, a vertical line)
+// or y = value (Axis::y, horizontal). E.g. a threshold.
+struct RefLine {
+  Axis axis = Axis::x;
+  double value = 0;   // data units
+  std::string label;  // drawn inside the plot area at the line's top (x) or right (y) end
+};
+
+enum class Corner { top_right, top_left, bottom_right, bottom_left };
+
 struct RefBox {
   Point lo{0, 0}, hi{1, 1};  // data units
   std::string label;
@@ -77,15 +116,19 @@ struct ScatterPlot {
   std::string title, x_label, y_label;
   int width = 640, height = 640;  // the whole image, pixels
   std::vector<Series> series;
+  std::vector<Line> lines;  // drawn under the series' markers
   std::vector<RefCircle> circles;
   std::vector<RefBox> boxes;
-  // Data range shown; default: the extent of all finite points (plus the references when
-  // include_references), padded by 8 % on each side, at least 1e-12 wide.
+  std::vector<RefLine> ref_lines;
+  // Data range shown; default: the extent of all finite points of series and lines (plus the
+  // references when include_references: circles, boxes and reference lines on their axis),
+  // padded by 8 % on each side, at least 1e-12 wide.
   std::optional<Range> x_range, y_range;
   bool include_references = false;
   bool equal_aspect = true;  // one data unit is the same length on both axes (the smaller span grows, centred)
   bool y_up = true;          // y grows upwards (false: downwards, as image rows)
-  bool legend = true;
+  bool legend = true;  // labelled series and lines, in that order
+  Corner legend_corner = Corner::top_right;
 };
 
 // Where the data land: the plot area's pixel bounds and the data range it shows.
@@ -144,6 +187,8 @@ Image render_residuals(const ResidualPlot& plot);
 
 // Places images side by side (top-aligned, white fill).
 Image hconcat(const std::vector<Image>& images);
+// Places images one below the other (left-aligned, white fill).
+Image vconcat(const std::vector<Image>& images);
 
 // Writes an 8-bit grey PNG atomically (io::write_png: temporary file, then rename).
 void write_png(const std::filesystem::path& path, const Image& image);

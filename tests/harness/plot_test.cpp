@@ -159,6 +159,164 @@ TEST(Plot, BadInputThrows) {
   EXPECT_THROW(render_scatter(s), std::invalid_argument);
 }
 
+// A plot with no grid in the way: fixed ranges, no labels, no legend, ticks only at the border.
+ScatterPlot line_plot() {
+  ScatterPlot plot;
+  plot.width = 400;
+  plot.height = 300;
+  plot.x_range = Range{0, 10};
+  plot.y_range = Range{0, 10};
+  plot.equal_aspect = false;
+  plot.legend = false;
+  return plot;
+}
+
+// Darkest value within `r` pixels across a point (the line is anti-aliased, so its centre row
+// may fall between pixels).
+int darkest_near(const Image& im, const Point& p, int r = 1) {
+  int v = 255;
+  const int cx = static_cast<int>(std::lround(p.x())), cy = static_cast<int>(std::lround(p.y()));
+  for (int y = cy - r; y <= cy + r; ++y)
+    for (int x = cx - r; x <= cx + r; ++x)
+      if (x >= 0 && y >= 0 && x < im.width && y < im.height) v = std::min(v, static_cast<int>(im.at(x, y)));
+  return v;
+}
+
+// Not equal-aspect: each axis maps its own range onto the plot area.
+TEST(Plot, NonEqualAspectKeepsBothRanges) {
+  ScatterPlot plot = line_plot();
+  plot.x_range = Range{0, 100};
+  plot.y_range = Range{0, 1};
+  const Frame f = scatter_frame(plot);
+  EXPECT_DOUBLE_EQ(f.x.lo, 0);
+  EXPECT_DOUBLE_EQ(f.x.hi, 100);
+  EXPECT_DOUBLE_EQ(f.y.lo, 0);
+  EXPECT_DOUBLE_EQ(f.y.hi, 1);
+  EXPECT_NEAR(f.to_pixel({100, 1}).x(), f.right, 1e-12);
+  EXPECT_NEAR(f.to_pixel({100, 1}).y(), f.top, 1e-12);
+}
+
+// A polyline joins its points in order: dark along each segment (at the frame's pixels), light
+// beside it; a NaN point breaks it, so nothing is drawn between its neighbours.
+TEST(Plot, PolylineJoinsPointsAndBreaksAtNaN) {
+  ScatterPlot plot = line_plot();
+  LineStyle style;
+  style.thickness = 1;
+  plot.lines.push_back({"l", {{1, 2}, {4, 2}, {4, 7}, {NAN, NAN}, {7, 7}, {9, 3}}, style, std::nullopt});
+  const Frame f = scatter_frame(plot);
+  const Image im = render_scatter(plot);
+  // Along the horizontal segment, the vertical one and the last one: dark.
+  for (const Point& d : {Point(2.5, 2), Point(4, 4.5), Point(8, 5)}) EXPECT_LT(darkest_near(im, f.to_pixel(d)), 110) << d.transpose();
+  // Beside them (12 px off): light. Between (4, 7) and (7, 7), broken by the NaN: light.
+  EXPECT_GT(darkest_near(im, f.to_pixel({2.5, 2}) + Point(0, 12)), 200);
+  EXPECT_GT(darkest_near(im, f.to_pixel({4, 4.5}) + Point(12, 0)), 200);
+  EXPECT_GT(darkest_near(im, f.to_pixel({5.5, 7})), 200);
+  // The auto range takes the lines' points.
+  ScatterPlot autorange;
+  autorange.equal_aspect = false;
+  autorange.lines.push_back({"l", {{-3, 1}, {5, 2}}, style, std::nullopt});
+  const Frame fa = scatter_frame(autorange);
+  EXPECT_LT(fa.x.lo, -3);
+  EXPECT_GT(fa.x.hi, 5);
+  EXPECT_TRUE(fa.inside(fa.to_pixel({-3, 1})) && fa.inside(fa.to_pixel({5, 2})));
+}
+
+// A dashed line has gaps (7 px on, 4 off): along it, some pixels are dark and some are light.
+TEST(Plot, DashedLineHasGaps) {
+  ScatterPlot plot = line_plot();
+  LineStyle dashed;
+  dashed.dashed = true;
+  dashed.thickness = 1;
+  plot.lines.push_back({"d", {{1, 5}, {9, 5}}, dashed, std::nullopt});
+  const Frame f = scatter_frame(plot);
+  const Image im = render_scatter(plot);
+  const int y = static_cast<int>(std::lround(f.to_pixel({0, 5}).y()));
+  int dark = 0, light = 0;
+  for (int x = static_cast<int>(f.to_pixel({1.5, 5}).x()); x < f.to_pixel({8.5, 5}).x(); ++x) {
+    const int v = std::min({im.at(x, y - 1), im.at(x, y), im.at(x, y + 1)});
+    dark += v < 110;
+    light += v > 220;
+  }
+  EXPECT_GT(dark, 60);
+  EXPECT_GT(light, 30);
+  // Solid: no gaps.
+  plot.lines[0].style.dashed = false;
+  const Image solid = render_scatter(plot);
+  for (int x = static_cast<int>(f.to_pixel({1.5, 5}).x()); x < f.to_pixel({8.5, 5}).x(); ++x)
+    EXPECT_LT(std::min({solid.at(x, y - 1), solid.at(x, y), solid.at(x, y + 1)}), 110) << x;
+}
+
+// Vertex markers sit on the line's points; reference lines cross the whole plot area; a line
+// far outside the range is clipped without trouble.
+TEST(Plot, VerticesAndReferenceLines) {
+  ScatterPlot plot = line_plot();
+  Marker m;
+  m.shape = Shape::square;
+  m.filled = true;
+  m.radius = 4;
+  plot.lines.push_back({"v", {{2, 8}, {3, 8}, {3, -1e9}}, line_style(0), m});
+  plot.ref_lines.push_back({Axis::x, 6, ""});
+  plot.ref_lines.push_back({Axis::y, 1, ""});
+  const Frame f = scatter_frame(plot);
+  const Image im = render_scatter(plot);
+  const Point c = dark_centroid(im, f.to_pixel({2, 8}) + Point(-2, 0), 5, 60);  // the left half of the marker, not the line
+  EXPECT_NEAR(c.y(), f.to_pixel({2, 8}).y(), 0.5);
+  EXPECT_LT(darkest_near(im, f.to_pixel({3, 4})), 110);  // the segment to (3, -1e9), clipped
+  for (const double y : {1.5, 5.0, 9.5}) EXPECT_LT(darkest_near(im, f.to_pixel({6, y})), 170) << y;
+  for (const double x : {0.5, 4.0, 9.5}) EXPECT_LT(darkest_near(im, f.to_pixel({x, 1})), 170) << x;
+  EXPECT_GT(darkest_near(im, f.to_pixel({6, 5}) + Point(6, 0)), 200);
+  // include_references widens the auto range to the reference lines.
+  ScatterPlot wide;
+  wide.equal_aspect = false;
+  wide.series.push_back({"s", {{0, 0}, {1, 1}}, marker(0)});
+  wide.ref_lines.push_back({Axis::x, 5, ""});
+  EXPECT_LT(scatter_frame(wide).x.hi, 5);
+  wide.include_references = true;
+  EXPECT_GT(scatter_frame(wide).x.hi, 5);
+}
+
+// The legend goes in the corner asked for: its box border is drawn there.
+TEST(Plot, LegendCorner) {
+  ScatterPlot plot = line_plot();
+  plot.legend = true;
+  plot.lines.push_back({"curve", {{0, 0}, {1, 1}}, line_style(0), std::nullopt});
+  const Frame f = scatter_frame(plot);
+  auto box_at = [&](const Image& im, double x, double y) { return darkest_near(im, {x, y}, 3) < 200; };
+  plot.legend_corner = Corner::bottom_right;
+  const Image br = render_scatter(plot);
+  plot.legend_corner = Corner::top_left;
+  const Image tl = render_scatter(plot);
+  // The box's outer corner is 6 px in from the plot area's corner.
+  EXPECT_TRUE(box_at(br, f.right - 6, f.bottom - 6));
+  EXPECT_FALSE(box_at(br, f.left + 6, f.top + 6));
+  EXPECT_TRUE(box_at(tl, f.left + 6, f.top + 6));
+  EXPECT_FALSE(box_at(tl, f.right - 6, f.bottom - 6));
+}
+
+TEST(Plot, LineStylesDiffer) {
+  for (int i = 0; i < 12; ++i)
+    for (int j = 0; j < i; ++j) {
+      const LineStyle a = line_style(i), b = line_style(j);
+      EXPECT_FALSE(a.grey == b.grey && a.dashed == b.dashed && a.thickness == b.thickness) << i << " " << j;
+    }
+}
+
+TEST(Plot, Vconcat) {
+  Image a, b;
+  a.width = 3;
+  a.height = 2;
+  a.grey.assign(6, 10);
+  b.width = 5;
+  b.height = 1;
+  b.grey.assign(5, 20);
+  const Image v = vconcat({a, b});
+  EXPECT_EQ(v.width, 5);
+  EXPECT_EQ(v.height, 3);
+  EXPECT_EQ(v.at(2, 1), 10);
+  EXPECT_EQ(v.at(4, 1), 255);  // white fill beside the narrower image
+  EXPECT_EQ(v.at(4, 2), 20);
+}
+
 class PlotFiles : public ::testing::Test {
  protected:
   void SetUp() override {
