@@ -87,12 +87,6 @@ double hand_quantile(std::vector<double> v, double p) {
 //    view_change_deg = 2 i;
 //  - target 10 (p01/rock/10): in both navcams, not visible (u, v empty);
 //  - targets 11..13 (p02/terrain/...): in hazcam_left and hazcam_right, visible.
-struct TruthRowSpec {
-  std::string target, camera;
-  double u, v;
-  bool visible;
-};
-
 std::string target_id(int i) {
   if (i < 5) return "p01/brick/tape/" + std::to_string(i);
   if (i <= 10) return "p01/rock/" + std::to_string(i);
@@ -438,6 +432,38 @@ TEST_F(HandoffScore, SameBytesEveryRun) {
   std::sort(names.begin(), names.end());
   ASSERT_GT(names.size(), 10u);
   for (const std::string& n : names) EXPECT_EQ(slurp(dir_ / "one" / n), slurp(dir_ / "two" / n)) << n;
+}
+
+// A camera whose rows are all not visible, and no methods at all: nulls where nothing can be
+// said, empty bins, and the outputs still written.
+TEST_F(HandoffScore, NothingVisibleAndNoMethods) {
+  std::string truth = slurp(ds_ / "truth" / "targets.csv");
+  for (int i = 11; i < 14; ++i) truth += target_id(i) + ",pancam_left,,,6,0.5,0.3,8,10,1000,0,0\n";
+  spit(ds_ / "truth" / "targets.csv", truth);
+  const fs::path p = dir_ / "gamma.csv";
+  spit(p, "target,camera,u,v,status,score,time_us\n" + target_id(11) + ",pancam_left,1,2,ok,,\n" + target_id(12) +
+              ",pancam_left,,,occlusion,,\n");
+  const json r = score_handoff(ds_, {p}, dir_ / "out");
+  const json& g = r["methods"]["gamma"]["pancam_left"];
+  EXPECT_EQ(g["n"], 0);
+  EXPECT_EQ(g["n_not_visible"], 3);
+  EXPECT_EQ(g["ok_on_not_visible"], 1);
+  EXPECT_EQ(g["n_failures"], 0);
+  for (const char* k : {"failure_rate", "flagged_share", "median_px", "p95_px", "max_px", "rms_px", "bias_px", "sigma_px"})
+    EXPECT_TRUE(g[k].is_null()) << k;
+  ASSERT_EQ(g["precision"].size(), 101u);
+  for (const auto& v : g["precision"]) EXPECT_TRUE(v.is_null());
+  EXPECT_TRUE(g["precision_at"]["1"].is_null());
+  EXPECT_EQ(g["by"]["range_m"], json::array());
+  EXPECT_EQ(r["attribute_bins"]["pancam_left"]["range_m"], json::array());
+  EXPECT_TRUE(fs::exists(dir_ / "out" / "precision_pancam_left.png"));
+  EXPECT_TRUE(fs::exists(dir_ / "out" / "scatter_gamma_pancam_left.png"));
+
+  const json none = score_handoff(ds_, {}, dir_ / "none");
+  EXPECT_EQ(none["methods"], json::object());
+  EXPECT_EQ(none["methods_order"], json::array());
+  EXPECT_TRUE(fs::exists(dir_ / "none" / "report.json"));
+  EXPECT_TRUE(fs::exists(dir_ / "none" / "summary.md"));
 }
 
 // Bad input: InputError naming file, line and field; nothing is written.
