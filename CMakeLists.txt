@@ -133,7 +133,11 @@ mastsim_library(pointing DEPS mastsim_rover)
 # The image matcher that pointing, handoff and tracking share (NCC search, Lucas-Kanade).
 mastsim_library(match DEPS mastsim_camera ${OpenCV_LIBS})
 target_include_directories(mastsim_match SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
-mastsim_library(harness DEPS mastsim_render mastsim_calib mastsim_pointing mastsim_match mastsim_camera
+# Camera handoff: a solver (images, models, joints; never the renderer). OpenCV's StereoSGBM
+# (calib3d) and findTransformECC (video).
+find_package(OpenCV REQUIRED COMPONENTS core imgproc calib3d video)
+mastsim_library(handoff DEPS mastsim_match mastsim_pointing mastsim_io opencv_calib3d opencv_video)
+mastsim_library(harness DEPS mastsim_render mastsim_calib mastsim_pointing mastsim_match mastsim_handoff mastsim_camera
   nlohmann_json::nlohmann_json)
 
 file(GLOB cli_sources CONFIGURE_DEPENDS "${PROJECT_SOURCE_DIR}/cli/*.cpp")

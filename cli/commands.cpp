@@ -8,6 +8,7 @@ void register_commands(CLI::App& app, std::function<int()>& run) {
   register_rig(app, run);
   register_dataset(app, run);
   register_point(app, run);
+  register_handoff(app, run);
   register_calibrate(app, run);
 }
 

@@ -12,6 +12,7 @@ void register_render(CLI::App& app, std::function<int()>& run);
 void register_rig(CLI::App& app, std::function<int()>& run);
 void register_dataset(CLI::App& app, std::function<int()>& run);
 void register_point(CLI::App& app, std::function<int()>& run);
+void register_handoff(CLI::App& app, std::function<int()>& run);
 void register_calibrate(CLI::App& app, std::function<int()>& run);
 
 }  // namespace mastsim::cli

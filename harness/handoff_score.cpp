@@ -383,13 +383,14 @@ struct CameraScore {
 };
 
 CameraScore score_camera(const Truth& t, const Method& m, const std::string& camera,
-                         const std::map<std::string, std::vector<double>>& edges) {
+                         const std::map<std::string, std::vector<double>>& edges, bool clean_only = false) {
   CameraScore cs;
   json& j = cs.j;
   size_t n_not_visible = 0, ok_on_not_visible = 0;
   std::vector<double> times;
   for (const size_t ri : t.rows_of_camera.at(camera)) {
     const TruthRow& tr = t.rows[ri];
+    if (clean_only && !(tr.edge_px >= kHandoffCleanEdgePx && tr.texture >= kHandoffCleanTexture)) continue;
     const auto it = m.rows.find({tr.target, tr.camera});
     const Prediction* p = it == m.rows.end() ? nullptr : &it->second;
     if (p && p->time_us) times.push_back(*p->time_us);
@@ -819,6 +820,9 @@ nlohmann::json score_handoff(const std::filesystem::path& dataset, const std::ve
   report["n_targets"] = t.targets.size();
   report["cameras"] = cameras;
   report["failure_threshold_px"] = kHandoffFailurePx;
+  report["clean_subset"] = {{"min_edge_px", kHandoffCleanEdgePx}, {"min_texture_dn", kHandoffCleanTexture},
+                            {"meaning", "methods.<m>.<camera>.clean: the same figures over the visible truth rows at least "
+                                        "min_edge_px from an occluding edge and with at least min_texture_dn of texture"}};
   report["precision_thresholds_px"] = {
       {"first", 0.0}, {"step", 1.0 / kHandoffPrecisionPerPx}, {"count", kHandoffPrecisionSteps + 1}};
   report["frac_hist_bins"] = kHandoffFracBins;
@@ -843,6 +847,10 @@ nlohmann::json score_handoff(const std::filesystem::path& dataset, const std::ve
     for (const std::string& cam : cameras) {
       d::CameraScore cs = d::score_camera(t, m, cam, edges[cam]);
       mj[m.name][cam] = cs.j;
+      // The benchmark's clean subset: textured targets away from occluding edges.
+      json clean = d::score_camera(t, m, cam, edges[cam], true).j;
+      clean.erase("by");
+      mj[m.name][cam]["clean"] = clean;
       scores[m.name][cam] = std::move(cs);
     }
     if (cameras.empty()) mj[m.name] = json::object();

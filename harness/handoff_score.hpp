@@ -92,6 +92,11 @@ inline constexpr double kHandoffPrecisionPerPx = 10.0;
 inline constexpr int kHandoffFracBins = 20;
 // Quantile bins per numeric attribute (quartiles).
 inline constexpr int kHandoffAttributeBins = 4;
+// The clean subset (methods.<m>.<camera>.clean): textured targets away from occluding edges, the
+// conditions a refinement is judged on. 20 px: a 31 × 31 template's half side (15) plus the
+// refinement's reach; 4 DN: about three times the sensor's noise at the terrain's level (8-bit).
+inline constexpr double kHandoffCleanEdgePx = 20;
+inline constexpr double kHandoffCleanTexture = 4;
 
 // Scores the prediction files against dataset/truth and writes the outputs into `out` (see above).
 // Returns the report (what report.json holds).

@@ -223,7 +223,14 @@ Peak ncc_search(const Template& t, const GreyWindow& dst, const std::vector<Vec2
       const double s = score.at<float>(y, x);
       const int dx = x - px, dy = y - py;
       const double d = std::sqrt(static_cast<double>(dx * dx + dy * dy));
-      if (d > opt.exclusion_px) second = std::max(second, s);
+      if (d > opt.exclusion_px && s > second) {
+        // Only a local maximum counts: the main peak's own shoulder is not a second peak.
+        bool local_max = true;
+        for (int ny = std::max(0, y - 1); ny <= std::min(score.rows - 1, y + 1) && local_max; ++ny)
+          for (int nx = std::max(0, x - 1); nx <= std::min(score.cols - 1, x + 1); ++nx)
+            if (admissible.at<uint8_t>(ny, nx) && score.at<float>(ny, nx) > s) local_max = false;
+        if (local_max) second = s;
+      }
       if (std::max(std::abs(dx), std::abs(dy)) == 2) {
         ring += s;
         ++ring_n;

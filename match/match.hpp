@@ -59,8 +59,8 @@ struct Peak {
   bool ok = false;
   Vec2d pixel{0, 0};      // integer image position of the template centre at the peak
   double score = -2;      // NCC at the peak
-  // The best NCC outside `exclusion_px` of the peak (-1 when the search region has no other
-  // position): a repeated or ambiguous pattern shows as a ratio second / score near 1.
+  // The best local maximum of the NCC outside `exclusion_px` of the peak (-1 when there is none):
+  // a repeated or ambiguous pattern shows as a ratio second / score near 1.
   double second = -1;
   // Peak minus the mean NCC on the ring at 2 px: a flat (untextured or blurred) peak is low.
   double sharpness = 0;

@@ -1,0 +1,128 @@
+// `mastsim handoff run`, `mastsim handoff score` and `mastsim handoff experiment` (docs/handoff.md).
+#include <iostream>
+#include <memory>
+
+#include "cli/commands.hpp"
+#include "core/error.hpp"
+#include "harness/handoff_run.hpp"
+#include "harness/handoff_score.hpp"
+
+namespace mastsim::cli {
+namespace {
+
+struct HandoffArgs {
+  std::string dataset, scene, cal, method = "geometric", perturb = "none", out, timing = "on";
+  std::vector<std::string> score_inputs;
+  std::string from, to, noise = "default", clicks = "integer";
+  int trials = 0, spp = 0, threads = 0;
+  uint64_t seed = 1;
+};
+
+std::optional<std::filesystem::path> opt_path(const std::string& s) {
+  return s.empty() ? std::nullopt : std::optional<std::filesystem::path>(s);
+}
+
+}  // namespace
+
+void register_handoff(CLI::App& app, std::function<int()>& run) {
+  CLI::App* h = app.add_subcommand(
+      "handoff",
+      "Camera handoff as a benchmark: a target in the current stereo pair found in the next one.\n"
+      "Example:\n  mastsim handoff experiment --from pancam --to navcam --out out/handoff-pn\n"
+      "  mastsim dataset --plan handoff-navcam-hazcam --out D && mastsim handoff run D --method all --out P\n"
+      "  mastsim handoff score D P/*.csv --out R");
+  h->require_subcommand(1);
+  auto args = std::make_shared<HandoffArgs>();
+  HandoffArgs& a = *args;
+
+  CLI::App* r = h->add_subcommand(
+      "run",
+      "Run handoff methods over a handoff dataset: OUT/<method>.csv (target,camera,u,v,status,score,time_us).\n"
+      "Example:\n  mastsim handoff run D --cal out/cal --method all --out P\n"
+      "Without --cal the scene's TRUE rig is used: an oracle, for exactness tests (it says so).");
+  r->add_option("DATASET", a.dataset, "handoff dataset folder (mastsim dataset --plan handoff-...)")->required();
+  r->add_option("--scene", a.scene, "the scene the dataset was made from (default: the embedded default scene)");
+  r->add_option("--cal", a.cal, "calibration folder (mastsim calibrate): the rig a rover would use");
+  r->add_option("--method", a.method, "geometric, ncc-warped, ncc-warped-oracle, ncc, ecc, a comma list, or all");
+  r->add_option("--perturb", a.perturb, "none, or paper: the next pair turned to give the paper's geometric errors");
+  r->add_option("--timing", a.timing, "on, or off: time_us left empty, so runs are byte-identical")
+      ->check(CLI::IsMember({"on", "off"}));
+  r->add_option("--out", a.out, "predictions folder")->required();
+  r->callback([&run, args] {
+    run = [args] {
+      harness::HandoffRunRequest q;
+      q.dataset = args->dataset;
+      q.scene = opt_path(args->scene);
+      q.cal = opt_path(args->cal);
+      q.methods = harness::parse_handoff_methods(args->method);
+      q.perturb = args->perturb;
+      if (q.perturb != "none" && q.perturb != "paper") throw InputError("--perturb", 0, "", "'" + q.perturb + "' is not none or paper");
+      q.timing = args->timing == "on";
+      q.out = args->out;
+      q.progress = true;
+      const auto j = harness::run_handoff(q);
+      std::cerr << "handoff run: wrote " << j["methods"].size() << " prediction files to " << args->out << "\n";
+      return 0;
+    };
+  });
+
+  CLI::App* s = h->add_subcommand(
+      "score",
+      "Score prediction CSVs against the dataset's truth/ (the only command that reads it).\n"
+      "Example:\n  mastsim handoff score D P/geometric.csv P/ncc-warped.csv mine.csv --out R\n"
+      "Writes R/report.json (methods.<method>.<camera>.{median_px, p95_px, max_px, bias_px, sigma_px,\n"
+      "failure_rate, flagged_share, precision, ...}), R/summary.md and PNG plots.");
+  s->add_option("DATASET", a.dataset, "handoff dataset folder")->required();
+  s->add_option("PREDICTIONS", a.score_inputs, "prediction CSVs (the method's name is the file stem)")->required();
+  s->add_option("--out", a.out, "report folder")->required();
+  s->callback([&run, args] {
+    run = [args] {
+      std::vector<std::filesystem::path> p(args->score_inputs.begin(), args->score_inputs.end());
+      harness::score_handoff(args->dataset, p, args->out);
+      std::cerr << "handoff score: " << args->out << "/report.json, summary.md\n";
+      return 0;
+    };
+  });
+
+  CLI::App* e = h->add_subcommand(
+      "experiment",
+      "Dataset, every method and the score in one go; prints the paper's figures beside ours.\n"
+      "Example:\n  mastsim handoff experiment --from pancam --to navcam --out out/handoff-pn\n"
+      "  mastsim handoff experiment --from navcam --to hazcam --cal out/cal --perturb paper --out out/handoff-nh\n"
+      "Writes R/dataset/, R/predictions/<method>.csv, R/report.json, R/summary.md and PNGs.");
+  e->add_option("SCENE", a.scene, "scene file; default: the embedded default scene");
+  e->add_option("--from", a.from, "current pair: pancam or navcam")->required();
+  e->add_option("--to", a.to, "next pair: navcam or hazcam")->required();
+  e->add_option("--cal", a.cal, "calibration folder (default: the true rig, an oracle)");
+  e->add_option("--trials", a.trials, "rock and terrain points per item (default: the plan's)");
+  e->add_option("--seed", a.seed, "master seed");
+  e->add_option("--noise", a.noise, "default, or off")->check(CLI::IsMember({"default", "off"}));
+  e->add_option("--clicks", a.clicks, "integer (default), detected or exact current points");
+  e->add_option("--perturb", a.perturb, "none, or paper");
+  e->add_option("--spp", a.spp, "samples per pixel (default: the plan's)")->check(CLI::Range(1, 1024));
+  e->add_option("--threads", a.threads, "worker threads (0: all cores)")->check(CLI::NonNegativeNumber);
+  e->add_option("--out", a.out, "experiment folder")->required();
+  e->callback([&run, args] {
+    run = [args] {
+      harness::HandoffExperimentRequest q;
+      q.scene = opt_path(args->scene);
+      q.from = args->from;
+      q.to = args->to;
+      q.cal = opt_path(args->cal);
+      q.trials = args->trials;
+      q.seed = args->seed;
+      q.noise = args->noise == "default";
+      q.clicks = args->clicks;
+      q.perturb = args->perturb;
+      q.spp = args->spp;
+      q.threads = args->threads;
+      q.out = args->out;
+      q.progress = true;
+      const auto report = harness::run_handoff_experiment(q);
+      std::cout << harness::handoff_paper_text(report, q.from, q.to);
+      return 0;
+    };
+  });
+}
+
+}  // namespace mastsim::cli

@@ -1,0 +1,384 @@
+#include "harness/handoff_run.hpp"
+
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <map>
+
+#include "calib/calibration_files.hpp"
+#include "camera/move.hpp"
+#include "core/atomic_file.hpp"
+#include "core/error.hpp"
+#include "core/hash.hpp"
+#include "core/version.hpp"
+#include "handoff/handoff.hpp"
+#include "harness/dataset.hpp"
+#include "harness/handoff_score.hpp"
+#include "harness/render_job.hpp"
+#include "io/csv.hpp"
+#include "io/dataset_reader.hpp"
+#include "io/image_io.hpp"
+#include "io/json.hpp"
+#include "render/renderer.hpp"
+#include "scenes/plan.hpp"
+
+namespace mastsim::harness {
+
+namespace fs = std::filesystem;
+using camera::CameraModel;
+using camera::Vec2d;
+using geometry::Vec3d;
+using nlohmann::json;
+
+const std::vector<std::string>& handoff_methods() {
+  static const std::vector<std::string> m = {"geometric", "ncc-warped", "ncc-warped-oracle", "ncc", "ecc"};
+  return m;
+}
+
+std::vector<std::string> parse_handoff_methods(const std::string& spec) {
+  if (spec == "all") return handoff_methods();
+  std::vector<std::string> out;
+  size_t pos = 0;
+  while (true) {
+    const size_t comma = spec.find(',', pos);
+    const std::string m = spec.substr(pos, comma == std::string::npos ? std::string::npos : comma - pos);
+    if (std::find(handoff_methods().begin(), handoff_methods().end(), m) == handoff_methods().end())
+      throw InputError("--method", 0, "", "'" + m + "' is not geometric, ncc-warped, ncc-warped-oracle, ncc, ecc or all");
+    if (std::find(out.begin(), out.end(), m) == out.end()) out.push_back(m);
+    if (comma == std::string::npos) break;
+    pos = comma + 1;
+  }
+  return out;
+}
+
+rover::Rig perturb_rig(const rover::Rig& rig, const std::string& next_pair, const std::string& perturb) {
+  if (perturb == "none") return rig;
+  if (perturb != "paper") throw InputError("--perturb", 0, "", "'" + perturb + "' is not none or paper");
+  // The paper (section V) measured geometric handoff biases of about 1.5 px (Pancam→Navcam) and
+  // 2 px (Navcam→Hazcam), traced to reference-frame discrepancies between the calibrations. The
+  // next pair is turned as a whole about its left camera's centre, in its mount frame, by a
+  // rotation that moves image points by about that much at the image centre: Navcam (f ≈ 1280 px)
+  // 0.8 mrad yaw and 0.9 mrad pitch (1.2 mrad: 1.5 px); Hazcam (f ≈ 307 px) 4.6 mrad yaw and
+  // 4.6 mrad pitch (6.5 mrad: 2.0 px).
+  const bool haz = next_pair.rfind("hazcam", 0) == 0;
+  const double yaw = haz ? 4.6e-3 : 0.8e-3, pitch = haz ? 4.6e-3 : 0.9e-3;
+  rover::Rig out = rig;
+  const CameraModel& left = rig.camera(next_pair + "_left").model;
+  const geometry::Rigid3 turn = [&] {
+    geometry::Rigid3 r;
+    r.rotation = (Eigen::AngleAxisd(yaw, Vec3d::UnitZ()) * Eigen::AngleAxisd(pitch, Vec3d::UnitY())).toRotationMatrix();
+    r.translation = left.c() - r.rotation * left.c();
+    return r;
+  }();
+  for (rover::RigCamera& c : out.cameras)
+    if (c.name == next_pair + "_left" || c.name == next_pair + "_right") c.model = camera::move_model(c.model, turn);
+  return out;
+}
+
+namespace handoff_run_detail {
+
+struct Target {
+  std::string id, kind, item;
+  Vec2d left{0, 0}, right{0, 0};
+};
+
+std::vector<Target> read_targets(const fs::path& path, const io::Dataset& ds) {
+  std::vector<Target> out;
+  std::map<std::string, int> seen;
+  io::read_csv(
+      path, {"target", "kind", "left_u", "left_v", "right_u", "right_v"},
+      [&](int line, const std::vector<std::string>& f) {
+        Target t;
+        t.id = f[0];
+        t.kind = f[1];
+        if (t.id.empty()) throw InputError(path.string(), line, "target", "empty");
+        if (!seen.emplace(t.id, line).second) throw InputError(path.string(), line, "target", "'" + t.id + "' appears twice");
+        t.item = t.id.substr(0, t.id.find('/'));
+        bool known = false;
+        for (const io::DatasetItem& it : ds.items) known |= it.id == t.item;
+        if (!known) throw InputError(path.string(), line, "target", "item '" + t.item + "' is not in the dataset");
+        t.left = {io::csv_double(path, line, "left_u", f[2]), io::csv_double(path, line, "left_v", f[3])};
+        t.right = {io::csv_double(path, line, "right_u", f[4]), io::csv_double(path, line, "right_v", f[5])};
+        out.push_back(std::move(t));
+      },
+      true);
+  return out;
+}
+
+match::GreyWindow load_grey(const fs::path& p) {
+  const io::ImageU16 im = io::read_image_u16(p, 1);
+  match::GreyWindow g;
+  g.width = im.width;
+  g.height = im.height;
+  g.v.assign(im.data.begin(), im.data.end());
+  return g;
+}
+
+std::string num(double x) { return std::isfinite(x) ? io::csv_number(x) : ""; }
+
+struct Row {
+  std::string target, camera;
+  std::optional<Vec2d> uv;
+  std::string status;
+  double score = std::nan("");
+  double time_us = std::nan("");
+};
+
+std::string csv(const std::vector<Row>& rows, bool timing) {
+  std::string s = "target,camera,u,v,status,score,time_us\n";
+  for (const Row& r : rows) {
+    s += r.target + "," + r.camera + "," + (r.uv ? num(r.uv->x()) : "") + "," + (r.uv ? num(r.uv->y()) : "") + "," + r.status +
+         "," + num(r.score) + "," + (timing ? num(std::round(r.time_us * 10) / 10) : "") + "\n";
+  }
+  return s;
+}
+
+double micros(std::chrono::steady_clock::time_point a) {
+  return std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - a).count();
+}
+
+bool in_image(const Vec2d& q, const CameraModel& m) {
+  return q.x() >= -0.5 && q.y() >= -0.5 && q.x() <= m.width - 0.5 && q.y() <= m.height - 0.5;
+}
+
+}  // namespace handoff_run_detail
+
+json run_handoff(const HandoffRunRequest& req) {
+  namespace d = handoff_run_detail;
+  if (req.out.empty()) throw InputError("--out", 0, "", "no output folder");
+  const io::Dataset ds = io::read_dataset(req.dataset);
+  const fs::path ident_path = req.dataset / "dataset.json";
+  const json ident = io::read_json_file(ident_path);
+  if (!ident.contains("handoff"))
+    throw InputError(ident_path.string(), 0, "handoff", "not a handoff dataset (made with --plan handoff-pancam-navcam or handoff-navcam-hazcam)");
+  const std::string from = ident["handoff"].value("from", ""), to = ident["handoff"].value("to", "");
+  const std::vector<d::Target> targets = d::read_targets(req.dataset / "targets.csv", ds);
+  const scenes::Scene scene = load_scene_or_default(req.scene);
+  if (ident["scene"].value("hash", "") != hash_hex(hash_bytes(scene.text)))
+    throw InputError(req.scene ? req.scene->string() : std::string("<default scene>"), 0, "SCENE",
+                     "the dataset was made from another scene ('" + ident["scene"].value("name", "") + "'): give that scene file with --scene");
+  rover::Rig belief = req.cal ? calib::load_calibration(*req.cal, scene.rover.rig) : scene.rover.rig;
+  belief = perturb_rig(belief, to, req.perturb);
+  const std::string cl = from + "_left", cr = from + "_right", nl = to + "_left", nr = to + "_right";
+  for (const std::string& c : {cl, cr, nl, nr}) {
+    try {
+      belief.camera(c);
+    } catch (const std::invalid_argument& e) {
+      throw InputError(req.cal ? req.cal->string() : ident_path.string(), 0, "camera", e.what());
+    }
+  }
+  bool oracle = false;
+  for (const std::string& m : req.methods) oracle |= m == "ncc-warped-oracle";
+  // The oracle's depth: the true scene rendered at the plan's true joints (never truth/).
+  std::optional<scenes::Plan> plan;
+  if (oracle) plan = scenes::load_plan(ident["plan"].value("name", ""), scene);
+  std::fprintf(stderr, "handoff run: %zu targets, %s -> %s, %s rig%s\n", targets.size(), from.c_str(), to.c_str(),
+               req.cal ? "calibrated" : "the TRUE (an oracle: exactness tests only)",
+               req.perturb == "paper" ? ", perturbed as the paper's calibration (--perturb paper)" : "");
+  std::map<std::string, std::vector<d::Row>> rows;
+  std::vector<double> stereo_ms;
+  const bool tty = req.progress && ::isatty(STDERR_FILENO);
+  for (const io::DatasetItem& item : ds.items) {
+    std::vector<const d::Target*> mine;
+    for (const d::Target& t : targets)
+      if (t.item == item.id) mine.push_back(&t);
+    if (mine.empty()) continue;
+    std::map<std::string, match::GreyWindow> img;
+    for (const std::string& c : {cl, cr, nl, nr}) img[c] = d::load_grey(ds.image_path(item, c));
+    auto model = [&](const std::string& c) { return belief.model_in_rover(belief.camera(c), item.pan, item.tilt); };
+    const CameraModel mcl = model(cl), mcr = model(cr), mnl = model(nl), mnr = model(nr);
+    std::unique_ptr<render::World> world;
+    std::optional<scenes::PlanItem> truth_item;
+    scenes::Scene item_scene;
+    if (oracle) {
+      for (const scenes::PlanItem& p : plan->items)
+        if (p.id == item.id) truth_item = p;
+      if (!truth_item) throw InputError(ident_path.string(), 0, "plan", "item '" + item.id + "' is not in the plan");
+      item_scene = scenes::scene_for_item(scene, *truth_item);
+      world = std::make_unique<render::World>(item_scene, item_scene.camera_in_site(nl, truth_item->pan, truth_item->tilt).c());
+    }
+    for (const d::Target* t : mine) {
+      if (tty) std::fprintf(stderr, "\rhandoff run: %s", t->id.c_str());
+      const auto t0 = std::chrono::steady_clock::now();
+      const handoff::Triangulation tri = handoff::triangulate_optimal(mcl, mcr, t->left, t->right);
+      std::optional<Vec2d> pred[2];
+      std::string geo_status[2] = {"no_triangulation", "no_triangulation"};
+      const CameraModel* next[2] = {&mnl, &mnr};
+      const std::string names[2] = {nl, nr};
+      if (tri.ok)
+        for (int s = 0; s < 2; ++s) {
+          pred[s] = camera::project(*next[s], tri.point);
+          geo_status[s] = !pred[s] ? "behind_camera" : !d::in_image(*pred[s], *next[s]) ? "outside_image" : "ok";
+        }
+      const double geo_us = d::micros(t0);
+      std::optional<handoff::StereoPatch> stereo;
+      for (const std::string& m : req.methods) {
+        for (int s = 0; s < 2; ++s) {
+          d::Row row{t->id, names[s], pred[s], geo_status[s], std::nan(""), geo_us / 2};
+          if (m == "geometric" || geo_status[s] != "ok") {
+            if (m != "geometric" && geo_status[s] == "ok") row.status = "no_prediction";
+            rows[m].push_back(row);
+            continue;
+          }
+          handoff::Source src{&img[cl], mcl, t->left};
+          const handoff::RefineOptions opt;
+          handoff::Refined r;
+          const auto t1 = std::chrono::steady_clock::now();
+          if (m == "ncc-warped") {
+            if (!stereo) {
+              const auto ts = std::chrono::steady_clock::now();
+              stereo.emplace(mnl, mnr, img[nl], img[nr], tri.point, opt.half + static_cast<int>(opt.search_px) + 4);
+              stereo_ms.push_back(d::micros(ts) / 1000);
+            }
+            const auto t2 = std::chrono::steady_clock::now();
+            if (!stereo->ok()) {
+              r.status = "no_depth";
+              r.pixel = *pred[s];
+            } else {
+              r = handoff::refine_warped(src, *next[s], img[names[s]], *pred[s],
+                                         [&](const Vec2d& q) { return stereo->point(s, q); }, opt);
+            }
+            row.time_us = d::micros(t2);
+          } else if (m == "ncc-warped-oracle") {
+            // The true next camera's pixel rays over the template, rendered for depth; the
+            // points are taken into the rover frame the belief uses.
+            const int n = 2 * opt.half + 1;
+            const Vec2d corner = *pred[s] - Vec2d(opt.half, opt.half);
+            const CameraModel truth_site = item_scene.camera_in_site(names[s], truth_item->pan, truth_item->tilt);
+            render::RenderOptions ro;
+            ro.spp = 1;
+            ro.adaptive = false;
+            ro.shadows = false;
+            ro.threads = 1;
+            ro.sensor.noise = false;
+            const render::Frame f = render::render_frame(*world, camera::subframe(truth_site, corner.x(), corner.y(), n, n), ro);
+            const geometry::Rigid3 rover_from_site = item_scene.rover.site_from_rover.inverse();
+            const auto t2 = std::chrono::steady_clock::now();
+            r = handoff::refine_warped(
+                src, *next[s], img[names[s]], *pred[s],
+                [&](const Vec2d& q) -> std::optional<Vec3d> {
+                  const Vec2d o = q - corner;
+                  const int x = static_cast<int>(std::lround(o.x())), y = static_cast<int>(std::lround(o.y()));
+                  if (x < 0 || y < 0 || x >= n || y >= n) return std::nullopt;
+                  const float dep = f.depth[static_cast<size_t>(y) * n + x];
+                  const auto ray = camera::unproject(truth_site, corner + Vec2d(x, y));
+                  if (!std::isfinite(dep) || !ray) return std::nullopt;
+                  return rover_from_site * (ray->origin + static_cast<double>(dep) * ray->direction);
+                },
+                opt);
+            row.time_us = d::micros(t2);
+          } else if (m == "ncc") {
+            r = handoff::refine_ncc(src, img[names[s]], *pred[s], opt);
+            row.time_us = d::micros(t1);
+          } else {
+            r = handoff::refine_ecc(src, img[names[s]], *pred[s], opt);
+            row.time_us = d::micros(t1);
+          }
+          row.uv = r.pixel.allFinite() ? std::optional<Vec2d>(r.pixel) : std::nullopt;
+          row.status = r.status;
+          row.score = r.evidence.score;
+          rows[m].push_back(row);
+        }
+      }
+    }
+  }
+  if (tty) std::fprintf(stderr, "\n");
+  fs::create_directories(req.out);
+  for (const std::string& m : req.methods) write_file_atomic(req.out / (m + ".csv"), d::csv(rows[m], req.timing));
+  std::sort(stereo_ms.begin(), stereo_ms.end());
+  json run = {{"software", std::string("mastsim ") + kVersion},
+              {"dataset", req.dataset.string()},
+              {"from", from},
+              {"to", to},
+              {"targets", targets.size()},
+              {"methods", req.methods},
+              {"rig", req.cal ? "calibrated" : "true (oracle)"},
+              {"cal", req.cal ? json(req.cal->string()) : json()},
+              {"perturb", req.perturb},
+              {"stereo_ms", stereo_ms.empty() ? json() : json{{"n", stereo_ms.size()}, {"median", stereo_ms[stereo_ms.size() / 2]},
+                                                             {"max", stereo_ms.back()}}}};
+  write_file_atomic(req.out / "run.json", run.dump(1) + "\n");
+  return run;
+}
+
+json run_handoff_experiment(const HandoffExperimentRequest& req) {
+  if (req.out.empty()) throw InputError("--out", 0, "", "no output folder");
+  if (req.trials < 0 || req.trials > 1000) throw InputError("--trials", 0, "", "must be 0 (the plan's) to 1000");
+  const std::string plan_name = "handoff-" + req.from + "-" + req.to;
+  if (plan_name != "handoff-pancam-navcam" && plan_name != "handoff-navcam-hazcam")
+    throw InputError("--from", 0, "", "the handoffs are --from pancam --to navcam and --from navcam --to hazcam");
+  parse_clicks(req.clicks);
+  if (req.perturb != "none" && req.perturb != "paper") throw InputError("--perturb", 0, "", "'" + req.perturb + "' is not none or paper");
+  if (fs::exists(req.out) && !fs::is_directory(req.out)) throw InputError("--out", 0, "", req.out.string() + " is not a folder");
+  const scenes::Scene scene = load_scene_or_default(req.scene);
+  std::string plan = plan_name;
+  if (req.trials > 0) {
+    // The built-in plan with req.trials rock and terrain points per item, kept beside the dataset.
+    json p = json::parse(scenes::load_plan(plan_name, scene).text);
+    p["handoff"]["rock_points"] = req.trials;
+    p["handoff"]["terrain_points"] = req.trials;
+    fs::create_directories(req.out);
+    write_file_atomic(req.out / "plan.json", p.dump(1) + "\n");
+    plan = (req.out / "plan.json").string();
+  }
+  DatasetRequest dr;
+  dr.scene = req.scene;
+  dr.plan = plan;
+  dr.out = req.out / "dataset";
+  dr.seed = req.seed;
+  dr.noise = req.noise;
+  dr.spp = req.spp;
+  dr.clicks = req.clicks;
+  dr.threads = req.threads;
+  dr.progress = req.progress;
+  dr.resume = true;
+  generate_dataset(dr);
+  HandoffRunRequest rr;
+  rr.dataset = dr.out;
+  rr.scene = req.scene;
+  rr.cal = req.cal;
+  rr.methods = handoff_methods();
+  rr.perturb = req.perturb;
+  rr.out = req.out / "predictions";
+  rr.progress = req.progress;
+  run_handoff(rr);
+  std::vector<fs::path> preds;
+  for (const std::string& m : rr.methods) preds.push_back(rr.out / (m + ".csv"));
+  json report = score_handoff(dr.out, preds, req.out);
+  return report;
+}
+
+std::string handoff_paper_text(const json& report, const std::string& from, const std::string& to) {
+  // Section V: geometric handoff at most 2.5 px (Pancam→Navcam) and 4 px (Navcam→Hazcam), biases
+  // about 1.5 and 2 px; NCC refinement with the warped template "on the order of 1 px".
+  const bool pn = from == "pancam";
+  std::string out = "Handoff " + from + " -> " + to + "   (paper, section V: geometric max " + (pn ? "2.5" : "4") +
+                    " px, bias ~" + (pn ? "1.5" : "2") + " px; NCC refinement ~1 px)\n";
+  out += "method              camera          n  median    p95    max   |bias|  fail%  flagged\n";
+  auto f = [](const json& j, const char* k) {
+    char b[32];
+    if (!j.contains(k) || !j[k].is_number()) return std::string("     -");
+    std::snprintf(b, sizeof b, "%6.3f", j[k].get<double>());
+    return std::string(b);
+  };
+  for (const auto& m : report.value("methods_order", json::array())) {
+    const std::string name = m.get<std::string>();
+    for (auto it = report["methods"][name].begin(); it != report["methods"][name].end(); ++it) {
+      const json& c = it.value();
+      if (!c.is_object() || !c.contains("median_px")) continue;
+      char line[256];
+      double bias = -1;
+      if (c.contains("bias_px") && c["bias_px"].is_array()) bias = std::hypot(c["bias_px"][0].get<double>(), c["bias_px"][1].get<double>());
+      const double fr = c.value("failure_rate", json()).is_number() ? c["failure_rate"].get<double>() * 100 : -1;
+      std::snprintf(line, sizeof line, "%-19s %-13s %4d %s %s %s  %6.3f  %5.1f  %s\n", name.c_str(), it.key().c_str(),
+                    c.value("n", 0), f(c, "median_px").c_str(), f(c, "p95_px").c_str(), f(c, "max_px").c_str(), bias, fr,
+                    c.value("flagged_share", json()).is_number() ? std::to_string(c["flagged_share"].get<double>()).substr(0, 5).c_str() : "-");
+      out += line;
+    }
+  }
+  return out;
+}
+
+}  // namespace mastsim::harness

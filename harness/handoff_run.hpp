@@ -1,0 +1,64 @@
+#pragma once
+// `mastsim handoff run` and `mastsim handoff experiment` (docs/handoff.md): the handoff methods
+// run over a handoff dataset, one prediction CSV per method; the experiment generates the
+// dataset, runs every method and scores them (harness/handoff_score.hpp) in one go.
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "rover/rig.hpp"
+
+namespace mastsim::harness {
+
+// The methods, in report order. ncc-warped-oracle takes the renderer's depth in place of stereo:
+// an oracle, for ablation only.
+const std::vector<std::string>& handoff_methods();
+// "geometric", "ncc-warped", "ncc-warped-oracle", "ncc", "ecc", or "all"; InputError naming
+// --method otherwise.
+std::vector<std::string> parse_handoff_methods(const std::string& spec);
+
+// The documented perturbation of the next pair that gives the paper's geometric handoff errors
+// (--perturb paper): the pair turned about its left camera's centre, as a reference-frame
+// discrepancy between calibrations would. none or paper; InputError naming --perturb otherwise.
+rover::Rig perturb_rig(const rover::Rig& rig, const std::string& next_pair, const std::string& perturb);
+
+struct HandoffRunRequest {
+  std::filesystem::path dataset;
+  std::optional<std::filesystem::path> scene;  // the scene the dataset was made from (default: the embedded one)
+  std::optional<std::filesystem::path> cal;    // calibrated rig; without it the scene's true rig (an oracle)
+  std::vector<std::string> methods = {"geometric"};
+  std::string perturb = "none";
+  bool timing = true;  // false: time_us left empty (byte-identical predictions across runs)
+  std::filesystem::path out;
+  bool progress = false;
+};
+
+// Writes OUT/<method>.csv for every method and OUT/run.json (the rig used, stereo timings);
+// returns run.json. Everything is checked before anything is written.
+nlohmann::json run_handoff(const HandoffRunRequest& request);
+
+struct HandoffExperimentRequest {
+  std::optional<std::filesystem::path> scene;
+  std::string from = "pancam", to = "navcam";
+  std::optional<std::filesystem::path> cal;
+  int trials = 0;  // rock and terrain points per item (0: the plan's)
+  uint64_t seed = 1;
+  bool noise = true;
+  std::string clicks = "integer";
+  std::string perturb = "none";
+  int spp = 0;
+  int threads = 0;
+  std::filesystem::path out;
+  bool progress = false;
+};
+
+// R/dataset/, R/predictions/<method>.csv, then R/report.json, R/summary.md and the PNGs.
+nlohmann::json run_handoff_experiment(const HandoffExperimentRequest& request);
+
+// The paper's handoff figures (section V) beside ours, as text.
+std::string handoff_paper_text(const nlohmann::json& report, const std::string& from, const std::string& to);
+
+}  // namespace mastsim::harness
