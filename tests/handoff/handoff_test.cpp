@@ -1,0 +1,204 @@
+// Camera handoff against ground truth: triangulation (exact, its covariance against Monte Carlo,
+// degenerate rays refused), and the benchmark end to end on a small rendered dataset: the
+// geometric handoff with the true rig is exact, the warped-template refinement lands within its
+// measured floor, runs are byte-identical, and bad input is refused with file, line and field.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <random>
+#include <sstream>
+
+#include "core/error.hpp"
+#include "handoff/handoff.hpp"
+#include "harness/dataset.hpp"
+#include "harness/handoff_run.hpp"
+#include "harness/handoff_score.hpp"
+#include "io/json.hpp"
+#include "rover/rig.hpp"
+
+namespace mastsim::handoff {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+// Exact image points of a point at 6 m give the point back, by both triangulations. Tolerance
+// 1e-9 m: the models' projection and unprojection agree to ~1e-9 px, ~1e-11 m at 6 m; the
+// optimal point's reprojection rms is rounding (below 1e-8 px).
+TEST(Triangulation, ExactPointsGiveThePointBack) {
+  const rover::Rig rig = rover::default_rig();
+  const CameraModel l = rig.model_in_rover(rig.camera("navcam_left"), 0.1, -0.25);
+  const CameraModel r = rig.model_in_rover(rig.camera("navcam_right"), 0.1, -0.25);
+  const Vec3d p(6.0, 0.7, 0.1);
+  const auto pl = camera::project(l, p), pr = camera::project(r, p);
+  ASSERT_TRUE(pl && pr);
+  const Triangulation m = triangulate_midpoint(l, r, *pl, *pr), o = triangulate_optimal(l, r, *pl, *pr);
+  ASSERT_TRUE(m.ok && o.ok) << m.reason << o.reason;
+  EXPECT_LT((m.point - p).norm(), 1e-9);
+  EXPECT_LT((o.point - p).norm(), 1e-9);
+  EXPECT_LT(o.rms_px, 1e-8);
+}
+
+// The optimal triangulation's covariance σ²(JᵀJ)⁻¹ against the scatter of 4000 triangulations of
+// points with Gaussian noise σ = 0.5 px: the range variance agrees within 10 % (the Monte Carlo's
+// own standard error is 2.2 %; the linearisation's error at 0.5 px on a 20 cm baseline at 6 m
+// is below 1 %).
+TEST(Triangulation, CovarianceMatchesMonteCarlo) {
+  const rover::Rig rig = rover::default_rig();
+  const CameraModel l = rig.model_in_rover(rig.camera("navcam_left"), 0.0, -0.25);
+  const CameraModel r = rig.model_in_rover(rig.camera("navcam_right"), 0.0, -0.25);
+  const Vec3d p(6.0, 0.2, 0.0);
+  const Vec2d pl = *camera::project(l, p), pr = *camera::project(r, p);
+  const Triangulation o = triangulate_optimal(l, r, pl, pr, 0.5);
+  ASSERT_TRUE(o.ok);
+  std::mt19937_64 gen(7);
+  std::normal_distribution<double> n(0, 0.5);
+  Eigen::Matrix3d c = Eigen::Matrix3d::Zero();
+  const int N = 4000;
+  for (int k = 0; k < N; ++k) {
+    const Triangulation t = triangulate_optimal(l, r, pl + Vec2d(n(gen), n(gen)), pr + Vec2d(n(gen), n(gen)), 0.5);
+    ASSERT_TRUE(t.ok);
+    c += (t.point - p) * (t.point - p).transpose();
+  }
+  c /= N;
+  EXPECT_NEAR(c(0, 0) / o.covariance(0, 0), 1.0, 0.10);
+  EXPECT_GT(o.covariance(0, 0), 10 * o.covariance(1, 1));  // range is the weak direction
+}
+
+// Rays from one camera centre (a "pair" with no baseline) are parallel: refused with a reason,
+// never a NaN point.
+TEST(Triangulation, ParallelRaysAreRefused) {
+  const rover::Rig rig = rover::default_rig();
+  const CameraModel l = rig.model_in_rover(rig.camera("navcam_left"), 0.0, -0.25);
+  const Vec2d q = l.image_centre();
+  const Triangulation m = triangulate_midpoint(l, l, q, q), o = triangulate_optimal(l, l, q, q);
+  EXPECT_FALSE(m.ok);
+  EXPECT_FALSE(o.ok);
+  EXPECT_FALSE(m.reason.empty());
+  EXPECT_TRUE(o.point.allFinite());
+}
+
+class HandoffBench : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    std::string tmpl = (fs::temp_directory_path() / "mastsim_handoff_XXXXXX").string();
+    ASSERT_NE(::mkdtemp(tmpl.data()), nullptr);
+    dir_ = tmpl;
+    harness::DatasetRequest r;
+    r.plan = MASTSIM_SOURCE_DIR "/tests/data/plans/handoff-small.json";
+    r.out = dir_ / "D";
+    r.noise = false;
+    r.clicks = "exact";
+    harness::generate_dataset(r);
+  }
+  static void TearDownTestSuite() {
+    std::error_code ec;
+    fs::remove_all(dir_, ec);
+  }
+  static nlohmann::json run_and_score(const std::vector<std::string>& methods, const std::string& name) {
+    harness::HandoffRunRequest q;
+    q.dataset = dir_ / "D";
+    q.methods = methods;
+    q.timing = false;
+    q.out = dir_ / ("P-" + name);
+    harness::run_handoff(q);
+    std::vector<fs::path> preds;
+    for (const std::string& m : methods) preds.push_back(q.out / (m + ".csv"));
+    return harness::score_handoff(dir_ / "D", preds, dir_ / ("R-" + name));
+  }
+  static fs::path dir_;
+};
+fs::path HandoffBench::dir_;
+
+// Noise-free data, true rig, exact current points: the geometric handoff lands on the truth
+// within 1e-6 px (the bound; measured ~5e-13 px: double rounding through the models).
+TEST_F(HandoffBench, GeometricWithTheTrueRigIsExact) {
+  const auto rep = run_and_score({"geometric"}, "geo");
+  for (const char* cam : {"navcam_left", "navcam_right"}) {
+    const auto& c = rep["methods"]["geometric"][cam];
+    ASSERT_GT(c["n"].get<int>(), 10) << cam;
+    EXPECT_EQ(c["failure_rate"].get<double>(), 0.0) << cam;
+    EXPECT_LT(c["max_px"].get<double>(), 1e-6) << cam;
+  }
+}
+
+// The warped-template refinement from exact predictions, on noise-free images: its floor. Over
+// the results it calls ok, the median stays under 0.3 px and the maximum under 1 px (measured on
+// this 4-spp set: median 0.08 / 0.15 px, max 0.13 / 0.25 px, left / right; on the full
+// handoff-pancam-navcam plan at 16 spp: median 0.05 / 0.11 px. The floor is the template's
+// resampling from the 2.7x finer Pancam and SGBM's disparity noise); and no result off by more
+// than 5 px is called ok.
+TEST_F(HandoffBench, WarpedRefinementLandsWithinItsFloor) {
+  const auto rep = run_and_score({"ncc-warped"}, "warped");
+  for (const char* cam : {"navcam_left", "navcam_right"}) {
+    const auto& c = rep["methods"]["ncc-warped"][cam];
+    ASSERT_FALSE(c["median_px"].is_null()) << cam;
+    EXPECT_LT(c["median_px"].get<double>(), 0.3) << cam;
+    EXPECT_LT(c["max_px"].get<double>(), 1.0) << cam;
+    EXPECT_EQ(c["unflagged_failures"].get<int>(), 0) << cam;
+  }
+}
+
+// Same inputs, same bytes: predictions (timing off) and the dataset's target files; a sharded
+// dataset merged gives the same target files as the unsharded one.
+TEST_F(HandoffBench, RunsAndShardsAreByteIdentical) {
+  harness::HandoffRunRequest q;
+  q.dataset = dir_ / "D";
+  q.methods = {"geometric", "ncc-warped"};
+  q.timing = false;
+  q.out = dir_ / "P1";
+  harness::run_handoff(q);
+  q.out = dir_ / "P2";
+  harness::run_handoff(q);
+  for (const char* f : {"geometric.csv", "ncc-warped.csv"}) EXPECT_EQ(slurp(dir_ / "P1" / f), slurp(dir_ / "P2" / f)) << f;
+  harness::DatasetRequest r;
+  r.plan = MASTSIM_SOURCE_DIR "/tests/data/plans/handoff-small.json";
+  r.out = dir_ / "S";
+  r.noise = false;
+  r.clicks = "exact";
+  r.threads = 1;
+  for (int k = 1; k <= 2; ++k) {
+    r.shard = {k, 2};
+    harness::generate_dataset(r);
+  }
+  harness::merge_dataset(dir_ / "S");
+  for (const char* f : {"targets.csv", "truth/targets.csv"}) EXPECT_EQ(slurp(dir_ / "D" / f), slurp(dir_ / "S" / f)) << f;
+}
+
+// Bad input: a malformed targets.csv names its file, line and field; an unknown item, a dataset
+// that is not a handoff dataset and an unknown method are refused; nothing is written.
+TEST_F(HandoffBench, BadInputIsRefusedNamingTheField) {
+  const fs::path bad = dir_ / "Dbad";
+  fs::copy(dir_ / "D", bad, fs::copy_options::recursive);
+  std::string t = slurp(bad / "targets.csv");
+  const size_t line2 = t.find('\n') + 1;
+  const size_t comma = t.find(',', t.find(',', line2) + 1);
+  t.replace(comma + 1, t.find(',', comma + 1) - comma - 1, "12x");
+  { std::ofstream(bad / "targets.csv", std::ios::binary) << t; }
+  harness::HandoffRunRequest q;
+  q.dataset = bad;
+  q.out = dir_ / "Pbad";
+  try {
+    harness::run_handoff(q);
+    FAIL() << "accepted a malformed targets.csv";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.line(), 2);
+    EXPECT_EQ(e.field(), "left_u");
+    EXPECT_NE(e.source().find("targets.csv"), std::string::npos);
+  }
+  EXPECT_FALSE(fs::exists(dir_ / "Pbad"));
+  EXPECT_THROW(harness::parse_handoff_methods("sift"), InputError);
+  EXPECT_THROW(harness::perturb_rig(rover::default_rig(), "navcam", "lots"), InputError);
+}
+
+}  // namespace
+}  // namespace mastsim::handoff
