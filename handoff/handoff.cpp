@@ -265,8 +265,11 @@ Refined search_and_refine(const match::Template& t, const GreyWindow& dst, const
   ev.sharpness = peak.sharpness;
   ev.second_ratio = peak.score > 0 && peak.second > -1 ? std::max(0.0, peak.second) / peak.score : 0;
   match::RefineOptions ro;
-  ro.affine = true;
-  ro.photometric = true;  // another camera: another gain and offset
+  // The template is already in the destination's geometry: translation, gain and offset (another
+  // camera) are what is left. An affine part on top drifts on weak texture (measured: a third of
+  // the Navcam→Hazcam refinements then fail to converge) and gains nothing on exact warps.
+  ro.affine = o.refine_affine;
+  ro.photometric = true;
   ro.max_move_px = 3;
   const match::Refinement r = match::refine(t, dst, peak.pixel, Eigen::Matrix2d::Identity(), ro);
   out.pixel = r.ok ? r.pixel : peak.pixel;
@@ -274,7 +277,10 @@ Refined search_and_refine(const match::Template& t, const GreyWindow& dst, const
   ev.moved_px = (out.pixel - predicted).norm();
   ev.left_window = peak.on_border || ev.moved_px > o.search_px + 1;
   out.evidence = ev;
-  if (!r.ok) out.status = "not_converged";
+  if (!r.ok) {
+    out.status = "not_converged";
+    out.detail = r.reason;
+  }
   else if (ev.left_window) out.status = "left_window";
   else if (ev.score < o.min_score) out.status = "low_score";
   else if (ev.second_ratio > o.max_second_ratio) out.status = "ambiguous";
@@ -287,35 +293,133 @@ Refined search_and_refine(const match::Template& t, const GreyWindow& dst, const
 
 Refined refine_warped(const Source& src, const CameraModel& next, const GreyWindow& next_image, const Vec2d& predicted,
                       const PointSource& points, const RefineOptions& o) {
-  (void)next;
   Refined out;
   out.pixel = predicted;
   const int h = o.half, n = 2 * h + 1;
-  std::vector<Vec2d> c(static_cast<size_t>(n) * n);
-  std::vector<double> range(c.size(), 0);
-  std::vector<uint8_t> has(c.size(), 0);
-  int valid = 0;
+  const size_t nn = static_cast<size_t>(n) * n;
+  // The 3-D point of every template pixel, as a range along the next camera's pixel ray.
+  std::vector<Vec3d> origin(nn), dir(nn);
+  std::vector<double> range(nn, 0);
+  std::vector<uint8_t> has(nn, 0);
   for (int j = -h; j <= h; ++j)
     for (int i = -h; i <= h; ++i) {
       const size_t k = static_cast<size_t>(j + h) * n + (i + h);
+      const auto ray = camera::unproject(next, predicted + Vec2d(i, j));
+      if (!ray) continue;
       const auto x = points(predicted + Vec2d(i, j));
       if (!x) continue;
-      const auto q = proj(src.model, *x);
-      if (!q) continue;
-      c[k] = *q;
-      range[k] = (*x - src.model.c()).norm();
-      has[k] = 1;
-      ++valid;
+      origin[k] = ray->origin;
+      dir[k] = ray->direction;
+      range[k] = (*x - ray->origin).dot(ray->direction);
+      has[k] = range[k] > 0;
     }
   Evidence ev;
-  ev.valid_fraction = static_cast<double>(valid) / static_cast<double>(c.size());
+  // An occluding edge: a line of neighbouring template pixels whose ranges jump by over 5 % (a
+  // smooth surface, even foreshortened, changes by well under 1 % per pixel). The ranges are
+  // 3 × 3 median-filtered first and at least n/4 jumps are needed, so isolated stereo outliers
+  // do not count; an edge crossing the template makes about n.
+  {
+    std::vector<double> med(nn, 0);
+    std::vector<uint8_t> mhas(nn, 0);
+    for (int j = 0; j < n; ++j)
+      for (int i = 0; i < n; ++i) {
+        double w[9];
+        int m = 0;
+        for (int dj = -1; dj <= 1; ++dj)
+          for (int di = -1; di <= 1; ++di) {
+            const int x = i + di, y = j + dj;
+            if (x < 0 || y < 0 || x >= n || y >= n) continue;
+            const size_t k = static_cast<size_t>(y) * n + x;
+            if (has[k]) w[m++] = range[k];
+          }
+        if (m < 3) continue;
+        std::nth_element(w, w + m / 2, w + m);
+        med[static_cast<size_t>(j) * n + i] = w[m / 2];
+        mhas[static_cast<size_t>(j) * n + i] = 1;
+      }
+    int jumps = 0;
+    for (int j = 0; j < n; ++j)
+      for (int i = 0; i < n; ++i) {
+        const size_t k = static_cast<size_t>(j) * n + i;
+        for (const size_t m : {i + 1 < n ? k + 1 : nn, k + static_cast<size_t>(n)}) {
+          if (m >= nn || !mhas[k] || !mhas[m]) continue;
+          if (std::abs(med[k] - med[m]) > 0.05 * std::min(med[k], med[m])) ++jumps;
+        }
+      }
+    ev.occluding_edge = jumps >= n / 4;
+  }
+  if (o.smooth_depth && !ev.occluding_edge) {
+    // Stereo ranges are noisy pixel by pixel (SGBM's 1/16-px disparity steps: ~1 cm at 6 m for
+    // the Navcam, while Navcam→Hazcam moves the template by 0.6 Hazcam px per step). Away from
+    // occluding edges the surface is smooth at the template's scale: a quadratic in the pixel
+    // offsets, fitted robustly (two rounds, residuals beyond 3 robust σ dropped), replaces them.
+    std::vector<uint8_t> use = has;
+    Eigen::Matrix<double, 6, 1> coef = Eigen::Matrix<double, 6, 1>::Zero();
+    bool fitted = false;
+    for (int round = 0; round < 3; ++round) {
+      Eigen::Matrix<double, 6, 6> M = Eigen::Matrix<double, 6, 6>::Zero();
+      Eigen::Matrix<double, 6, 1> rhs = Eigen::Matrix<double, 6, 1>::Zero();
+      int count = 0;
+      for (int j = -h; j <= h; ++j)
+        for (int i = -h; i <= h; ++i) {
+          const size_t k = static_cast<size_t>(j + h) * n + (i + h);
+          if (!use[k]) continue;
+          const double u = static_cast<double>(i) / h, v = static_cast<double>(j) / h;
+          Eigen::Matrix<double, 6, 1> f;
+          f << 1, u, v, u * u, u * v, v * v;
+          M += f * f.transpose();
+          rhs += f * range[k];
+          ++count;
+        }
+      if (count < 12) break;
+      coef = M.ldlt().solve(rhs);
+      fitted = coef.allFinite();
+      if (!fitted || round == 2) break;
+      std::vector<double> res;
+      for (int j = -h; j <= h; ++j)
+        for (int i = -h; i <= h; ++i) {
+          const size_t k = static_cast<size_t>(j + h) * n + (i + h);
+          if (!use[k]) continue;
+          const double u = static_cast<double>(i) / h, v = static_cast<double>(j) / h;
+          res.push_back(std::abs(range[k] - (coef[0] + coef[1] * u + coef[2] * v + coef[3] * u * u + coef[4] * u * v + coef[5] * v * v)));
+        }
+      std::vector<double> sorted = res;
+      std::nth_element(sorted.begin(), sorted.begin() + static_cast<long>(sorted.size() / 2), sorted.end());
+      const double sigma = 1.4826 * sorted[sorted.size() / 2];
+      size_t r = 0;
+      for (size_t k = 0; k < nn; ++k)
+        if (use[k]) use[k] = res[r++] <= 3 * sigma + 1e-12;
+    }
+    if (fitted)
+      for (int j = -h; j <= h; ++j)
+        for (int i = -h; i <= h; ++i) {
+          const size_t k = static_cast<size_t>(j + h) * n + (i + h);
+          if (!has[k]) continue;
+          const double u = static_cast<double>(i) / h, v = static_cast<double>(j) / h;
+          range[k] = coef[0] + coef[1] * u + coef[2] * v + coef[3] * u * u + coef[4] * u * v + coef[5] * v * v;
+        }
+  }
+  // Each point's image in the current-left camera.
+  std::vector<Vec2d> c(nn);
+  int valid = 0;
+  for (size_t k = 0; k < nn; ++k) {
+    if (!has[k]) continue;
+    const auto q = proj(src.model, origin[k] + range[k] * dir[k]);
+    if (!q) {
+      has[k] = 0;
+      continue;
+    }
+    c[k] = *q;
+    ++valid;
+  }
+  ev.valid_fraction = static_cast<double>(valid) / static_cast<double>(nn);
   if (ev.valid_fraction < o.min_valid_fraction) {
     out.status = "no_depth";
     out.evidence = ev;
     return out;
   }
-  // c(v) ≈ c0 + J v by least squares over the valid pixels: c0 anchors the template on the target
-  // (T(v) = I(p + c(v) - c0)), J sets the source blur (the scale between the cameras).
+  // T(v) = I(p + c(v) - c0): c0 anchors the template on the target; c(v) ≈ c0 + J v by least
+  // squares over the valid pixels sets the source blur (J: the scale between the cameras).
   Eigen::Matrix3d A = Eigen::Matrix3d::Zero();
   Eigen::Matrix<double, 3, 2> B = Eigen::Matrix<double, 3, 2>::Zero();
   for (int j = -h; j <= h; ++j)
@@ -327,7 +431,10 @@ Refined refine_warped(const Source& src, const CameraModel& next, const GreyWind
       B += f * c[k].transpose();
     }
   const Eigen::Matrix<double, 3, 2> fit = A.ldlt().solve(B);
-  const Vec2d c0 = fit.row(0).transpose();
+  // The anchor is the centre pixel's own point when it has one (the fit's intercept is biased by
+  // the warp's curvature over the template: a fish-eye sees 4 Navcam pixels per pixel).
+  const size_t centre = static_cast<size_t>(h) * n + h;
+  const Vec2d c0 = has[centre] ? c[centre] : Vec2d(fit.row(0).transpose());
   Eigen::Matrix2d J;
   J.col(0) = fit.row(1).transpose();
   J.col(1) = fit.row(2).transpose();
@@ -336,15 +443,6 @@ Refined refine_warped(const Source& src, const CameraModel& next, const GreyWind
     out.evidence = ev;
     return out;
   }
-  // An occluding edge: neighbouring template pixels whose points' ranges jump by over 5 %.
-  for (int j = 0; j < n && !ev.occluding_edge; ++j)
-    for (int i = 0; i + 1 < n; ++i) {
-      const size_t k = static_cast<size_t>(j) * n + i;
-      for (const size_t m : {k + 1, k + static_cast<size_t>(n)}) {
-        if (m >= c.size() || !has[k] || !has[m]) continue;
-        if (std::abs(range[k] - range[m]) > 0.05 * std::min(range[k], range[m])) ev.occluding_edge = true;
-      }
-    }
   const double scale = std::sqrt(std::abs(J.determinant()));
   const double reach = (J.cwiseAbs() * Vec2d(h, h)).maxCoeff() + (c0 - src.pixel).norm() + 8;
   const GreyWindow sb = match::blurred_crop(*src.image, src.pixel.x() - reach, src.pixel.y() - reach, src.pixel.x() + reach,

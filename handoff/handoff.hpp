@@ -71,6 +71,7 @@ struct Refined {
                               // left_window, not_converged, outside_image, behind_camera
   Vec2d pixel{0, 0};
   Evidence evidence;
+  std::string detail;  // a sentence on a failure (e.g. the refinement's reason)
   bool ok() const { return status == "ok"; }
 };
 
@@ -82,6 +83,10 @@ struct RefineOptions {
   double max_second_ratio = 0.95;
   double min_valid_fraction = 0.6;
   double blur_sigma = 1.0;  // of the destination image; the source is blurred to match its scale
+  // Warped: replace the points' ranges by a robust quadratic fit over the template (stereo noise)
+  // unless an occluding edge crosses it. Off for exact (oracle) depth.
+  bool smooth_depth = true;
+  bool refine_affine = false;  // also refine the 2×2 part of an affine warp of the template
 };
 
 // The current view: the current-left image, its model and the target's point in it.

@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <map>
 
 #include "calib/calibration_files.hpp"
@@ -224,6 +225,8 @@ json run_handoff(const HandoffRunRequest& req) {
           }
           handoff::Source src{&img[cl], mcl, t->left};
           const handoff::RefineOptions opt;
+          handoff::RefineOptions exact_depth = opt;
+          exact_depth.smooth_depth = false;  // the oracle's depth is exact: nothing to smooth
           handoff::Refined r;
           const auto t1 = std::chrono::steady_clock::now();
           if (m == "ncc-warped") {
@@ -267,7 +270,7 @@ json run_handoff(const HandoffRunRequest& req) {
                   if (!std::isfinite(dep) || !ray) return std::nullopt;
                   return rover_from_site * (ray->origin + static_cast<double>(dep) * ray->direction);
                 },
-                opt);
+                exact_depth);
             row.time_us = d::micros(t2);
           } else if (m == "ncc") {
             r = handoff::refine_ncc(src, img[names[s]], *pred[s], opt);
@@ -279,6 +282,8 @@ json run_handoff(const HandoffRunRequest& req) {
           row.uv = r.pixel.allFinite() ? std::optional<Vec2d>(r.pixel) : std::nullopt;
           row.status = r.status;
           row.score = r.evidence.score;
+          if (std::getenv("MASTSIM_HANDOFF_DEBUG") && !r.detail.empty())
+            std::fprintf(stderr, "handoff %s %s %s: %s %s\n", m.c_str(), t->id.c_str(), names[s].c_str(), r.status.c_str(), r.detail.c_str());
           rows[m].push_back(row);
         }
       }
