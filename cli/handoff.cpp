@@ -66,6 +66,29 @@ void register_handoff(CLI::App& app, std::function<int()>& run) {
     };
   });
 
+  if (CLI::App* bench = app.get_subcommand("bench")) {
+    CLI::App* b = bench->add_subcommand(
+        "handoff",
+        "Handoff methods' time per call on one core (median, p95), the stereo's per target, and OpenCV\n"
+        "matchTemplate (31x31 in 71x71) in the same run. Prints JSON.\n"
+        "Example:\n  mastsim bench handoff\n  mastsim bench handoff --from navcam --to hazcam\n  mastsim bench handoff --dataset D");
+    b->add_option("--dataset", a.dataset, "handoff dataset (default: a small generated one)");
+    b->add_option("--from", a.from, "pancam (default) or navcam");
+    b->add_option("--to", a.to, "navcam (default) or hazcam");
+    b->add_option("--repeats", a.trials, "runs over the targets; each call's time is its fastest (default 3)");
+    b->callback([&run, args] {
+      run = [args] {
+        harness::HandoffBenchRequest q;
+        if (!args->dataset.empty()) q.dataset = args->dataset;
+        if (!args->from.empty()) q.from = args->from;
+        if (!args->to.empty()) q.to = args->to;
+        q.repeats = args->trials > 0 ? args->trials : 3;
+        std::cout << harness::bench_handoff(q).dump(2) << "\n";
+        return 0;
+      };
+    });
+  }
+
   CLI::App* s = h->add_subcommand(
       "score",
       "Score prediction CSVs against the dataset's truth/ (the only command that reads it).\n"

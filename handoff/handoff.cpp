@@ -216,11 +216,15 @@ StereoPatch::StereoPatch(const CameraModel& left, const CameraModel& right, cons
 
 std::optional<Vec3d> StereoPatch::point(int side, const Vec2d& pixel) const {
   if (!ok_) return std::nullopt;
-  const CameraModel& cam = side == 0 ? left_ : right_;
-  const CameraModel& rect = side == 0 ? rect_left_ : rect_right_;
-  const auto ray = camera::unproject(cam, pixel);
+  const auto ray = camera::unproject(side == 0 ? left_ : right_, pixel);
   if (!ray) return std::nullopt;
-  const auto r = proj(rect, ray->origin + range_ * ray->direction);
+  return point(side, *ray);
+}
+
+std::optional<Vec3d> StereoPatch::point(int side, const camera::Ray& ray) const {
+  if (!ok_) return std::nullopt;
+  const CameraModel& rect = side == 0 ? rect_left_ : rect_right_;
+  const auto r = proj(rect, ray.origin + range_ * ray.direction);
   if (!r) return std::nullopt;
   const int x = static_cast<int>(std::lround(r->x())) - x0_, y = static_cast<int>(std::lround(r->y())) - y0_;
   if (x < 0 || y < 0 || x >= w_ || y >= h_) return std::nullopt;
@@ -271,6 +275,8 @@ Refined search_and_refine(const match::Template& t, const GreyWindow& dst, const
   ro.affine = o.refine_affine;
   ro.photometric = true;
   ro.max_move_px = 3;
+  // A thousandth of a pixel: far below the refinement's floor (~0.02 px with exact depth).
+  ro.tolerance_px = 1e-3;
   const match::Refinement r = match::refine(t, dst, peak.pixel, Eigen::Matrix2d::Identity(), ro);
   out.pixel = r.ok ? r.pixel : peak.pixel;
   ev.score = r.ok ? r.ncc : peak.score;
@@ -297,107 +303,181 @@ Refined refine_warped(const Source& src, const CameraModel& next, const GreyWind
   out.pixel = predicted;
   const int h = o.half, n = 2 * h + 1;
   const size_t nn = static_cast<size_t>(n) * n;
-  // The 3-D point of every template pixel, as a range along the next camera's pixel ray.
+  // The 3-D point of the template pixels, as ranges along the next camera's pixel rays: with
+  // smoothing first on every other pixel (the surface fit below needs no more, and fills the
+  // rest), then on all of them where an occluding edge asks for the raw points.
+  const int stride = o.smooth_depth ? 2 : 1;
   std::vector<Vec3d> origin(nn), dir(nn);
   std::vector<double> range(nn, 0);
-  std::vector<uint8_t> has(nn, 0);
+  std::vector<uint8_t> has(nn, 0), has_ray(nn, 0);
+  auto point_at = [&](int i, int j) {
+    const size_t k = static_cast<size_t>(j + h) * n + (i + h);
+    const camera::Ray ray{origin[k], dir[k]};
+    const auto x = points(predicted + Vec2d(i, j), ray);
+    if (!x) return;
+    range[k] = (*x - ray.origin).dot(ray.direction);
+    has[k] = range[k] > 0;
+  };
   for (int j = -h; j <= h; ++j)
     for (int i = -h; i <= h; ++i) {
       const size_t k = static_cast<size_t>(j + h) * n + (i + h);
       const auto ray = camera::unproject(next, predicted + Vec2d(i, j));
       if (!ray) continue;
-      const auto x = points(predicted + Vec2d(i, j));
-      if (!x) continue;
       origin[k] = ray->origin;
       dir[k] = ray->direction;
-      range[k] = (*x - ray->origin).dot(ray->direction);
-      has[k] = range[k] > 0;
+      has_ray[k] = 1;
+      if ((i + h) % stride == 0 && (j + h) % stride == 0) point_at(i, j);
     }
   Evidence ev;
-  // An occluding edge: a line of neighbouring template pixels whose ranges jump by over 5 % (a
-  // smooth surface, even foreshortened, changes by well under 1 % per pixel). The ranges are
-  // 3 × 3 median-filtered first and at least n/4 jumps are needed, so isolated stereo outliers
-  // do not count; an edge crossing the template makes about n.
+  // An occluding edge: a line of neighbouring (sampled) template pixels whose ranges jump by over
+  // 5 % (a smooth surface, even foreshortened, changes by well under 1 % per pixel). The ranges
+  // are 3 × 3 median-filtered first and at least m/4 jumps are needed (m samples a side), so
+  // isolated stereo outliers do not count; an edge crossing the template makes about m.
   {
-    std::vector<double> med(nn, 0);
-    std::vector<uint8_t> mhas(nn, 0);
-    for (int j = 0; j < n; ++j)
-      for (int i = 0; i < n; ++i) {
+    const int m = (n - 1) / stride + 1;
+    auto key = [&](int gi, int gj) { return static_cast<size_t>(gj * stride) * n + static_cast<size_t>(gi * stride); };
+    std::vector<double> med(static_cast<size_t>(m) * m, 0);
+    std::vector<uint8_t> mhas(med.size(), 0);
+    for (int j = 0; j < m; ++j)
+      for (int i = 0; i < m; ++i) {
         double w[9];
-        int m = 0;
+        int c = 0;
         for (int dj = -1; dj <= 1; ++dj)
           for (int di = -1; di <= 1; ++di) {
             const int x = i + di, y = j + dj;
-            if (x < 0 || y < 0 || x >= n || y >= n) continue;
-            const size_t k = static_cast<size_t>(y) * n + x;
-            if (has[k]) w[m++] = range[k];
+            if (x < 0 || y < 0 || x >= m || y >= m) continue;
+            const size_t k = key(x, y);
+            if (has[k]) w[c++] = range[k];
           }
-        if (m < 3) continue;
-        std::nth_element(w, w + m / 2, w + m);
-        med[static_cast<size_t>(j) * n + i] = w[m / 2];
-        mhas[static_cast<size_t>(j) * n + i] = 1;
+        if (c < 3) continue;
+        std::nth_element(w, w + c / 2, w + c);
+        med[static_cast<size_t>(j) * m + i] = w[c / 2];
+        mhas[static_cast<size_t>(j) * m + i] = 1;
       }
     int jumps = 0;
-    for (int j = 0; j < n; ++j)
-      for (int i = 0; i < n; ++i) {
-        const size_t k = static_cast<size_t>(j) * n + i;
-        for (const size_t m : {i + 1 < n ? k + 1 : nn, k + static_cast<size_t>(n)}) {
-          if (m >= nn || !mhas[k] || !mhas[m]) continue;
-          if (std::abs(med[k] - med[m]) > 0.05 * std::min(med[k], med[m])) ++jumps;
+    for (int j = 0; j < m; ++j)
+      for (int i = 0; i < m; ++i) {
+        const size_t k = static_cast<size_t>(j) * m + i;
+        for (const size_t q : {i + 1 < m ? k + 1 : med.size(), k + static_cast<size_t>(m)}) {
+          if (q >= med.size() || !mhas[k] || !mhas[q]) continue;
+          if (std::abs(med[k] - med[q]) > 0.10 * std::min(med[k], med[q])) ++jumps;
         }
       }
-    ev.occluding_edge = jumps >= n / 4;
+    ev.occluding_edge = jumps >= m / 4;
   }
+  if (stride > 1 && ev.occluding_edge)
+    for (int j = -h; j <= h; ++j)
+      for (int i = -h; i <= h; ++i) {
+        const size_t k = static_cast<size_t>(j + h) * n + (i + h);
+        if (has_ray[k] && !((i + h) % stride == 0 && (j + h) % stride == 0)) point_at(i, j);
+      }
   if (o.smooth_depth && !ev.occluding_edge) {
     // Stereo ranges are noisy pixel by pixel (SGBM's 1/16-px disparity steps: ~1 cm at 6 m for
     // the Navcam, while Navcam→Hazcam moves the template by 0.6 Hazcam px per step). Away from
-    // occluding edges the surface is smooth at the template's scale: a quadratic in the pixel
-    // offsets, fitted robustly (two rounds, residuals beyond 3 robust σ dropped), replaces them.
-    std::vector<uint8_t> use = has;
+    // occluding edges the surface is smooth at the template's scale: a plane through the points
+    // plus a quadratic height over it, fitted robustly (residuals beyond 3 robust σ dropped, three
+    // rounds), replaces them; each pixel's ray is then intersected with that surface. A plane
+    // seen at a grazing angle is exact this way (a polynomial in the pixel offsets is not: the
+    // range along the rays of a plane is a rational function of them).
+    std::vector<size_t> pts;
+    for (size_t k = 0; k < nn; ++k)
+      if (has[k]) pts.push_back(k);
+    std::vector<Vec3d> X(nn);
+    for (const size_t k : pts) X[k] = origin[k] + range[k] * dir[k];
+    std::vector<uint8_t> use(nn, 0);
+    for (const size_t k : pts) use[k] = 1;
+    Vec3d mu = Vec3d::Zero(), e1 = Vec3d::UnitX(), e2 = Vec3d::UnitY(), nrm = Vec3d::UnitZ();
+    double scale = 1;
     Eigen::Matrix<double, 6, 1> coef = Eigen::Matrix<double, 6, 1>::Zero();
     bool fitted = false;
+    auto local = [&](const Vec3d& x, double& u, double& v, double& z) {
+      const Vec3d dx = x - mu;
+      u = dx.dot(e1) / scale;
+      v = dx.dot(e2) / scale;
+      z = dx.dot(nrm);
+    };
+    auto height = [&](double u, double v) {
+      return coef[0] + coef[1] * u + coef[2] * v + coef[3] * u * u + coef[4] * u * v + coef[5] * v * v;
+    };
     for (int round = 0; round < 3; ++round) {
+      int count = 0;
+      Vec3d m = Vec3d::Zero();
+      for (const size_t k : pts)
+        if (use[k]) {
+          m += X[k];
+          ++count;
+        }
+      if (count < 12) {
+        fitted = false;
+        break;
+      }
+      mu = m / count;
+      Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+      for (const size_t k : pts)
+        if (use[k]) cov += (X[k] - mu) * (X[k] - mu).transpose();
+      const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(cov / count);
+      nrm = es.eigenvectors().col(0);
+      e1 = es.eigenvectors().col(2);
+      e2 = nrm.cross(e1);
+      scale = std::sqrt(std::max(es.eigenvalues()(2), 1e-12));
       Eigen::Matrix<double, 6, 6> M = Eigen::Matrix<double, 6, 6>::Zero();
       Eigen::Matrix<double, 6, 1> rhs = Eigen::Matrix<double, 6, 1>::Zero();
-      int count = 0;
-      for (int j = -h; j <= h; ++j)
-        for (int i = -h; i <= h; ++i) {
-          const size_t k = static_cast<size_t>(j + h) * n + (i + h);
-          if (!use[k]) continue;
-          const double u = static_cast<double>(i) / h, v = static_cast<double>(j) / h;
+      for (const size_t k : pts)
+        if (use[k]) {
+          double u, v, z;
+          local(X[k], u, v, z);
           Eigen::Matrix<double, 6, 1> f;
           f << 1, u, v, u * u, u * v, v * v;
           M += f * f.transpose();
-          rhs += f * range[k];
-          ++count;
+          rhs += f * z;
         }
-      if (count < 12) break;
       coef = M.ldlt().solve(rhs);
       fitted = coef.allFinite();
       if (!fitted || round == 2) break;
       std::vector<double> res;
-      for (int j = -h; j <= h; ++j)
-        for (int i = -h; i <= h; ++i) {
-          const size_t k = static_cast<size_t>(j + h) * n + (i + h);
-          if (!use[k]) continue;
-          const double u = static_cast<double>(i) / h, v = static_cast<double>(j) / h;
-          res.push_back(std::abs(range[k] - (coef[0] + coef[1] * u + coef[2] * v + coef[3] * u * u + coef[4] * u * v + coef[5] * v * v)));
+      for (const size_t k : pts)
+        if (use[k]) {
+          double u, v, z;
+          local(X[k], u, v, z);
+          res.push_back(std::abs(z - height(u, v)));
         }
       std::vector<double> sorted = res;
       std::nth_element(sorted.begin(), sorted.begin() + static_cast<long>(sorted.size() / 2), sorted.end());
       const double sigma = 1.4826 * sorted[sorted.size() / 2];
       size_t r = 0;
-      for (size_t k = 0; k < nn; ++k)
+      for (const size_t k : pts)
         if (use[k]) use[k] = res[r++] <= 3 * sigma + 1e-12;
     }
+    // Each ray meets the fitted surface: from the plane, Newton on the height (a few steps: the
+    // quadratic is a small correction). The surface also fills the stereo's holes, so the
+    // template has none and is matched by the unmasked (fast) correlation.
     if (fitted)
-      for (int j = -h; j <= h; ++j)
-        for (int i = -h; i <= h; ++i) {
-          const size_t k = static_cast<size_t>(j + h) * n + (i + h);
-          if (!has[k]) continue;
-          const double u = static_cast<double>(i) / h, v = static_cast<double>(j) / h;
-          range[k] = coef[0] + coef[1] * u + coef[2] * v + coef[3] * u * u + coef[4] * u * v + coef[5] * v * v;
+      for (size_t k = 0; k < nn; ++k) {
+        has[k] = 0;
+        if (!has_ray[k]) continue;
+        const double dn = dir[k].dot(nrm);
+        if (std::abs(dn) < 1e-6) continue;
+        double t = (mu - origin[k]).dot(nrm) / dn;
+        bool ok = std::isfinite(t);
+        for (int it = 0; it < 5 && ok; ++it) {
+          double u, v, z;
+          local(origin[k] + t * dir[k], u, v, z);
+          const double f = z - height(u, v);
+          const double dhdu = coef[1] + 2 * coef[3] * u + coef[4] * v, dhdv = coef[2] + coef[4] * u + 2 * coef[5] * v;
+          const double df = dn - (dhdu * dir[k].dot(e1) + dhdv * dir[k].dot(e2)) / scale;
+          if (!(std::abs(df) > 1e-9)) {
+            ok = false;
+            break;
+          }
+          const double step = f / df;
+          t -= step;
+          if (std::abs(step) < 1e-9 * std::max(1.0, t)) break;
         }
+        if (ok && t > 0) {
+          range[k] = t;
+          has[k] = 1;
+        }
+      }
   }
   // Each point's image in the current-left camera.
   std::vector<Vec2d> c(nn);

@@ -108,6 +108,8 @@ class StereoPatch {
   const std::string& reason() const { return reason_; }
   // The point the pixel of camera `side` (0 left, 1 right) sees; none without valid disparity.
   std::optional<Vec3d> point(int side, const Vec2d& pixel) const;
+  // The same with the pixel's ray in that camera already known.
+  std::optional<Vec3d> point(int side, const camera::Ray& ray) const;
   double valid_fraction() const { return valid_fraction_; }
 
  private:
@@ -121,8 +123,9 @@ class StereoPatch {
   std::string reason_;
 };
 
-// A source of 3-D points for the pixels of a next camera (StereoPatch, or an oracle).
-using PointSource = std::function<std::optional<Vec3d>(const Vec2d& pixel)>;
+// A source of 3-D points for the pixels of a next camera (StereoPatch, or an oracle), given the
+// pixel and its ray in that camera.
+using PointSource = std::function<std::optional<Vec3d>(const Vec2d& pixel, const camera::Ray& ray)>;
 
 // The paper's refinement: the current image's neighbourhood warped into the next camera through
 // the 3-D points `points`, found by NCC within search_px of `predicted`, then refined.

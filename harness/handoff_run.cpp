@@ -8,6 +8,9 @@
 #include <cstdlib>
 #include <map>
 
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
+
 #include "calib/calibration_files.hpp"
 #include "camera/move.hpp"
 #include "core/atomic_file.hpp"
@@ -146,9 +149,18 @@ bool in_image(const Vec2d& q, const CameraModel& m) {
 
 }  // namespace handoff_run_detail
 
-json run_handoff(const HandoffRunRequest& req) {
+namespace handoff_run_detail {
+
+struct RunResult {
+  std::map<std::string, std::vector<Row>> rows;
+  std::vector<double> stereo_ms;
+  std::string from, to;
+  size_t targets = 0;
+};
+
+// Every method over every target of the dataset (the work of `handoff run`, without writing).
+RunResult run_methods(const HandoffRunRequest& req) {
   namespace d = handoff_run_detail;
-  if (req.out.empty()) throw InputError("--out", 0, "", "no output folder");
   const io::Dataset ds = io::read_dataset(req.dataset);
   const fs::path ident_path = req.dataset / "dataset.json";
   const json ident = io::read_json_file(ident_path);
@@ -241,7 +253,7 @@ json run_handoff(const HandoffRunRequest& req) {
               r.pixel = *pred[s];
             } else {
               r = handoff::refine_warped(src, *next[s], img[names[s]], *pred[s],
-                                         [&](const Vec2d& q) { return stereo->point(s, q); }, opt);
+                                         [&](const Vec2d&, const camera::Ray& ray) { return stereo->point(s, ray); }, opt);
             }
             row.time_us = d::micros(t2);
           } else if (m == "ncc-warped-oracle") {
@@ -261,7 +273,7 @@ json run_handoff(const HandoffRunRequest& req) {
             const auto t2 = std::chrono::steady_clock::now();
             r = handoff::refine_warped(
                 src, *next[s], img[names[s]], *pred[s],
-                [&](const Vec2d& q) -> std::optional<Vec3d> {
+                [&](const Vec2d& q, const camera::Ray&) -> std::optional<Vec3d> {
                   const Vec2d o = q - corner;
                   const int x = static_cast<int>(std::lround(o.x())), y = static_cast<int>(std::lround(o.y()));
                   if (x < 0 || y < 0 || x >= n || y >= n) return std::nullopt;
@@ -290,14 +302,30 @@ json run_handoff(const HandoffRunRequest& req) {
     }
   }
   if (tty) std::fprintf(stderr, "\n");
+  return {std::move(rows), std::move(stereo_ms), from, to, targets.size()};
+}
+
+}  // namespace handoff_run_detail
+
+json run_handoff(const HandoffRunRequest& req) {
+  namespace d = handoff_run_detail;
+  if (req.out.empty()) throw InputError("--out", 0, "", "no output folder");
+  d::RunResult res = d::run_methods(req);
+  const auto& rows = res.rows;
+  auto& stereo_ms = res.stereo_ms;
+  const std::string& from = res.from;
+  const std::string& to = res.to;
   fs::create_directories(req.out);
-  for (const std::string& m : req.methods) write_file_atomic(req.out / (m + ".csv"), d::csv(rows[m], req.timing));
+  for (const std::string& m : req.methods) {
+    const auto it = rows.find(m);
+    write_file_atomic(req.out / (m + ".csv"), d::csv(it == rows.end() ? std::vector<d::Row>{} : it->second, req.timing));
+  }
   std::sort(stereo_ms.begin(), stereo_ms.end());
   json run = {{"software", std::string("mastsim ") + kVersion},
               {"dataset", req.dataset.string()},
               {"from", from},
               {"to", to},
-              {"targets", targets.size()},
+              {"targets", res.targets},
               {"methods", req.methods},
               {"rig", req.cal ? "calibrated" : "true (oracle)"},
               {"cal", req.cal ? json(req.cal->string()) : json()},
@@ -306,6 +334,93 @@ json run_handoff(const HandoffRunRequest& req) {
                                                              {"max", stereo_ms.back()}}}};
   write_file_atomic(req.out / "run.json", run.dump(1) + "\n");
   return run;
+}
+
+json bench_handoff(const HandoffBenchRequest& req) {
+  namespace d = handoff_run_detail;
+  if (req.repeats < 1 || req.repeats > 100) throw InputError("--repeats", 0, "", "must be 1 to 100");
+  // One core, as the figures are stated.
+  const int cv_threads = cv::getNumThreads();
+  cv::setNumThreads(1);
+  fs::path dataset = req.dataset ? *req.dataset : fs::path();
+  fs::path tmp;
+  if (!req.dataset) {
+    // A small dataset of the handoff: its first two items at 4 spp.
+    std::string t = (fs::temp_directory_path() / "mastsim_bench_handoff_XXXXXX").string();
+    if (!::mkdtemp(t.data())) throw std::runtime_error("cannot create a temporary folder");
+    tmp = t;
+    const scenes::Scene scene = load_scene_or_default(std::nullopt);
+    json p = json::parse(scenes::load_plan("handoff-" + req.from + "-" + req.to, scene).text);
+    p["name"] = "bench-handoff";
+    p["spp"] = 4;
+    p["items"] = json::array({p["items"][0], p["items"][1]});
+    write_file_atomic(tmp / "plan.json", p.dump(1) + "\n");
+    DatasetRequest dr;
+    dr.plan = (tmp / "plan.json").string();
+    dr.out = tmp / "D";
+    generate_dataset(dr);
+    dataset = dr.out;
+  }
+  HandoffRunRequest rr;
+  rr.dataset = dataset;
+  rr.methods = {"geometric", "ncc-warped", "ncc", "ecc"};
+  std::map<std::string, std::map<std::string, double>> best;  // method -> row key -> min µs
+  std::map<std::string, double> stereo;                       // per target order -> min ms
+  std::vector<double> stereo_best;
+  for (int k = 0; k < req.repeats; ++k) {
+    const d::RunResult r = d::run_methods(rr);
+    for (const auto& [m, rows] : r.rows)
+      for (const d::Row& row : rows) {
+        if (row.status != "ok" && m != "geometric") continue;
+        const std::string key = row.target + "|" + row.camera;
+        const auto it = best[m].find(key);
+        best[m][key] = it == best[m].end() ? row.time_us : std::min(it->second, row.time_us);
+      }
+    if (stereo_best.empty()) stereo_best = r.stereo_ms;
+    for (size_t i = 0; i < r.stereo_ms.size() && i < stereo_best.size(); ++i) stereo_best[i] = std::min(stereo_best[i], r.stereo_ms[i]);
+  }
+  auto stats = [](std::vector<double> v) {
+    if (v.empty()) return json{{"n", 0}, {"median", nullptr}, {"p95", nullptr}};
+    std::sort(v.begin(), v.end());
+    return json{{"n", v.size()}, {"median", v[v.size() / 2]}, {"p95", v[std::min(v.size() - 1, (v.size() * 95) / 100)]}};
+  };
+  json methods = json::object();
+  for (const auto& [m, by] : best) {
+    std::vector<double> v;
+    for (const auto& [key, us] : by) v.push_back(us);
+    methods[m] = stats(v);
+    methods[m]["unit"] = "us per call (min over repeats), ok results";
+  }
+  // The peer anchor in the same run: OpenCV matchTemplate of 31x31 in 71x71 (TM_CCOEFF_NORMED).
+  cv::Mat img(71, 71, CV_32F), tpl(31, 31, CV_32F), res;
+  cv::randu(img, 0, 255);
+  img(cv::Rect(20, 20, 31, 31)).copyTo(tpl);
+  std::vector<double> mt;
+  for (int k = 0; k < 400; ++k) {
+    const auto t0 = std::chrono::steady_clock::now();
+    cv::matchTemplate(img, tpl, res, cv::TM_CCOEFF_NORMED);
+    mt.push_back(d::micros(t0));
+  }
+  const json peer = stats(mt);
+  cv::setNumThreads(cv_threads);
+  json out = {{"benchmark", "handoff"},
+              {"software", std::string("mastsim ") + kVersion},
+              {"handoff", req.from + " -> " + req.to},
+              {"dataset", req.dataset ? json(req.dataset->string()) : json("generated: first two items at 4 spp")},
+              {"threads", 1},
+              {"template_px", 31},
+              {"search_px", 8},
+              {"repeats", req.repeats},
+              {"methods_us", methods},
+              {"stereo_ms", stats(stereo_best)},
+              {"peer_matchtemplate_31_in_71_us", peer}};
+  if (methods.contains("ncc-warped") && methods["ncc-warped"]["median"].is_number() && peer["median"].is_number())
+    out["ncc_warped_over_matchtemplate"] = methods["ncc-warped"]["median"].get<double>() / peer["median"].get<double>();
+  if (!tmp.empty()) {
+    std::error_code ec;
+    fs::remove_all(tmp, ec);
+  }
+  return out;
 }
 
 json run_handoff_experiment(const HandoffExperimentRequest& req) {

@@ -40,6 +40,16 @@ struct HandoffRunRequest {
 // returns run.json. Everything is checked before anything is written.
 nlohmann::json run_handoff(const HandoffRunRequest& request);
 
+struct HandoffBenchRequest {
+  std::optional<std::filesystem::path> dataset;  // default: a small generated one (removed after)
+  std::string from = "pancam", to = "navcam";
+  int repeats = 3;
+};
+// `mastsim bench handoff`: µs per call of each method on one core (median and p95 over the
+// targets, each the minimum over the repeats), the stereo's ms per target, and OpenCV
+// matchTemplate (31×31 in 71×71) measured in the same run.
+nlohmann::json bench_handoff(const HandoffBenchRequest& request);
+
 struct HandoffExperimentRequest {
   std::optional<std::filesystem::path> scene;
   std::string from = "pancam", to = "navcam";

@@ -249,8 +249,64 @@ Peak ncc_search(const Template& t, const GreyWindow& dst, const std::vector<Vec2
   return res;
 }
 
-Refinement refine(const Template& tp, const GreyWindow& dst, const Vec2d& start, const Eigen::Matrix2d& warp,
-                  const RefineOptions& opt) {
+namespace {
+
+// Bicubic values (and gradients) on the n × n grid corner + (i, j): every point has the same
+// fractional offset, so the kernel weights are computed once and the 4 × 4 convolution is done
+// as a horizontal then a vertical pass (sample_bicubic's values to rounding). False when the grid
+// reaches the window's edge.
+bool sample_grid(const GreyWindow& im, const Vec2d& corner, int n, std::vector<double>& v, std::vector<double>* gx,
+                 std::vector<double>* gy) {
+  const double lx = corner.x() - im.x0, ly = corner.y() - im.y0;
+  if (!(std::abs(lx) < 1e9 && std::abs(ly) < 1e9)) return false;
+  const double fx = std::floor(lx), fy = std::floor(ly);
+  const int ix = static_cast<int>(fx), iy = static_cast<int>(fy);
+  if (ix < 1 || iy < 1 || ix + n + 1 > im.width - 1 || iy + n + 1 > im.height - 1) return false;
+  double wx[4], dwx[4], wy[4], dwy[4];
+  keys(lx - fx, wx, dwx);
+  keys(ly - fy, wy, dwy);
+  const int rows = n + 3;
+  thread_local std::vector<double> hr, hx;
+  hr.assign(static_cast<size_t>(rows) * n, 0);
+  hx.assign(static_cast<size_t>(rows) * n, 0);
+  for (int y = 0; y < rows; ++y) {
+    const float* row = &im.v[static_cast<size_t>(iy - 1 + y) * im.width + (ix - 1)];
+    for (int x = 0; x < n; ++x) {
+      double r = 0, rx = 0;
+      for (int i = 0; i < 4; ++i) {
+        r += wx[i] * row[x + i];
+        rx += dwx[i] * row[x + i];
+      }
+      hr[static_cast<size_t>(y) * n + x] = r;
+      hx[static_cast<size_t>(y) * n + x] = rx;
+    }
+  }
+  for (int y = 0; y < n; ++y)
+    for (int x = 0; x < n; ++x) {
+      double a = 0, ax = 0, ay = 0;
+      for (int j = 0; j < 4; ++j) {
+        const double r = hr[static_cast<size_t>(y + j) * n + x];
+        a += wy[j] * r;
+        ax += wy[j] * hx[static_cast<size_t>(y + j) * n + x];
+        ay += dwy[j] * r;
+      }
+      const size_t k = static_cast<size_t>(y) * n + x;
+      v[k] = a;
+      if (gx) (*gx)[k] = ax;
+      if (gy) (*gy)[k] = ay;
+    }
+  return true;
+}
+
+}  // namespace
+
+namespace {
+
+// The Gauss-Newton loop, with the parameter set fixed at compile time (fixed-size normal
+// equations: a third of the time of dynamic ones on a 31 × 31 template).
+template <bool Affine, bool Photometric>
+Refinement refine_fixed(const Template& tp, const GreyWindow& dst, const Vec2d& start, const Eigen::Matrix2d& warp,
+                        const RefineOptions& opt) {
   Refinement res;
   const int h = tp.half, n = tp.n();
   if (h < 1 || tp.v.size() != static_cast<size_t>(n) * n || tp.valid.size() != tp.v.size()) {
@@ -260,34 +316,50 @@ Refinement refine(const Template& tp, const GreyWindow& dst, const Vec2d& start,
   Vec2d t = start;
   Eigen::Matrix2d A = warp;
   double g = 1, b = 0;
-  const int np = 2 + (opt.affine ? 4 : 0) + (opt.photometric ? 2 : 0);
+  constexpr int np = 2 + (Affine ? 4 : 0) + (Photometric ? 2 : 0);
   std::vector<double> vals(tp.v.size());
-  Eigen::MatrixXd H(np, np);
-  Eigen::VectorXd r(np), J(np);
+  Eigen::Matrix<double, np, np> H;
+  Eigen::Matrix<double, np, 1> r, J;
+  // A pure translation samples a regular grid: the separable path (the same sums, in another
+  // order only across taps; a third of the time).
+  const bool grid = !Affine && warp == Eigen::Matrix2d::Identity();
+  std::vector<double> gvals, ggx, ggy;
+  if (grid) {
+    gvals.resize(tp.v.size());
+    ggx.resize(tp.v.size());
+    ggy.resize(tp.v.size());
+  }
   auto gather = [&](bool grad) {
     if (grad) {
       H.setZero();
       r.setZero();
     }
+    if (grid && !sample_grid(dst, t - Vec2d(h, h), n, gvals, grad ? &ggx : nullptr, grad ? &ggy : nullptr)) return false;
     for (int j = -h; j <= h; ++j)
       for (int i = -h; i <= h; ++i) {
         const size_t k = static_cast<size_t>(j + h) * n + (i + h);
         if (!tp.valid[k]) continue;
-        const Vec2d p = t + A * Vec2d(i, j);
-        double v, gx, gy;
-        if (!sample_bicubic(dst, p.x(), p.y(), v, grad ? &gx : nullptr, grad ? &gy : nullptr)) return false;
+        double v, gx = 0, gy = 0;
+        if (grid) {
+          v = gvals[k];
+          gx = ggx[k];
+          gy = ggy[k];
+        } else {
+          const Vec2d p = t + A * Vec2d(i, j);
+          if (!sample_bicubic(dst, p.x(), p.y(), v, grad ? &gx : nullptr, grad ? &gy : nullptr)) return false;
+        }
         vals[k] = v;
         if (!grad) continue;
         J[0] = gx;
         J[1] = gy;
         int c = 2;
-        if (opt.affine) {
+        if constexpr (Affine) {
           J[c++] = gx * i;
           J[c++] = gx * j;
           J[c++] = gy * i;
           J[c++] = gy * j;
         }
-        if (opt.photometric) {
+        if constexpr (Photometric) {
           J[c++] = -tp.v[k];
           J[c++] = -1;
         }
@@ -308,23 +380,23 @@ Refinement refine(const Template& tp, const GreyWindow& dst, const Vec2d& start,
       res.reason = "the refinement left the image";
       return res;
     }
-    const Eigen::VectorXd step = -H.ldlt().solve(r);
+    const Eigen::Matrix<double, np, 1> step = -H.ldlt().solve(r);
     if (!step.allFinite()) {
       res.reason = "the refinement is singular (no texture?)";
       return res;
     }
-    t += step.head<2>();
+    t += step.template head<2>();
     int c = 2;
     double da = 0;
-    if (opt.affine) {
+    if constexpr (Affine) {
       A(0, 0) += step[c];
       A(0, 1) += step[c + 1];
       A(1, 0) += step[c + 2];
       A(1, 1) += step[c + 3];
-      da = step.segment(c, 4).norm();
+      da = step.template segment<4>(c).norm();
       c += 4;
     }
-    if (opt.photometric) {
+    if constexpr (Photometric) {
       g += step[c];
       b += step[c + 1];
     }
@@ -332,7 +404,7 @@ Refinement refine(const Template& tp, const GreyWindow& dst, const Vec2d& start,
       res.reason = "the refinement moved " + fmt("%.2f", (t - start).norm()) + " px from its start";
       return res;
     }
-    if (step.head<2>().norm() < 1e-4 && da < 1e-5) {
+    if (step.template head<2>().norm() < opt.tolerance_px && da < 0.1 * opt.tolerance_px) {
       converged = true;
       ++it;
       break;
@@ -360,6 +432,16 @@ Refinement refine(const Template& tp, const GreyWindow& dst, const Vec2d& start,
   res.bias = b;
   res.ok = true;
   return res;
+}
+
+}  // namespace
+
+Refinement refine(const Template& tp, const GreyWindow& dst, const Vec2d& start, const Eigen::Matrix2d& warp,
+                  const RefineOptions& opt) {
+  if (opt.affine) {
+    return opt.photometric ? refine_fixed<true, true>(tp, dst, start, warp, opt) : refine_fixed<true, false>(tp, dst, start, warp, opt);
+  }
+  return opt.photometric ? refine_fixed<false, true>(tp, dst, start, warp, opt) : refine_fixed<false, false>(tp, dst, start, warp, opt);
 }
 
 MatchResult match_patch(const GreyWindow& src_in, const Vec2d& src_pixel, const GreyWindow& dst_in,

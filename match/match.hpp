@@ -87,6 +87,8 @@ struct RefineOptions {
   bool photometric = false;
   int max_iterations = 50;
   double max_move_px = 4;  // the refined position may move at most this far from the start
+  // Converged when a step moves the position by less than this (and the warp by a tenth of it).
+  double tolerance_px = 1e-4;
 };
 
 struct Refinement {
