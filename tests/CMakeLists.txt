@@ -56,3 +56,10 @@ add_test(NAME outside_paths
   COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/scripts/check-outside-paths.py --root ${PROJECT_SOURCE_DIR})
 add_test(NAME outside_paths_self_test
   COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/scripts/check-outside-paths.py --self-test)
+
+# The layer rule: solvers never include the renderer, the scenes or the harness
+# (scripts/check-layers.py); its self-test shows it catching a deliberate violation.
+add_test(NAME layers
+  COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/scripts/check-layers.py --root ${PROJECT_SOURCE_DIR})
+add_test(NAME layers_self_test
+  COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/scripts/check-layers.py --self-test)
