@@ -61,7 +61,11 @@ void register_handoff(CLI::App& app, std::function<int()>& run) {
       q.out = args->out;
       q.progress = true;
       const auto j = harness::run_handoff(q);
-      std::cerr << "handoff run: wrote " << j["methods"].size() << " prediction files to " << args->out << "\n";
+      std::cerr << "handoff run: " << j["targets"].get<size_t>() << " targets, " << j["from"].get<std::string>() << " -> "
+                << j["to"].get<std::string>() << ", "
+                << (q.cal ? "calibrated rig" : "the scene's TRUE rig (an oracle, for exactness tests: give --cal for a rover's)")
+                << (q.perturb == "paper" ? ", next pair perturbed as the paper's calibration" : "") << "; "
+                << j["methods"].size() << " prediction files in " << args->out << "\n";
       return 0;
     };
   });

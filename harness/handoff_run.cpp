@@ -187,9 +187,6 @@ RunResult run_methods(const HandoffRunRequest& req) {
   // The oracle's depth: the true scene rendered at the plan's true joints (never truth/).
   std::optional<scenes::Plan> plan;
   if (oracle) plan = scenes::load_plan(ident["plan"].value("name", ""), scene);
-  std::fprintf(stderr, "handoff run: %zu targets, %s -> %s, %s rig%s\n", targets.size(), from.c_str(), to.c_str(),
-               req.cal ? "calibrated" : "the TRUE (an oracle: exactness tests only)",
-               req.perturb == "paper" ? ", perturbed as the paper's calibration (--perturb paper)" : "");
   std::map<std::string, std::vector<d::Row>> rows;
   std::vector<double> stereo_ms;
   const bool tty = req.progress && ::isatty(STDERR_FILENO);
