@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <map>
+#include <tuple>
 
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
@@ -173,8 +174,16 @@ RunResult run_methods(const HandoffRunRequest& req) {
     throw InputError(req.scene ? req.scene->string() : std::string("<default scene>"), 0, "SCENE",
                      "the dataset was made from another scene ('" + ident["scene"].value("name", "") + "'): give that scene file with --scene");
   rover::Rig belief = req.cal ? calib::load_calibration(*req.cal, scene.rover.rig) : scene.rover.rig;
-  belief = perturb_rig(belief, to, req.perturb);
   const std::string cl = from + "_left", cr = from + "_right", nl = to + "_left", nr = to + "_right";
+  if (!req.true_part.empty()) {
+    // A hybrid: one pair's true models (and the true mast with a masthead pair) in the calibrated rig.
+    const rover::Rig& truth = scene.rover.rig;
+    const std::string base = req.true_part == "current" ? from : to;
+    for (rover::RigCamera& c : belief.cameras)
+      if (c.name == base + "_left" || c.name == base + "_right") c = truth.camera(c.name);
+    if (truth.camera(base + "_left").mount == rover::Mount::masthead) belief.mast = truth.mast;
+  }
+  belief = perturb_rig(belief, to, req.perturb);
   for (const std::string& c : {cl, cr, nl, nr}) {
     try {
       belief.camera(c);
@@ -464,6 +473,45 @@ json run_handoff_experiment(const HandoffExperimentRequest& req) {
   std::vector<fs::path> preds;
   for (const std::string& m : rr.methods) preds.push_back(rr.out / (m + ".csv"));
   json report = score_handoff(dr.out, preds, req.out);
+  if (req.cal) {
+    // The error budget of the geometric handoff: the same targets with the true rig (what the
+    // image points alone cause), with one pair's true models put back into the calibrated rig,
+    // and with the calibrated rig; the differences are what each calibration contributes.
+    const fs::path bdir = req.out / "budget";
+    std::vector<fs::path> files;
+    for (const auto& [name, cal, part] : {std::tuple<std::string, bool, std::string>{"true-rig", false, ""},
+                                         {"true-current-pair", true, "current"},
+                                         {"true-next-pair", true, "next"},
+                                         {"calibrated", true, ""}}) {
+      HandoffRunRequest b = rr;
+      b.methods = {"geometric"};
+      b.cal = cal ? req.cal : std::nullopt;
+      b.true_part = part;
+      b.perturb = "none";
+      b.timing = false;
+      b.out = bdir / name;
+      run_handoff(b);
+      fs::rename(b.out / "geometric.csv", bdir / (name + ".csv"));
+      files.push_back(bdir / (name + ".csv"));
+    }
+    const json budget = score_handoff(dr.out, files, bdir);
+    json summary = json::object();
+    for (const auto& m : budget["methods_order"]) {
+      for (auto it = budget["methods"][m.get<std::string>()].begin(); it != budget["methods"][m.get<std::string>()].end(); ++it) {
+        const json& c = it.value();
+        summary[m.get<std::string>()][it.key()] = {{"median_px", c["median_px"]}, {"p95_px", c["p95_px"]}, {"max_px", c["max_px"]},
+                                                   {"bias_px", c["bias_px"]}, {"sigma_px", c["sigma_px"]},
+                                                   {"tape", nullptr}};
+        for (const auto& bin : c["by"]["kind"])
+          if (bin.value("kind", "") == "tape") summary[m.get<std::string>()][it.key()]["tape"] = bin;
+      }
+    }
+    report["error_budget"] = {{"meaning", "geometric handoff with the true rig (image points and encoders only), with the "
+                                          "true models of the current pair (and mast) or of the next pair put back into the "
+                                          "calibrated rig, and with the calibrated rig (budget/report.json has every figure)"},
+                              {"variants", summary}};
+    write_file_atomic(req.out / "report.json", report.dump(1) + "\n");
+  }
   return report;
 }
 
@@ -486,14 +534,30 @@ std::string handoff_paper_text(const json& report, const std::string& from, cons
       const json& c = it.value();
       if (!c.is_object() || !c.contains("median_px")) continue;
       char line[256];
-      double bias = -1;
+      double bias = std::nan("");
       if (c.contains("bias_px") && c["bias_px"].is_array()) bias = std::hypot(c["bias_px"][0].get<double>(), c["bias_px"][1].get<double>());
       const double fr = c.value("failure_rate", json()).is_number() ? c["failure_rate"].get<double>() * 100 : -1;
-      std::snprintf(line, sizeof line, "%-19s %-13s %4d %s %s %s  %6.3f  %5.1f  %s\n", name.c_str(), it.key().c_str(),
-                    c.value("n", 0), f(c, "median_px").c_str(), f(c, "p95_px").c_str(), f(c, "max_px").c_str(), bias, fr,
+      char bias_text[32] = "     -";
+      if (std::isfinite(bias)) std::snprintf(bias_text, sizeof bias_text, "%6.3f", bias);
+      std::snprintf(line, sizeof line, "%-19s %-13s %4d %s %s %s  %s  %5.1f  %s\n", name.c_str(), it.key().c_str(),
+                    c.value("n", 0), f(c, "median_px").c_str(), f(c, "p95_px").c_str(), f(c, "max_px").c_str(), bias_text, fr,
                     c.value("flagged_share", json()).is_number() ? std::to_string(c["flagged_share"].get<double>()).substr(0, 5).c_str() : "-");
       out += line;
     }
+  }
+  if (report.contains("error_budget")) {
+    out += "error budget, geometric (all targets: median / max, |bias|; tapes: median / p95), px:\n";
+    for (auto v = report["error_budget"]["variants"].begin(); v != report["error_budget"]["variants"].end(); ++v)
+      for (auto c = v.value().begin(); c != v.value().end(); ++c) {
+        const json& x = c.value();
+        const json& tape = x["tape"];
+        char line[256];
+        const double b = x["bias_px"].is_array() ? std::hypot(x["bias_px"][0].get<double>(), x["bias_px"][1].get<double>()) : std::nan("");
+        std::snprintf(line, sizeof line, "  %-18s %-13s %s / %s  %6.3f   %s / %s\n", v.key().c_str(), c.key().c_str(),
+                      f(x, "median_px").c_str(), f(x, "max_px").c_str(), b, tape.is_object() ? f(tape, "median_px").c_str() : "     -",
+                      tape.is_object() ? f(tape, "p95_px").c_str() : "     -");
+        out += line;
+      }
   }
   return out;
 }

@@ -34,6 +34,9 @@ struct HandoffRunRequest {
   bool timing = true;  // false: time_us left empty (byte-identical predictions across runs)
   std::filesystem::path out;
   bool progress = false;
+  // The error budget's hybrid rigs: the calibrated rig with the TRUE models of one pair (and,
+  // for a masthead pair, the true mast) put back (docs/handoff.md, "Error budget").
+  std::string true_part;  // "", "current" or "next"
 };
 
 // Writes OUT/<method>.csv for every method and OUT/run.json (the rig used, stereo timings);
