@@ -298,7 +298,7 @@ Refined search_and_refine(const match::Template& t, const GreyWindow& dst, const
 }  // namespace
 
 Refined refine_warped(const Source& src, const CameraModel& next, const GreyWindow& next_image, const Vec2d& predicted,
-                      const PointSource& points, const RefineOptions& o) {
+                      const PointSource& points, const RefineOptions& o, const camera::RayTable* next_rays) {
   Refined out;
   out.pixel = predicted;
   const int h = o.half, n = 2 * h + 1;
@@ -321,7 +321,13 @@ Refined refine_warped(const Source& src, const CameraModel& next, const GreyWind
   for (int j = -h; j <= h; ++j)
     for (int i = -h; i <= h; ++i) {
       const size_t k = static_cast<size_t>(j + h) * n + (i + h);
-      const auto ray = camera::unproject(next, predicted + Vec2d(i, j));
+      std::optional<camera::Ray> ray;
+      if (next_rays) {
+        camera::Ray r;
+        if (next_rays->lookup(predicted.x() + i, predicted.y() + j, r)) ray = r;
+      } else {
+        ray = camera::unproject(next, predicted + Vec2d(i, j));
+      }
       if (!ray) continue;
       origin[k] = ray->origin;
       dir[k] = ray->direction;
@@ -525,23 +531,25 @@ Refined refine_warped(const Source& src, const CameraModel& next, const GreyWind
   }
   const double scale = std::sqrt(std::abs(J.determinant()));
   const double reach = (J.cwiseAbs() * Vec2d(h, h)).maxCoeff() + (c0 - src.pixel).norm() + 8;
-  const GreyWindow sb = match::blurred_crop(*src.image, src.pixel.x() - reach, src.pixel.y() - reach, src.pixel.x() + reach,
-                                            src.pixel.y() + reach, o.blur_sigma * std::max(1.0, scale));
+  // The source at the next camera's scale: blurred by the scale (through a pyramid when large).
+  const match::ScaledWindow sb =
+      match::blurred_crop_scaled(*src.image, src.pixel.x() - reach, src.pixel.y() - reach, src.pixel.x() + reach,
+                                 src.pixel.y() + reach, o.blur_sigma * std::max(1.0, scale));
   match::Template t;
   t.half = h;
   t.v.assign(c.size(), 0);
   t.valid.assign(c.size(), 0);
   for (size_t k = 0; k < c.size(); ++k) {
     if (!has[k]) continue;
-    const Vec2d s = src.pixel + (c[k] - c0);
+    const Vec2d s = sb.to_window(src.pixel + (c[k] - c0));
     double v;
-    if (sb.empty() || !match::sample_bicubic(sb, s.x(), s.y(), v)) continue;
+    if (sb.window.empty() || !match::sample_bicubic(sb.window, s.x(), s.y(), v)) continue;
     t.v[k] = v;
     t.valid[k] = 1;
   }
   ev.valid_fraction = t.valid_fraction();
   if (ev.valid_fraction < o.min_valid_fraction) {
-    out.status = sb.empty() ? "outside_image" : "no_depth";
+    out.status = sb.window.empty() ? "outside_image" : "no_depth";
     out.evidence = ev;
     return out;
   }

@@ -25,6 +25,7 @@
 #include <Eigen/Core>
 
 #include "camera/camera_model.hpp"
+#include "camera/ray_table.hpp"
 #include "match/match.hpp"
 
 namespace mastsim::handoff {
@@ -129,8 +130,11 @@ using PointSource = std::function<std::optional<Vec3d>(const Vec2d& pixel, const
 
 // The paper's refinement: the current image's neighbourhood warped into the next camera through
 // the 3-D points `points`, found by NCC within search_px of `predicted`, then refined.
+// `next_rays`, when given, is the next camera's ray table (camera/ray_table.hpp: exact to 1e-9
+// rad, without CAHVORE's iterative unprojection); built once per camera, it serves every target.
 Refined refine_warped(const Source& src, const CameraModel& next, const GreyWindow& next_image, const Vec2d& predicted,
-                      const PointSource& points, const RefineOptions& options = {});
+                      const PointSource& points, const RefineOptions& options = {},
+                      const camera::RayTable* next_rays = nullptr);
 
 // Peer: the unwarped current-left patch (NCC search and the same refinement).
 Refined refine_ncc(const Source& src, const GreyWindow& next_image, const Vec2d& predicted,

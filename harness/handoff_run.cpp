@@ -208,6 +208,14 @@ RunResult run_methods(const HandoffRunRequest& req) {
     for (const std::string& c : {cl, cr, nl, nr}) img[c] = d::load_grey(ds.image_path(item, c));
     auto model = [&](const std::string& c) { return belief.model_in_rover(belief.camera(c), item.pan, item.tilt); };
     const CameraModel mcl = model(cl), mcr = model(cr), mnl = model(nl), mnr = model(nr);
+    // The next cameras' ray tables, once per item (every target's warped template uses them).
+    std::optional<camera::RayTable> rays[2];
+    for (const std::string& m : req.methods)
+      if (m == "ncc-warped" || m == "ncc-warped-oracle") {
+        rays[0].emplace(mnl);
+        rays[1].emplace(mnr);
+        break;
+      }
     std::unique_ptr<render::World> world;
     std::optional<scenes::PlanItem> truth_item;
     scenes::Scene item_scene;
@@ -259,7 +267,7 @@ RunResult run_methods(const HandoffRunRequest& req) {
               r.pixel = *pred[s];
             } else {
               r = handoff::refine_warped(src, *next[s], img[names[s]], *pred[s],
-                                         [&](const Vec2d&, const camera::Ray& ray) { return stereo->point(s, ray); }, opt);
+                                         [&](const Vec2d&, const camera::Ray& ray) { return stereo->point(s, ray); }, opt, &*rays[s]);
             }
             row.time_us = d::micros(t2);
           } else if (m == "ncc-warped-oracle") {
@@ -288,7 +296,7 @@ RunResult run_methods(const HandoffRunRequest& req) {
                   if (!std::isfinite(dep) || !ray) return std::nullopt;
                   return rover_from_site * (ray->origin + static_cast<double>(dep) * ray->direction);
                 },
-                exact_depth);
+                exact_depth, &*rays[s]);
             row.time_us = d::micros(t2);
           } else if (m == "ncc") {
             r = handoff::refine_ncc(src, img[names[s]], *pred[s], opt);

@@ -131,6 +131,62 @@ GreyWindow blurred_crop(const GreyWindow& im, double x_lo, double y_lo, double x
   return out;
 }
 
+ScaledWindow blurred_crop_scaled(const GreyWindow& im, double x_lo, double y_lo, double x_hi, double y_hi, double sigma) {
+  ScaledWindow out;
+  // Each halving is anti-aliased: the signal is blurred to σ = 1.6 of the level's pixels before
+  // every second pixel is kept (cv::pyrDown's own 5-tap kernel is σ = 1; a Gaussian of 1.6 leaves
+  // 4 % at the new Nyquist frequency, against 29 % for pyrDown alone). Halvings continue while at
+  // least 0.8 coarse pixels of blur remain to be applied at the end.
+  constexpr double kAntiAlias = 1.6;
+  int levels = 0;
+  double rest = sigma;  // blur still to apply, in the current level's pixels
+  while (levels < 4) {
+    const double next = rest * rest > kAntiAlias * kAntiAlias ? std::sqrt(rest * rest - kAntiAlias * kAntiAlias) / 2 : 0;
+    if (next < 0.8) break;
+    rest = next;
+    ++levels;
+  }
+  if (levels == 0) {
+    out.window = blurred_crop(im, x_lo, y_lo, x_hi, y_hi, sigma);
+    out.origin = Vec2d(out.window.x0, out.window.y0);
+    out.window.x0 = out.window.y0 = 0;
+    return out;
+  }
+  const double f = std::pow(2.0, levels);
+  const int m = static_cast<int>(std::ceil((3 * rest + 4) * f)) + 8;  // full-resolution margin
+  if (!(std::isfinite(x_lo) && std::isfinite(y_lo) && std::isfinite(x_hi) && std::isfinite(y_hi)) || im.v.empty()) return out;
+  const auto clampi = [](double v) { return static_cast<int>(std::clamp(v, -1e8, 1e8)); };
+  const int gx0 = std::max(0, clampi(std::floor(x_lo)) - im.x0 - m);
+  const int gy0 = std::max(0, clampi(std::floor(y_lo)) - im.y0 - m);
+  const int gx1 = std::min(im.width - 1, clampi(std::ceil(x_hi)) - im.x0 + m);
+  const int gy1 = std::min(im.height - 1, clampi(std::ceil(y_hi)) - im.y0 + m);
+  if (gx1 - gx0 < 2 * m + 8 || gy1 - gy0 < 2 * m + 8) return out;
+  const cv::Mat whole(im.height, im.width, CV_32F, const_cast<float*>(im.v.data()));
+  cv::Mat cur = whole(cv::Rect(gx0, gy0, gx1 - gx0 + 1, gy1 - gy0 + 1)).clone();
+  const double pre = std::sqrt(kAntiAlias * kAntiAlias - 1);
+  for (int l = 0; l < levels; ++l) {
+    cv::Mat smooth, down;
+    cv::GaussianBlur(cur, smooth, cv::Size(0, 0), pre, pre, cv::BORDER_REPLICATE);
+    cv::pyrDown(smooth, down, cv::Size((smooth.cols + 1) / 2, (smooth.rows + 1) / 2), cv::BORDER_REPLICATE);
+    cur = down;
+  }
+  cv::Mat blurred;
+  cv::GaussianBlur(cur, blurred, cv::Size(0, 0), rest, rest, cv::BORDER_REPLICATE);
+  // Drop what the replicated borders reach: m full-resolution pixels from each side of the crop.
+  const int k = static_cast<int>(std::ceil(m / f));
+  const int kx0 = k, ky0 = k, kx1 = blurred.cols - 1 - k, ky1 = blurred.rows - 1 - k;
+  if (kx1 - kx0 < 8 || ky1 - ky0 < 8) return out;
+  out.window.width = kx1 - kx0 + 1;
+  out.window.height = ky1 - ky0 + 1;
+  out.window.v.resize(static_cast<size_t>(out.window.width) * out.window.height);
+  for (int y = 0; y < out.window.height; ++y)
+    for (int x = 0; x < out.window.width; ++x)
+      out.window.v[static_cast<size_t>(y) * out.window.width + x] = blurred.at<float>(ky0 + y, kx0 + x);
+  out.factor = f;
+  out.origin = Vec2d(im.x0 + gx0 + kx0 * f, im.y0 + gy0 + ky0 * f);
+  return out;
+}
+
 double Template::valid_fraction() const {
   if (valid.empty()) return 0;
   size_t k = 0;

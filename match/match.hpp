@@ -41,6 +41,17 @@ bool sample_bicubic(const GreyWindow& im, double x, double y, double& value, dou
 // (where the blur would see the border) are dropped. Empty when too little is left.
 GreyWindow blurred_crop(const GreyWindow& im, double x_lo, double y_lo, double x_hi, double y_hi, double sigma);
 
+// The same blur for large sigmas at a coarser resolution: anti-aliased halvings (a Gaussian of
+// 1.6 of the level's pixels, then cv::pyrDown) and the rest of the blur at the coarse level, so
+// the cost does not grow with sigma². Image point X is at window pixel (X - origin) / factor.
+struct ScaledWindow {
+  GreyWindow window;  // x0 = y0 = 0: window pixel coordinates
+  Vec2d origin{0, 0};
+  double factor = 1;  // 2^levels
+  Vec2d to_window(const Vec2d& x) const { return (x - origin) / factor; }
+};
+ScaledWindow blurred_crop_scaled(const GreyWindow& im, double x_lo, double y_lo, double x_hi, double y_hi, double sigma);
+
 // Pearson correlation of two equally long sample vectors (0 when either is constant).
 double correlation(const std::vector<double>& a, const std::vector<double>& b);
 

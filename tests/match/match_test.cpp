@@ -238,5 +238,43 @@ TEST(Refine, RecoversAnAffineWarp) {
   EXPECT_FALSE(rf.ok);
 }
 
+// The pyramid blur equals the direct Gaussian blur: on white noise (the hardest case: all of its
+// power is at the frequencies a halving could alias) blurred by σ = 4 (one anti-aliased halving,
+// then σ 1.83 at half resolution) the two agree to 5 % of the blurred image's standard deviation
+// at every sampled point (measured 1.4 %: the 1.6-σ anti-aliasing leaves 4 % at the new Nyquist
+// frequency, where the σ-4 blur has already removed almost everything).
+TEST(BlurredCropScaled, MatchesTheDirectBlur) {
+  GreyWindow g;
+  g.x0 = 10;
+  g.y0 = 20;
+  g.width = g.height = 200;
+  uint64_t x = 12345;
+  for (int k = 0; k < g.width * g.height; ++k) {
+    x = x * 6364136223846793005ULL + 1442695040888963407ULL;
+    g.v.push_back(static_cast<float>((x >> 40) % 256));
+  }
+  const ScaledWindow s = blurred_crop_scaled(g, 60, 70, 150, 160, 4.0);
+  ASSERT_FALSE(s.window.empty());
+  EXPECT_EQ(s.factor, 2);
+  const GreyWindow d = blurred_crop(g, 60, 70, 150, 160, 4.0);
+  double worst = 0, sum = 0, sum2 = 0;
+  for (const float v : d.v) {
+    sum += v;
+    sum2 += static_cast<double>(v) * v;
+  }
+  const double sd = std::sqrt(sum2 / d.v.size() - (sum / d.v.size()) * (sum / d.v.size()));
+  for (double yy = 80; yy <= 150; yy += 7.3)
+    for (double xx = 70; xx <= 140; xx += 6.1) {
+      double a, b;
+      const Vec2d w = s.to_window({xx, yy});
+      ASSERT_TRUE(sample_bicubic(s.window, w.x(), w.y(), a));
+      ASSERT_TRUE(sample_bicubic(d, xx, yy, b));
+      worst = std::max(worst, std::abs(a - b));
+    }
+  std::printf("[ match ] pyramid vs direct blur, sigma 4: max difference %.3f DN, %.1f %% of the blurred std\n", worst,
+              100 * worst / sd);
+  EXPECT_LT(worst, 0.05 * sd);
+}
+
 }  // namespace
 }  // namespace mastsim::match
