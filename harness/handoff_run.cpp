@@ -157,6 +157,11 @@ struct RunResult {
   std::vector<double> stereo_ms;
   std::string from, to;
   size_t targets = 0;
+  // The geometric prediction's spread expected from the current points' own error alone:
+  // per next camera, the mean of J Σ Jᵀ over the targets (Σ: the triangulation's covariance).
+  std::map<std::string, Eigen::Matrix2d> propagated;
+  std::map<std::string, int> propagated_n;
+  double click_sigma_px = 0;
 };
 
 // Every method over every target of the dataset (the work of `handoff run`, without writing).
@@ -169,6 +174,11 @@ RunResult run_methods(const HandoffRunRequest& req) {
     throw InputError(ident_path.string(), 0, "handoff", "not a handoff dataset (made with --plan handoff-pancam-navcam or handoff-navcam-hazcam)");
   const std::string from = ident["handoff"].value("from", ""), to = ident["handoff"].value("to", "");
   const std::vector<d::Target> targets = d::read_targets(req.dataset / "targets.csv", ds);
+  // The current points' own error: integer clicks are uniform within ±0.5 px (σ = 1/√12 px per
+  // axis); detected and exact points are taken as exact here.
+  const double click_sigma = ident["handoff"].value("clicks", "integer") == "integer" ? 1 / std::sqrt(12.0) : 0.0;
+  std::map<std::string, Eigen::Matrix2d> propagated;
+  std::map<std::string, int> propagated_n;
   const scenes::Scene scene = load_scene_or_default(req.scene);
   if (ident["scene"].value("hash", "") != hash_hex(hash_bytes(scene.text)))
     throw InputError(req.scene ? req.scene->string() : std::string("<default scene>"), 0, "SCENE",
@@ -229,7 +239,7 @@ RunResult run_methods(const HandoffRunRequest& req) {
     for (const d::Target* t : mine) {
       if (tty) std::fprintf(stderr, "\rhandoff run: %s", t->id.c_str());
       const auto t0 = std::chrono::steady_clock::now();
-      const handoff::Triangulation tri = handoff::triangulate_optimal(mcl, mcr, t->left, t->right);
+      const handoff::Triangulation tri = handoff::triangulate_optimal(mcl, mcr, t->left, t->right, click_sigma);
       std::optional<Vec2d> pred[2];
       std::string geo_status[2] = {"no_triangulation", "no_triangulation"};
       const CameraModel* next[2] = {&mnl, &mnr};
@@ -240,6 +250,26 @@ RunResult run_methods(const HandoffRunRequest& req) {
           geo_status[s] = !pred[s] ? "behind_camera" : !d::in_image(*pred[s], *next[s]) ? "outside_image" : "ok";
         }
       const double geo_us = d::micros(t0);
+      if (tri.ok && click_sigma > 0)
+        for (int s = 0; s < 2; ++s) {
+          if (geo_status[s] != "ok") continue;
+          // ∂(u, v)/∂X by central differences (1e-6 of the range: truncation and rounding both far
+          // below the propagated spread).
+          Eigen::Matrix<double, 2, 3> J;
+          const double step = 1e-6 * std::max(1.0, (tri.point - next[s]->c()).norm());
+          bool ok = true;
+          for (int k = 0; k < 3 && ok; ++k) {
+            Vec3d dp = Vec3d::Zero();
+            dp[k] = step;
+            const auto a = camera::project(*next[s], tri.point + dp), b = camera::project(*next[s], tri.point - dp);
+            ok = a && b;
+            if (ok) J.col(k) = (*a - *b) / (2 * step);
+          }
+          if (!ok) continue;
+          auto& acc = propagated[names[s]];
+          if (propagated_n[names[s]]++ == 0) acc.setZero();
+          acc += J * tri.covariance * J.transpose();
+        }
       std::optional<handoff::StereoPatch> stereo;
       for (const std::string& m : req.methods) {
         for (int s = 0; s < 2; ++s) {
@@ -316,7 +346,8 @@ RunResult run_methods(const HandoffRunRequest& req) {
     }
   }
   if (tty) std::fprintf(stderr, "\n");
-  return {std::move(rows), std::move(stereo_ms), from, to, targets.size()};
+  for (auto& [cam, m] : propagated) m /= propagated_n[cam];
+  return {std::move(rows), std::move(stereo_ms), from, to, targets.size(), propagated, propagated_n, click_sigma};
 }
 
 }  // namespace handoff_run_detail
@@ -344,6 +375,13 @@ json run_handoff(const HandoffRunRequest& req) {
               {"rig", req.cal ? "calibrated" : "true (oracle)"},
               {"cal", req.cal ? json(req.cal->string()) : json()},
               {"perturb", req.perturb},
+              {"click_sigma_px", res.click_sigma_px},
+              {"geometric_propagated_sigma_px", [&] {
+                 json j = json::object();
+                 for (const auto& [cam, m] : res.propagated)
+                   j[cam] = {{"sigma_px", {std::sqrt(m(0, 0)), std::sqrt(m(1, 1))}}, {"n", res.propagated_n.at(cam)}};
+                 return j;
+               }()},
               {"stereo_ms", stereo_ms.empty() ? json() : json{{"n", stereo_ms.size()}, {"median", stereo_ms[stereo_ms.size() / 2]},
                                                              {"max", stereo_ms.back()}}}};
   write_file_atomic(req.out / "run.json", run.dump(1) + "\n");
@@ -481,6 +519,13 @@ json run_handoff_experiment(const HandoffExperimentRequest& req) {
   std::vector<fs::path> preds;
   for (const std::string& m : rr.methods) preds.push_back(rr.out / (m + ".csv"));
   json report = score_handoff(dr.out, preds, req.out);
+  {
+    // What integer clicks alone spread the geometric handoff by (the triangulation's covariance
+    // for σ = 1/√12 px, through the next camera), beside the measured σ.
+    const json run = io::read_json_file(rr.out / "run.json");
+    report["geometric_propagated_sigma_px"] = run["geometric_propagated_sigma_px"];
+    write_file_atomic(req.out / "report.json", report.dump(1) + "\n");
+  }
   if (req.cal) {
     // The error budget of the geometric handoff: the same targets with the true rig (what the
     // image points alone cause), with one pair's true models put back into the calibrated rig,
