@@ -1,4 +1,6 @@
 // `mastsim render` and `mastsim bench render`.
+#include <cmath>
+#include <cstdlib>
 #include <iostream>
 #include <memory>
 
@@ -11,11 +13,32 @@ namespace {
 struct RenderArgs {
   std::string scene;
   harness::RenderRequest req;
+  std::string exposure = "auto";  // as a flight camera's (docs/render.md, "Exposure")
   std::string out;
   int bits = 8;
   bool noise = true;
   bool no_adaptive = false;
 };
+
+// --exposure: "auto" or a finite number >= 0.
+CLI::Validator exposure_check() {
+  return CLI::Validator(
+      [](std::string& v) -> std::string {
+        if (v == "auto") return "";
+        char* end = nullptr;
+        const double e = std::strtod(v.c_str(), &end);
+        if (v.empty() || end != v.c_str() + v.size() || !std::isfinite(e) || e < 0) {
+          return "must be auto or a number >= 0, got " + v;
+        }
+        return "";
+      },
+      "auto|EXPOSURE");
+}
+
+void apply_exposure(const std::string& v, render::RenderOptions& o) {
+  o.auto_exposure.enabled = v == "auto";
+  if (!o.auto_exposure.enabled) o.sensor.exposure = std::strtod(v.c_str(), nullptr);
+}
 
 void add_common(CLI::App* sub, RenderArgs& a) {
   sub->add_option("SCENE", a.scene, "scene file (JSON, docs/scene.md); default: the embedded default scene");
@@ -28,6 +51,10 @@ void add_common(CLI::App* sub, RenderArgs& a) {
   sub->add_option("--seed", a.req.options.seed, "master seed of the sample jitter and sensor noise");
   sub->add_option("--threads", a.req.options.threads, "worker threads (0: all cores)")->check(CLI::NonNegativeNumber);
   sub->add_flag("--no-adaptive", a.no_adaptive, "no extra samples on edge pixels");
+  sub->add_option("--exposure", a.exposure,
+                  "auto (metered per shot: the 99th percentile of a preview's radiance at 85 % of full scale), "
+                  "or a fixed radiance scale (1: irradiance 1 fills the well)")
+      ->check(exposure_check());
 }
 
 }  // namespace
@@ -43,7 +70,6 @@ void register_render(CLI::App& app, std::function<int()>& run) {
   add_common(render, a);
   render->add_option("--out", a.out, "output folder")->required();
   render->add_option("--bits", a.bits, "image bits: 8, 12 or 16")->check(CLI::IsMember({8, 12, 16}));
-  render->add_option("--exposure", a.req.options.sensor.exposure, "radiance scale (1: irradiance 1 fills the well)");
   render->add_option("--psf", a.req.options.sensor.psf_sigma_px, "Gaussian PSF sigma, pixels (0: none)");
   render->add_flag("!--no-noise", a.noise, "no shot or read noise");
   render->add_flag("--tiff", a.req.tiff, "also write the image as a 16-bit TIFF, OUT/image.tif");
@@ -55,6 +81,7 @@ void register_render(CLI::App& app, std::function<int()>& run) {
       r.req.options.sensor.bits = r.bits;
       r.req.options.sensor.noise = r.noise;
       r.req.options.adaptive = !r.no_adaptive;
+      apply_exposure(r.exposure, r.req.options);
       r.req.progress = true;
       const harness::RenderResult res = harness::run_render(r.req);
       std::cerr << "rendered " << r.req.camera << " " << res.frame.width << "x" << res.frame.height << " at "
@@ -83,6 +110,7 @@ void register_render(CLI::App& app, std::function<int()>& run) {
       RenderArgs& r = *bargs;
       if (!r.scene.empty()) r.req.scene = r.scene;
       r.req.options.adaptive = !r.no_adaptive;
+      apply_exposure(r.exposure, r.req.options);
       std::cout << harness::bench_render(r.req).dump(2) << "\n";
       return 0;
     };

@@ -2,6 +2,8 @@
 
 
 #include <chrono>
+#include <cstdio>
+#include <cstdlib>
 
 #include "camera/model_file.hpp"
 #include "core/atomic_file.hpp"
@@ -21,6 +23,16 @@ using camera::kPixelConvention;
 camera::CameraModel as_written(const camera::CameraModel& m, std::string& text) {
   text = site_model_text(m);  // harness/rig_tools.hpp: the one formatting path `mastsim rig model` shares
   return camera::parse_model(text, "camera model");
+}
+
+// The exposure as the shortest text that reads back to it.
+std::string exposure_text(double e) {
+  char buf[32];
+  for (int digits = 1; digits <= 17; ++digits) {
+    std::snprintf(buf, sizeof buf, "%.*g", digits, e);
+    if (std::strtod(buf, nullptr) == e) break;
+  }
+  return buf;
 }
 
 }  // namespace
@@ -44,9 +56,12 @@ RenderResult run_render(const RenderRequest& req) {
 
   std::filesystem::create_directories(req.out);
   const io::Metadata meta = {{"pixel_convention", kPixelConvention}, {"Software", std::string("mastsim ") + kVersion}};
+  io::Metadata image_meta = meta;
+  image_meta.emplace_back("mastsim:exposure", exposure_text(r.frame.exposure));
+  image_meta.emplace_back("mastsim:exposure_mode", r.frame.auto_exposed ? "auto" : "fixed");
   const int w = r.frame.width, h = r.frame.height;
-  io::write_png(req.out / "image.png", w, h, r.frame.image.dn.data(), r.frame.image.bits, meta);
-  if (req.tiff) io::write_tiff(req.out / "image.tif", w, h, r.frame.image.dn.data(), r.frame.image.bits, meta);
+  io::write_png(req.out / "image.png", w, h, r.frame.image.dn.data(), r.frame.image.bits, image_meta);
+  if (req.tiff) io::write_tiff(req.out / "image.tif", w, h, r.frame.image.dn.data(), r.frame.image.bits, image_meta);
   io::write_exr_float(req.out / "depth.exr", w, h, r.frame.depth.data(), meta);
   io::write_ids_png(req.out / "ids.png", w, h, r.frame.ids.data(), meta);
   const std::string model_file = "camera" + std::string(r.model.kind() == camera::ModelKind::cahvore ? ".cahvore" : ".cahvor");
@@ -77,6 +92,8 @@ nlohmann::json truth_json(const RenderRequest& req, const RenderResult& r, const
           {"tilt_rad", req.tilt},
           {"seed", req.options.seed},
           {"spp", req.options.spp},
+          {"exposure", r.frame.exposure},
+          {"exposure_mode", r.frame.auto_exposed ? "auto" : "fixed"},
           {"software", std::string("mastsim ") + kVersion},
           {"features", std::move(features)}};
 }
@@ -125,6 +142,8 @@ nlohmann::json bench_render(const RenderRequest& req) {
           {"spp", full.spp},
           {"rays_per_frame", full_frame.primary_rays + full_frame.shadow_rays},
           {"refined_pixels", full_frame.refined_pixels},
+          {"exposure", full_frame.exposure},
+          {"exposure_mode", full_frame.auto_exposed ? "auto" : "fixed"},
           {"triangles", world.triangle_count()},
           {"camera", req.camera},
           {"pan_rad", req.pan},

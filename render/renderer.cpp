@@ -12,9 +12,11 @@
 #include <stdexcept>
 #include <type_traits>
 
+#include "camera/internal.hpp"
 #include "camera/ray_table.hpp"
 #include "core/random.hpp"
 #include "scenes/apriltag.hpp"
+#include "scenes/procedural.hpp"
 
 namespace mastsim::render {
 namespace {
@@ -69,11 +71,43 @@ struct Surface {
   bool retro;
   Vec3d normal;  // unit, facing the incoming ray
   double t;      // refined range
+  // The albedo of the radiance that decides adaptive refinement: a procedural albedo's mean (so
+  // texture, which the footprint already band-limits, does not refine), else the albedo itself.
+  float structure_albedo = -1.0f;  // < 0: albedo
+};
+
+// The angle a pixel subtends at the centre of the model: 1 / sqrt(hs · vs) (for the fish-eye
+// CAHVORE, hs and vs are its equidistant focal lengths in pixels). A subframe has the same hs and
+// vs, so a window and its full frame filter texture alike.
+double pixel_angle(const camera::CameraModel& m) {
+  const camera::InternalParams p = camera::internal_params(m.a(), m.h(), m.v());
+  return 1.0 / std::sqrt(p.hs * p.vs);
+}
+
+// The footprint's width at grazing incidence grows as 1 / cos along the ray and not across it:
+// texture is band-limited to the geometric mean of the two, range · angle / sqrt(cos), with cos
+// floored here (a surface seen edge-on).
+constexpr double kMinFootprintCos = 0.05;
+
+// A rock's procedural albedo and its frame: p_rock = rt · p_cc + offset (camera-centred p_cc).
+struct RockShade {
+  const scenes::ProceduralAlbedo* albedo = nullptr;
+  const scenes::VertexAlbedo* vertex = nullptr;
+  const scenes::Mesh* mesh = nullptr;
+  Mat3d rt;
+  Vec3d offset;
 };
 
 class Shader {
  public:
-  Shader(const World& w) : world_(w), scene_(w.scene()) {
+  // pixel_angle: of the camera whose rays these are (the footprint of texture filtering);
+  // fixed_footprint >= 0 replaces the footprint (probe_surface).
+  Shader(const World& w, double pixel_angle, double fixed_footprint = -1)
+      : world_(w),
+        scene_(w.scene()),
+        pixel_angle_(pixel_angle),
+        inv_pixel_angle_(pixel_angle > 0 ? 1.0 / pixel_angle : 0.0),
+        fixed_footprint_(fixed_footprint) {
     for (const auto& b : scene_.boards) {
       boards_.push_back(flat_frame(b.site_from_board, w.origin()));
       tags_.emplace_back(b.tag_id);
@@ -81,21 +115,58 @@ class Shader {
     for (const auto& b : scene_.bricks) bricks_.push_back(flat_frame(b.site_from_brick, w.origin()));
     to_sun_ = scene_.lighting.to_sun;
     terrain_ = scene_.terrain_mesh();
+    if (scene_.terrain) terrain_albedo_ = scene_.terrain->albedo.get();
+    for (const auto& r : scene_.rocks) {
+      RockShade rs;
+      rs.albedo = r.albedo.get();
+      rs.vertex = &r.vertex_albedo;
+      rs.mesh = r.mesh.get();
+      rs.rt = r.site_from_rock.rotation.transpose();
+      rs.offset = rs.rt * (w.origin() - r.site_from_rock.translation);
+      rocks_.push_back(rs);
+    }
+    caches_.resize(1 + rocks_.size());
   }
 
-  // The surface at an Embree hit of the ray org + t·dir (camera-centred frame, unit dir).
+  // The surface at an Embree hit of the ray org + t·dir (camera-centred frame, unit dir). Without
+  // `shade` only the range and normal (the pixel-centre rays: depth and ids).
   Surface surface(unsigned geom, unsigned prim, float u, float v, const Vec3d& ng_in, const Vec3d& org,
-                  const Vec3d& dir, float t_hit) const {
+                  const Vec3d& dir, float t_hit, bool shade = true) const {
     const Object& obj = world_.object(geom);
     Surface s{obj.albedo, false, Vec3d::Zero(), t_hit};
     Vec3d ng = ng_in.normalized();
     switch (obj.material) {
       case Material::terrain:
-        s.albedo = terrain_->albedo_at(prim, u, v);
+        if (!shade) break;
+        if (terrain_albedo_) {
+          // The site frame's (x, y) of the hit: the terrain's own plane coordinates.
+          const Vec3d p = org + static_cast<double>(t_hit) * dir + world_.origin();
+          const scenes::VertexAlbedo& va = scene_.terrain->vertex_albedo;
+          const Footprint fp = footprint(t_hit, ng, dir);
+          s.albedo = static_cast<float>(terrain_albedo_->at(p.x(), p.y(), 0.0, fp.width, fp.inv, 0.0, caches_[0],
+                                                            va.octaves, va.at(*terrain_, prim, u, v)));
+          s.structure_albedo = static_cast<float>(terrain_albedo_->spec().mean);
+        } else {
+          s.albedo = terrain_->albedo_at(prim, u, v);
+        }
         break;
-      case Material::rock:
-        s.albedo = scene_.rocks[static_cast<size_t>(obj.index)].mesh->albedo_at(prim, u, v);
+      case Material::rock: {
+        if (!shade) break;
+        const size_t k = static_cast<size_t>(obj.index);
+        const RockShade& r = rocks_[k];
+        if (r.albedo) {
+          const Vec3d p = r.rt * (org + static_cast<double>(t_hit) * dir) + r.offset;
+          // Up (-z, the rock frame is z down like the site's) against the outward normal.
+          const Vec3d n = r.rt * (dir.dot(ng) > 0 ? Vec3d(-ng) : ng);
+          const Footprint fp = footprint(t_hit, ng, dir);
+          s.albedo = static_cast<float>(r.albedo->at(p.x(), p.y(), p.z(), fp.width, fp.inv, -n.z(), caches_[1 + k],
+                                                     r.vertex->octaves, r.vertex->at(*r.mesh, prim, u, v)));
+          s.structure_albedo = static_cast<float>(r.albedo->spec().mean);
+        } else {
+          s.albedo = scene_.rocks[k].mesh->albedo_at(prim, u, v);
+        }
         break;
+      }
       case Material::board: {
         const FlatFrame& f = boards_[static_cast<size_t>(obj.index)];
         const Vec3d o = f.rt * org + f.offset, d = f.rt * dir;
@@ -141,6 +212,18 @@ class Shader {
   const scenes::Lighting& lighting() const { return scene_.lighting; }
 
  private:
+  // The width of surface a pixel sees at range t on a face of unit normal ng (unit dir),
+  // t·angle / sqrt(cos), and its inverse, with one division.
+  struct Footprint {
+    double width, inv;
+  };
+  Footprint footprint(float t, const Vec3d& ng, const Vec3d& dir) const {
+    if (fixed_footprint_ >= 0) return {fixed_footprint_, fixed_footprint_ > 0 ? 1.0 / fixed_footprint_ : 0.0};
+    const double c = std::max(std::abs(ng.dot(dir)), kMinFootprintCos), sq = std::sqrt(c);
+    const double td = static_cast<double>(t), r = 1.0 / (td * sq);
+    return {td * td * pixel_angle_ * r, c * r * inv_pixel_angle_};
+  }
+
   static void board_pattern(const scenes::Board& b, const scenes::TagPattern& tag, double x, double y, Surface& s) {
     // Dots: the nearest grid dot.
     const double fc = x / b.spacing + (b.cols - 1) / 2.0, fr = y / b.spacing + (b.rows - 1) / 2.0;
@@ -169,10 +252,15 @@ class Shader {
 
   const World& world_;
   const scenes::Scene& scene_;
+  double pixel_angle_, inv_pixel_angle_, fixed_footprint_;
   std::vector<FlatFrame> boards_, bricks_;
   std::vector<scenes::TagPattern> tags_;
   Vec3d to_sun_;
   const scenes::Mesh* terrain_ = nullptr;
+  const scenes::ProceduralAlbedo* terrain_albedo_ = nullptr;
+  std::vector<RockShade> rocks_;
+  // The terrain's, then each rock's: lattice cells last visited (a Shader belongs to one thread).
+  mutable std::vector<scenes::AlbedoCache> caches_;
 };
 
 // Shadow-ray origin offset off the surface: float geometry in the camera-centred frame is good to
@@ -235,7 +323,9 @@ void clear_lane(Ray& r, int i) {
 
 struct PacketResult {
   float radiance[16];
+  float structure[16];  // the radiance with a procedural albedo's mean for its albedo (adaptive refinement)
   unsigned geom[16];
+  bool valid[16];       // the sample had a ray
 };
 
 template <int W>
@@ -244,7 +334,7 @@ class Tracer {
   using P = Packet<W>;
 
   Tracer(const World& w, const camera::RayTable& table, bool shadows)
-      : world_(w), table_(table), shader_(w), shadows_(shadows) {
+      : world_(w), table_(table), shader_(w, pixel_angle(table.model())), shadows_(shadows) {
     rtcInitIntersectContext(&ctx_);
     ctx_.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;  // a packet holds the samples of one pixel
   }
@@ -264,19 +354,21 @@ class Tracer {
       } else {
         clear(rh, i);
       }
+      out.valid[i] = valid[i] != 0;
     }
     P::intersect(valid, world_.handle(), &ctx_, &rh);
 
     alignas(64) int svalid[W];
     alignas(64) typename P::Ray sr;
-    float lit[W], base[W];
+    float lit[W], base[W], slit[W], sbase[W];  // s: with the structure albedo (adaptive refinement)
     bool any = false;
     for (int i = 0; i < W; ++i) {
       svalid[i] = 0;
+      sbase[i] = slit[i] = 0;
       if (!valid[i]) continue;
       const unsigned g = rh.hit.geomID[i];
       if (g == RTC_INVALID_GEOMETRY_ID) {
-        out.radiance[i] = static_cast<float>(shader_.lighting().sky_radiance);
+        out.radiance[i] = sbase[i] = static_cast<float>(shader_.lighting().sky_radiance);
         continue;
       }
       out.geom[i] = g + 1;
@@ -288,9 +380,15 @@ class Tracer {
                                            rh.ray.tfar[i]);
         const float gain = su.retro ? kRetroGain : 1.0f;
         cos_sun = su.normal.dot(shader_.to_sun());
-        base[i] = su.albedo * gain * static_cast<float>(shader_.lighting().sky_ambient);
-        lit[i] = cos_sun > 0 ? su.albedo * gain * static_cast<float>(shader_.lighting().sun_irradiance * cos_sun) : 0.0f;
+        const float ambient = static_cast<float>(shader_.lighting().sky_ambient);
+        const float sun = cos_sun > 0 ? static_cast<float>(shader_.lighting().sun_irradiance * cos_sun) : 0.0f;
+        base[i] = su.albedo * gain * ambient;
+        lit[i] = cos_sun > 0 ? su.albedo * gain * sun : 0.0f;
         out.radiance[i] = base[i] + (shadows_ ? 0.0f : lit[i]);
+        const float sa = su.structure_albedo < 0 ? su.albedo : su.structure_albedo;
+        sbase[i] = sa * gain * ambient;
+        slit[i] = sa * gain * sun;
+        if (!shadows_) sbase[i] += slit[i];
         p = org[i] + su.t * dir[i];
         nrm = su.normal;
       } else {
@@ -307,15 +405,21 @@ class Tracer {
       any = true;
       ++shadow;
     }
-    if (!any) return;
-    for (int i = 0; i < W; ++i) {
-      if (!svalid[i]) clear_lane(sr, i);
+    if (any) {
+      for (int i = 0; i < W; ++i) {
+        if (!svalid[i]) clear_lane(sr, i);
+      }
+      P::occluded(svalid, world_.handle(), &ctx_, &sr);
+      if (!shading) return;
+      for (int i = 0; i < W; ++i) {
+        if (svalid[i] && sr.tfar[i] >= 0) {  // occluded rays get tfar = -inf
+          out.radiance[i] += lit[i];
+          sbase[i] += slit[i];
+        }
+      }
     }
-    P::occluded(svalid, world_.handle(), &ctx_, &sr);
     if (!shading) return;
-    for (int i = 0; i < W; ++i) {
-      if (svalid[i] && sr.tfar[i] >= 0) out.radiance[i] += lit[i];  // occluded rays get tfar = -inf
-    }
+    for (int i = 0; i < W; ++i) out.structure[i] = sbase[i];
   }
 
   // The pixel-centre rays of up to W pixels (x0 .. x0+n-1 of row y), as one coherent packet:
@@ -344,7 +448,7 @@ class Tracer {
       if (!valid[i] || g == RTC_INVALID_GEOMETRY_ID) continue;
       const Surface su = shader_.surface(g, rh.hit.primID[i], rh.hit.u[i], rh.hit.v[i],
                                          Vec3d(rh.hit.Ng_x[i], rh.hit.Ng_y[i], rh.hit.Ng_z[i]), org[i], dir[i],
-                                         rh.ray.tfar[i]);
+                                         rh.ray.tfar[i], false);
       depth[i] = static_cast<float>(su.t);
       id[i] = world_.object(g).id;
     }
@@ -384,6 +488,15 @@ void check_options(const camera::CameraModel& m, const RenderOptions& o) {
   if (o.threads < 0) throw std::invalid_argument("threads must be 0 (all cores) or more");
   if (o.packet_width != 0 && o.packet_width != 4 && o.packet_width != 8 && o.packet_width != 16) {
     throw std::invalid_argument("packet width must be 0 (the device's native width), 4, 8 or 16");
+  }
+  const AutoExposure& a = o.auto_exposure;
+  if (a.enabled) {
+    if (!(a.percentile > 0 && a.percentile <= 1)) throw std::invalid_argument("auto-exposure percentile must be in (0, 1]");
+    if (!(a.target > 0 && a.target <= 1)) throw std::invalid_argument("auto-exposure target must be in (0, 1]");
+    if (a.preview_samples < 1 || a.preview_samples > 1000000) {
+      throw std::invalid_argument("auto-exposure preview_samples must be from 1 to 1000000");
+    }
+    if (a.frame && !a.frame->has_size()) throw std::invalid_argument("the auto-exposure frame has no image size");
   }
 }
 
@@ -427,14 +540,15 @@ void render_rows(const World& world, const camera::RayTable& table, const Render
         tracer.trace(&samples[static_cast<size_t>(b)], m, res, np, ns, true);
         for (int i = 0; i < m; ++i) {
           sum += res.radiance[i];
-          lo = std::min(lo, res.radiance[i]);
-          hi = std::max(hi, res.radiance[i]);
+          lo = std::min(lo, res.structure[i]);
+          hi = std::max(hi, res.structure[i]);
           if (b + i == 0) first_geom = res.geom[i];
           mixed = mixed || res.geom[i] != first_geom;
         }
       }
       int total = n;
-      // An edge: different objects, or a spread beyond texture-level variation.
+      // An edge: different objects, or a spread beyond texture-level variation (procedural
+      // texture divided out: shadows, creases and board patterns refine, ground texture does not).
       if (o.adaptive && (mixed || hi - lo > 0.02f + 0.15f * hi)) {
         const int extra = stratified(rng, pix, 1, k2, k2 * k2, x, y, samples.data());
         for (int b = 0; b < extra; b += W) {
@@ -498,7 +612,91 @@ decltype(auto) with_packet_width(const World& world, const RenderOptions& o, Fn&
   }
 }
 
+// The preview of metered_exposure: the frame split into nx × ny equal blocks (nx / ny close to the
+// frame's aspect, nx · ny close to preview_samples), one ray through each block's centre, shaded
+// as the render shades (shadows as the options say); the radiance of the rays that exist.
+template <int W>
+std::vector<float> preview(const World& world, const camera::RayTable& table, const RenderOptions& o) {
+  const camera::CameraModel& m = table.model();
+  const double n = o.auto_exposure.preview_samples;
+  const int nx = std::clamp(static_cast<int>(std::lround(std::sqrt(n * m.width / m.height))), 1, m.width);
+  const int ny = std::clamp(static_cast<int>(std::lround(n / nx)), 1, m.height);
+  Tracer<W> tracer(world, table, o.shadows);
+  std::vector<float> values;
+  values.reserve(static_cast<size_t>(nx) * ny);
+  Sample batch[W];
+  int k = 0;
+  PacketResult res;
+  uint64_t np = 0, ns = 0;
+  auto flush = [&] {
+    tracer.trace(batch, k, res, np, ns, true);
+    for (int i = 0; i < k; ++i) {
+      if (res.valid[i]) values.push_back(res.radiance[i]);
+    }
+    k = 0;
+  };
+  for (int j = 0; j < ny; ++j) {
+    for (int i = 0; i < nx; ++i) {
+      batch[k++] = {(i + 0.5) * m.width / nx - 0.5, (j + 0.5) * m.height / ny - 0.5};
+      if (k == W) flush();
+    }
+  }
+  if (k > 0) flush();
+  return values;
+}
+
 }  // namespace
+
+double metered_exposure(const World& world, const camera::CameraModel& frame, const RenderOptions& o) {
+  check_options(frame, o);
+  const camera::RayTable table(frame);
+  std::vector<float> v = with_packet_width(world, o, [&]<int W>() { return preview<W>(world, table, o); });
+  if (v.empty()) return o.sensor.exposure;  // a model without a single ray: nothing to meter
+  // The nearest-rank quantile: the smallest value with at least `percentile` of them at or below.
+  const size_t rank = static_cast<size_t>(std::ceil(o.auto_exposure.percentile * static_cast<double>(v.size())));
+  const size_t idx = std::clamp<size_t>(rank, 1, v.size()) - 1;
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(idx), v.end());
+  const double level = v[idx];
+  if (!(level > 0)) return o.sensor.exposure;  // a black preview: nothing to meter
+  const double steps = std::round(kExposureStepsPerStop * std::log2(o.auto_exposure.target / level));
+  return std::exp2(std::clamp(steps, -40.0 * kExposureStepsPerStop, 40.0 * kExposureStepsPerStop) / kExposureStepsPerStop);
+}
+
+SurfaceProbe probe_surface(const World& world, const Vec3d& origin_in_site, const Vec3d& direction, double footprint_m) {
+  if (!(footprint_m >= 0) || !std::isfinite(footprint_m)) throw std::invalid_argument("probe_surface: footprint must be >= 0");
+  const Vec3d dir = direction.normalized();
+  if (!dir.allFinite() || !origin_in_site.allFinite()) throw std::invalid_argument("probe_surface: bad ray");
+  const Vec3d org = origin_in_site - world.origin();
+  RTCIntersectContext ctx;
+  rtcInitIntersectContext(&ctx);
+  RTCRayHit rh;
+  rh.ray.org_x = static_cast<float>(org.x());
+  rh.ray.org_y = static_cast<float>(org.y());
+  rh.ray.org_z = static_cast<float>(org.z());
+  rh.ray.dir_x = static_cast<float>(dir.x());
+  rh.ray.dir_y = static_cast<float>(dir.y());
+  rh.ray.dir_z = static_cast<float>(dir.z());
+  rh.ray.tnear = 0;
+  rh.ray.tfar = kInf;
+  rh.ray.time = 0;
+  rh.ray.mask = 0xffffffffu;
+  rh.ray.id = 0;
+  rh.ray.flags = 0;
+  rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+  rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+  rtcIntersect1(world.handle(), &ctx, &rh);
+  SurfaceProbe p;
+  if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) return p;
+  const Shader shader(world, 0.0, footprint_m);
+  const Surface su = shader.surface(rh.hit.geomID, rh.hit.primID, rh.hit.u, rh.hit.v,
+                                    Vec3d(rh.hit.Ng_x, rh.hit.Ng_y, rh.hit.Ng_z), org, dir, rh.ray.tfar);
+  p.hit = true;
+  p.id = world.object(rh.hit.geomID).id;
+  p.range = su.t;
+  p.point = origin_in_site + su.t * dir;
+  p.albedo = su.albedo;
+  return p;
+}
 
 Frame render_frame(const World& world, const camera::CameraModel& model, const RenderOptions& o) {
   check_options(model, o);
@@ -515,7 +713,13 @@ Frame render_frame(const World& world, const camera::CameraModel& model, const R
   f.primary_rays = primary;
   f.shadow_rays = shadow;
   f.refined_pixels = refined;
-  f.image = expose(f.radiance, w, h, o.sensor, stream_key(o.seed, o.item, "sensor"));
+  SensorSpec sensor = o.sensor;
+  if (o.auto_exposure.enabled) {
+    sensor.exposure = metered_exposure(world, o.auto_exposure.frame ? *o.auto_exposure.frame : model, o);
+    f.auto_exposed = true;
+  }
+  f.exposure = sensor.exposure;
+  f.image = expose(f.radiance, w, h, sensor, stream_key(o.seed, o.item, "sensor"));
   return f;
 }
 

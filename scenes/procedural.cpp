@@ -205,56 +205,7 @@ void check_terrain_spec(const TerrainSpec& s) {
   if (!(s.relief_m >= 0.0 && s.relief_m <= 1e3)) bad("relief_m", "in [0, 1000]");
   if (!(s.correlation_m > 0.0 && s.correlation_m <= 1e5)) bad("correlation_m", "in (0, 1e5]");
   if (!(s.hurst > 0.0 && s.hurst <= 1.5)) bad("hurst", "in (0, 1.5]");
-  if (!(s.texture_tile_m > 0.0 && s.texture_tile_m <= 1e4)) bad("texture_tile_m", "in (0, 10000]");
-  if (s.texture_size < 4 || s.texture_size > 4096) bad("texture_size", "in 4..4096");
-}
-
-Texture terrain_texture(uint64_t seed, const TerrainSpec& spec) {
-  const int n = spec.texture_size;
-  Texture t;
-  t.width = t.height = n;
-  t.albedo.assign(static_cast<size_t>(n) * n, 0.0f);
-  // Periodic fBm mottling, coarsest lattice ~0.5 m.
-  std::vector<double> f(t.albedo.size(), 0.0);
-  const int64_t p0 = std::max<int64_t>(2, std::llround(spec.texture_tile_m / 0.5));
-  for (int o = 0; o < 5 && (p0 << o) <= n / 2; ++o) {
-    const CounterRng rng(stream_key(seed, static_cast<uint64_t>(o), "terrain.texture"));
-    const int64_t p = p0 << o;
-    const double amp = std::pow(0.6, o);
-    for (int j = 0; j < n; ++j) {
-      for (int i = 0; i < n; ++i) {
-        f[static_cast<size_t>(j) * n + i] += amp * gradient_noise2(rng, (i + 0.5) * p / n, (j + 0.5) * p / n, p, p);
-      }
-    }
-  }
-  standardise(f);
-  std::vector<double> a(f.size());
-  const CounterRng speckle(stream_key(seed, 0, "terrain.speckle"));
-  for (size_t k = 0; k < a.size(); ++k) a[k] = 0.25 + 0.02 * f[k] + 0.03 * (speckle.uniform(k) - 0.5);
-  // Pebbles: soft-edged discs, brighter or darker than the soil, wrapped around the tile.
-  const double texel_m = spec.texture_tile_m / n;
-  const double count_d = std::min(40.0 * spec.texture_tile_m * spec.texture_tile_m, 20000.0);
-  const int count = static_cast<int>(count_d);
-  const CounterRng peb(stream_key(seed, 0, "terrain.pebbles"));
-  for (int q = 0; q < count; ++q) {
-    const auto uq = static_cast<uint64_t>(q);
-    const double cx = peb.uniform(uq, 0) * n, cy = peb.uniform(uq, 1) * n;
-    const double r = std::max(0.7, (0.004 + 0.016 * peb.uniform(uq, 2) * peb.uniform(uq, 3)) / texel_m);
-    const double delta = peb.uniform(uq, 4) < 0.6 ? 0.03 + 0.05 * peb.uniform(uq, 5) : -(0.03 + 0.05 * peb.uniform(uq, 5));
-    const int reach = static_cast<int>(std::ceil(r + 1.0));
-    for (int dj = -reach; dj <= reach; ++dj) {
-      for (int di = -reach; di <= reach; ++di) {
-        const int i0 = static_cast<int>(std::floor(cx)) + di, j0 = static_cast<int>(std::floor(cy)) + dj;
-        const double ddx = i0 + 0.5 - cx, ddy = j0 + 0.5 - cy;
-        const double w = std::clamp(r + 0.5 - std::sqrt(ddx * ddx + ddy * ddy), 0.0, 1.0);
-        if (w <= 0.0) continue;
-        const int i = static_cast<int>(wrap_period(i0, n)), j = static_cast<int>(wrap_period(j0, n));
-        a[static_cast<size_t>(j) * n + i] += w * delta;
-      }
-    }
-  }
-  for (size_t k = 0; k < a.size(); ++k) t.albedo[k] = static_cast<float>(std::clamp(a[k], 0.15, 0.40));
-  return t;
+  check_albedo_spec(s.albedo, 2);
 }
 
 }  // namespace
@@ -395,14 +346,11 @@ Terrain generate_terrain(uint64_t seed, const TerrainSpec& spec) {
 
   Mesh& m = t.mesh;
   m.positions.resize(nv);
-  m.uvs.resize(nv);
   for (int i = 0; i <= n; ++i) {
     for (int j = 0; j <= n; ++j) {
       const size_t k = static_cast<size_t>(i) * (n + 1) + j;
       m.positions[k] = Eigen::Vector3f(static_cast<float>(t.xs[i]), static_cast<float>(t.ys[j]),
                                        static_cast<float>(-spec.relief_m * h[k]));
-      m.uvs[k] = Eigen::Vector2f(static_cast<float>((t.xs[i] - t.xs[0]) / spec.texture_tile_m),
-                                 static_cast<float>((t.ys[j] - t.ys[0]) / spec.texture_tile_m));
     }
   }
   m.indices.reserve(static_cast<size_t>(n) * n * 6);
@@ -413,8 +361,9 @@ Terrain generate_terrain(uint64_t seed, const TerrainSpec& spec) {
       m.indices.insert(m.indices.end(), {v00, v11, v10, v00, v01, v11});
     }
   }
-  m.base_albedo = 1.0f;
-  m.texture = terrain_texture(seed, spec);
+  m.base_albedo = static_cast<float>(spec.albedo.mean);  // only for code that ignores `albedo`
+  t.albedo = std::make_shared<const ProceduralAlbedo>(spec.albedo, 2);
+  t.vertex_albedo = sample_vertex_albedo(*t.albedo, m);
   return t;
 }
 
@@ -472,6 +421,45 @@ Eigen::Vector3d Terrain::normal_at(double x, double y) const {
   const double dzds = c.s >= c.t ? z10 - z00 : z11 - z01;
   const double dzdt = c.s >= c.t ? z11 - z10 : z01 - z00;
   return Eigen::Vector3d(dzds / c.dx, dzdt / c.dy, -1.0).normalized();
+}
+
+double Terrain::albedo_at(double x, double y, double footprint_m) const {
+  const CellHit c = cell_at(*this, x, y);
+  // The triangle over (x, y) and its barycentric weights of v00, v10, v01, v11.
+  double w00, w10, w01, w11;
+  if (c.s >= c.t) {  // triangle (v00, v11, v10)
+    w00 = 1 - c.s, w10 = c.s - c.t, w11 = c.t, w01 = 0;
+  } else {  // triangle (v00, v01, v11)
+    w00 = 1 - c.t, w01 = c.t - c.s, w11 = c.s, w10 = 0;
+  }
+  double coarse = 0;
+  if (vertex_albedo.octaves > 0) {
+    const auto& v = vertex_albedo.values;
+    coarse = w00 * v[c.v00] + w10 * v[c.v10] + w01 * v[c.v01] + w11 * v[c.v11];
+  }
+  AlbedoCache cache;
+  const double z = height_at(x, y);
+  return albedo->at(x, y, z, footprint_m, 0.0, cache, vertex_albedo.octaves, coarse);
+}
+
+VertexAlbedo sample_vertex_albedo(const ProceduralAlbedo& albedo, const Mesh& mesh) {
+  double longest = 0;
+  for (size_t k = 0; k + 2 < mesh.indices.size(); k += 3) {
+    for (int e = 0; e < 3; ++e) {
+      const Eigen::Vector3f& a = mesh.positions[mesh.indices[k + e]];
+      const Eigen::Vector3f& b = mesh.positions[mesh.indices[k + (e + 1) % 3]];
+      longest = std::max(longest, static_cast<double>((a - b).norm()));
+    }
+  }
+  VertexAlbedo v;
+  v.octaves = mesh.indices.empty() ? 0 : albedo.vertex_octaves(longest);
+  if (v.octaves == 0) return v;
+  v.values.resize(mesh.positions.size());
+  for (size_t i = 0; i < mesh.positions.size(); ++i) {
+    const Eigen::Vector3d p = mesh.positions[i].cast<double>();
+    v.values[i] = static_cast<float>(albedo.coarse(p.x(), p.y(), p.z(), v.octaves));
+  }
+  return v;
 }
 
 std::vector<ShippedRock> shipped_rocks() {

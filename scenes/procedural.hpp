@@ -9,9 +9,11 @@
 #include <Eigen/Core>
 #include <cstdint>
 #include <filesystem>
+#include <memory>
 #include <string>
 #include <vector>
 
+#include "scenes/albedo.hpp"
 #include "scenes/mesh.hpp"
 
 namespace mastsim::scenes {
@@ -43,9 +45,23 @@ struct TerrainSpec {
   double relief_m = 0.05;       // rms height over the grid vertices (exact, after removing the mean)
   double correlation_m = 1.0;   // correlation length: the autocorrelation is ~1/e at this lag
   double hurst = 0.8;           // fractal roughness: octave amplitudes fall by 2^-hurst, in (0, 1.5]
-  double texture_tile_m = 4.0;  // the albedo texture repeats every texture_tile_m along x and y
-  int texture_size = 512;       // texels per side of the tile, 4..4096
+  AlbedoSpec albedo = AlbedoSpec::terrain(1);  // evaluated at (x, y) of the site frame (scenes/albedo.hpp)
 };
+
+// The coarse octaves of a procedural albedo sampled at a mesh's vertices
+// (ProceduralAlbedo::vertex_octaves of its longest edge): the renderer interpolates them across
+// each triangle and evaluates only the finer octaves per sample.
+struct VertexAlbedo {
+  size_t octaves = 0;         // the leading octaves held here (0: none, values empty)
+  std::vector<float> values;  // per vertex: the sum of those octaves there
+  // Their sum at barycentric (b1, b2) of triangle `tri` (Embree's u, v); 0 without octaves.
+  float at(const Mesh& m, uint32_t tri, float b1, float b2) const {
+    if (octaves == 0) return 0.0f;
+    const size_t k = static_cast<size_t>(tri) * 3;
+    return (1.0f - b1 - b2) * values[m.indices[k]] + b1 * values[m.indices[k + 1]] + b2 * values[m.indices[k + 2]];
+  }
+};
+VertexAlbedo sample_vertex_albedo(const ProceduralAlbedo& albedo, const Mesh& mesh);
 
 // A height field in the site frame (x north, y east, z DOWN): the height h (up) of the ground is
 // z = -h. The mesh has (cells + 1)^2 vertices, vertex k = i * (cells + 1) + j at
@@ -55,7 +71,9 @@ struct Terrain {
   TerrainSpec spec;
   int cells = 0;               // per side
   std::vector<double> xs, ys;  // vertex coordinates, cells + 1 each: exactly the mesh's float values
-  Mesh mesh;                   // uvs: (x - xs[0], y - ys[0]) / texture_tile_m; tiled albedo texture
+  Mesh mesh;                   // no uvs, no texture: the albedo is `albedo`, at the hit point
+  std::shared_ptr<const ProceduralAlbedo> albedo;  // 2-D, in the site frame's x and y
+  VertexAlbedo vertex_albedo;                      // its coarse octaves at the mesh vertices
 
   double min_x() const { return xs.front(); }
   double max_x() const { return xs.back(); }
@@ -68,12 +86,16 @@ struct Terrain {
   double height_at(double x, double y) const;
   // The unit normal of that triangle, pointing up (z < 0).
   Eigen::Vector3d normal_at(double x, double y) const;
+  // The albedo the renderer gives the surface point over (x, y) for a pixel footprint footprint_m:
+  // the coarse octaves interpolated in that triangle from the vertices, the rest evaluated there.
+  double albedo_at(double x, double y, double footprint_m) const;
 };
 
 // Seeded fractal relief (gradient-noise fBm, octaves from a lattice of 2.8 correlation_m down to
-// twice the grid spacing, each rotated and offset to hide the lattice), its mean removed and scaled so the rms over the vertices is relief_m, and a tiled
-// Mars-like albedo texture (linear luminance ~0.2-0.3 with pebbles and speckle).
-// Throws std::invalid_argument for a spec that is not positive or has more than 4096 cells a side.
+// twice the grid spacing, each rotated and offset to hide the lattice), its mean removed and
+// scaled so the rms over the vertices is relief_m, and the procedural albedo of spec.albedo.
+// Throws std::invalid_argument for a spec that is not positive or has more than 4096 cells a side,
+// or a bad albedo spec.
 Terrain generate_terrain(uint64_t seed, const TerrainSpec& spec);
 
 // The rocks shipped in scenes/assets: file name, seed and spec (128x128 textures).

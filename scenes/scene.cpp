@@ -51,6 +51,59 @@ Placement placement(const Node& n, const Vec3d& default_toward) {
   return p;
 }
 
+// An albedo block (docs/scene.md, "Albedo") over the given defaults; `dust` only where allowed
+// (rocks). A spec the model refuses names the block.
+std::shared_ptr<const ProceduralAlbedo> parse_albedo(const Node& n, AlbedoSpec spec, int dims) {
+  if (dims == 3) {
+    n.allow_only({"seed", "mean", "range", "noise_std", "octave_gain", "largest_m", "finest_m", "pebble_cover",
+                  "pebble_diameter_m", "pebble_contrast", "pebble_bright_fraction", "dust"});
+  } else {
+    n.allow_only({"seed", "mean", "range", "noise_std", "octave_gain", "largest_m", "finest_m", "pebble_cover",
+                  "pebble_diameter_m", "pebble_contrast", "pebble_bright_fraction"});
+  }
+  spec.seed = n.seed("seed", spec.seed);
+  spec.mean = n.number("mean", spec.mean, 0, 1);
+  auto pair = [&](const char* key, double& lo, double& hi, double min, double max, bool positive) {
+    if (!n.has(key)) return;
+    const Node r = n.at(key);
+    if (!r.raw().is_array() || r.size() != 2) r.fail("must be [low, high]");
+    lo = r.at(size_t{0}).number();
+    hi = r.at(size_t{1}).number();
+    if (!(lo <= hi)) r.fail("low must not exceed high");
+    if (lo < min || hi > max || (positive && !(lo > 0))) {
+      r.fail(std::string("must lie in ") + (positive ? "(" : "[") + std::to_string(min) + ", " + std::to_string(max) + "]");
+    }
+  };
+  pair("range", spec.min, spec.max, 0, 1, false);
+  spec.noise_std = n.number("noise_std", spec.noise_std, 0, 0.5);
+  spec.octave_gain = n.number("octave_gain", spec.octave_gain, 0, 2, true);
+  spec.largest_m = n.number("largest_m", spec.largest_m, 0, 1e4, true);
+  spec.finest_m = n.number("finest_m", spec.finest_m, 0, 1e4, true);
+  if (spec.finest_m > spec.largest_m) n.at(n.has("finest_m") ? "finest_m" : "largest_m").fail("finest_m must not exceed largest_m");
+  spec.pebble_cover = n.number("pebble_cover", spec.pebble_cover, 0, 0.9);
+  pair("pebble_diameter_m", spec.pebble_min_m, spec.pebble_max_m, 0, 1e3, true);
+  spec.pebble_contrast = n.number("pebble_contrast", spec.pebble_contrast, 0, 1);
+  spec.pebble_bright_fraction = n.number("pebble_bright_fraction", spec.pebble_bright_fraction, 0, 1);
+  if (dims == 3) spec.dust = n.number("dust", spec.dust, 0, 1);
+  try {
+    return std::make_shared<const ProceduralAlbedo>(spec, dims);
+  } catch (const std::invalid_argument& e) {
+    // "AlbedoSpec.<field> must be ...": e.g. a pebble cover more than the classes can hold. Named
+    // as the scene's field.
+    std::string msg = e.what(), field;
+    const std::string prefix = "AlbedoSpec.";
+    if (msg.rfind(prefix, 0) == 0) {
+      const size_t end = msg.find(' ');
+      field = msg.substr(prefix.size(), end - prefix.size());
+      msg = msg.substr(end + 1);
+      if (field == "min" || field == "max") field = "range";
+      if (field == "pebble_min_m" || field == "pebble_max_m") field = "pebble_diameter_m";
+    }
+    if (!field.empty() && n.has(field.c_str())) n.at(field.c_str()).fail(msg);
+    n.fail(field.empty() ? msg : field + " " + msg);
+  }
+}
+
 }  // namespace
 
 Board detail::parse_board(const Node& n, const Vec3d& toward, int index) {
@@ -112,7 +165,10 @@ Brick parse_brick(const Node& n, const Scene& scene, const Vec3d& toward, int in
 }
 
 Rock parse_rock(const Node& n, const Scene& scene, const std::filesystem::path& base_dir, int index) {
-  n.allow_only({"name", "position_m", "yaw_deg", "scale", "gltf", "generate"});
+  n.allow_only({"name", "position_m", "yaw_deg", "scale", "gltf", "generate", "albedo"});
+  // A generated rock takes the procedural albedo by default, a glTF rock its own texture; "albedo"
+  // is "texture" (the mesh's) or a procedural albedo block over the rock defaults.
+  uint64_t albedo_seed = static_cast<uint64_t>(index + 1);
   Rock r;
   r.name = n.string("name", "rock" + std::to_string(index));
   if (n.has("gltf") == n.has("generate")) n.fail("give exactly one of 'gltf' (a file) or 'generate'");
@@ -134,7 +190,20 @@ Rock parse_rock(const Node& n, const Scene& scene, const std::filesystem::path& 
     spec.elongation = g.number("elongation", spec.elongation, 1, 5);
     spec.flatness = g.number("flatness", spec.flatness, 0.1, 1.5);
     spec.roughness = g.number("roughness", spec.roughness, 0, 0.4);
-    r.mesh = std::make_shared<const Mesh>(generate_rock(g.seed("seed", static_cast<uint64_t>(index + 1)), spec));
+    albedo_seed = g.seed("seed", static_cast<uint64_t>(index + 1));
+    r.mesh = std::make_shared<const Mesh>(generate_rock(albedo_seed, spec));
+  }
+  if (n.has("albedo")) {
+    const Node a = n.at("albedo");
+    if (a.raw().is_string()) {
+      if (a.raw().get<std::string>() != "texture") a.fail("must be \"texture\" or a procedural albedo object");
+    } else if (a.raw().is_object()) {
+      r.albedo = parse_albedo(a, AlbedoSpec::rock(albedo_seed), 3);
+    } else {
+      a.fail("must be \"texture\" or a procedural albedo object");
+    }
+  } else if (n.has("generate")) {
+    r.albedo = std::make_shared<const ProceduralAlbedo>(AlbedoSpec::rock(albedo_seed), 3);
   }
   const double scale = n.positive("scale", 1.0);
   if (scale != 1.0) {
@@ -142,6 +211,7 @@ Rock parse_rock(const Node& n, const Scene& scene, const std::filesystem::path& 
     for (auto& v : scaled.positions) v *= static_cast<float>(scale);
     r.mesh = std::make_shared<const Mesh>(std::move(scaled));
   }
+  if (r.albedo) r.vertex_albedo = sample_vertex_albedo(*r.albedo, *r.mesh);
   const Node pos = n.at("position_m");
   if (!pos.raw().is_array() || (pos.size() != 2 && pos.size() != 3)) pos.fail("must be [x, y] (on the ground) or [x, y, z]");
   const double x = pos.at(size_t{0}).number(), y = pos.at(size_t{1}).number();
@@ -303,7 +373,7 @@ Scene parse_scene(const std::string& text, const std::string& source, const std:
   }
   if (root.has("terrain") && !root.at("terrain").raw().is_null()) {
     const Node t = root.at("terrain");
-    t.allow_only({"seed", "size_m", "resolution_m", "relief_m", "correlation_m"});
+    t.allow_only({"seed", "size_m", "resolution_m", "relief_m", "correlation_m", "albedo"});
     TerrainSpec spec;
     spec.size_m = t.positive("size_m", spec.size_m);
     spec.resolution_m = t.positive("resolution_m", spec.resolution_m);
@@ -311,7 +381,10 @@ Scene parse_scene(const std::string& text, const std::string& source, const std:
     spec.correlation_m = t.positive("correlation_m", spec.correlation_m);
     if (spec.size_m / spec.resolution_m > 4000) t.fail("more than 4000 × 4000 cells (size_m / resolution_m)");
     if (spec.resolution_m > spec.size_m) t.at("resolution_m").fail("must not exceed size_m");
-    scene.terrain = std::make_shared<const Terrain>(generate_terrain(t.seed("seed", 7), spec));
+    const uint64_t seed = t.seed("seed", 7);
+    spec.albedo = AlbedoSpec::terrain(seed);
+    if (t.has("albedo")) spec.albedo = parse_albedo(t.at("albedo"), spec.albedo, 2)->spec();
+    scene.terrain = std::make_shared<const Terrain>(generate_terrain(seed, spec));
   }
   if (root.has("rover")) {
     parse_rover(root.at("rover"), scene);

@@ -9,7 +9,9 @@
 
 #include "rover/measurement.hpp"
 #include "rover/rig.hpp"
+#include "scenes/albedo.hpp"
 #include "scenes/mesh.hpp"
+#include "scenes/procedural.hpp"
 
 namespace mastsim::scenes {
 
@@ -69,9 +71,11 @@ struct Rock {
   std::string name;
   Rigid3 site_from_rock;
   std::shared_ptr<const Mesh> mesh;
+  // Solid albedo in the rock's frame (scenes/albedo.hpp); null: the mesh's own texture.
+  std::shared_ptr<const ProceduralAlbedo> albedo;
+  VertexAlbedo vertex_albedo;  // its coarse octaves at the mesh vertices
 };
 
-struct Terrain;  // scenes/procedural.hpp: the height field and its mesh
 
 struct RoverPlacement {
   Rigid3 site_from_rover;

@@ -1,5 +1,6 @@
 // `mastsim render`: the output files, byte-identical reruns (also across thread counts), truth
 // that matches the written model, and bad scenes that leave nothing behind.
+#include <cstdlib>
 #include <nlohmann/json.hpp>
 
 #include "camera/model_file.hpp"
@@ -44,15 +45,42 @@ TEST_F(RenderCli, WritesTheContractFiles) {
   }
   const auto truth = nlohmann::json::parse(read_text(out / "truth.json"));
   for (const char* k : {"pixel_convention", "camera", "model", "frame", "width", "height", "pan_rad", "tilt_rad", "seed",
-                        "spp", "features"}) {
+                        "spp", "exposure", "exposure_mode", "features"}) {
     EXPECT_TRUE(truth.contains(k)) << k;
   }
+  EXPECT_EQ(truth["exposure_mode"], "auto");  // the default: metered per shot
+  EXPECT_GT(truth["exposure"].get<double>(), 0.0);
   EXPECT_EQ(truth["model"], "camera.cahvor");
   EXPECT_EQ(truth["frame"], "site");
   EXPECT_EQ(truth["width"], 96);
   std::set<std::string> kinds;
   for (const auto& f : truth["features"]) kinds.insert(f["kind"].get<std::string>());
   EXPECT_EQ(kinds, (std::set<std::string>{"dot", "tape", "tag_corner", "brick_corner", "prism"}));
+}
+
+// The exposure used is recorded in truth.json and in the image's metadata; --exposure N fixes it,
+// and the same scene metered automatically reads the same exposure back from both.
+TEST_F(RenderCli, TheExposureUsedIsRecorded) {
+  const fs::path fixed = dir_ / "fixed", metered = dir_ / "metered";
+  ASSERT_EQ(render(fixed, {"--exposure", "0.6"}).status, 0);
+  ASSERT_EQ(render(metered).status, 0);
+  const auto tf = nlohmann::json::parse(read_text(fixed / "truth.json"));
+  const auto tm = nlohmann::json::parse(read_text(metered / "truth.json"));
+  EXPECT_EQ(tf["exposure_mode"], "fixed");
+  EXPECT_EQ(tf["exposure"].get<double>(), 0.6);
+  EXPECT_EQ(tm["exposure_mode"], "auto");
+  auto meta = [](const mastsim::io::ImageU16& img, const std::string& key) {
+    for (const auto& [k, v] : img.metadata) {
+      if (k == key) return v;
+    }
+    return std::string();
+  };
+  const auto imf = mastsim::io::read_image_u16(fixed / "image.png");
+  const auto imm = mastsim::io::read_image_u16(metered / "image.png");
+  EXPECT_EQ(meta(imf, "mastsim:exposure"), "0.6");
+  EXPECT_EQ(meta(imf, "mastsim:exposure_mode"), "fixed");
+  EXPECT_EQ(std::strtod(meta(imm, "mastsim:exposure").c_str(), nullptr), tm["exposure"].get<double>());
+  EXPECT_EQ(meta(imm, "mastsim:exposure_mode"), "auto");
 }
 
 TEST_F(RenderCli, TiffHoldsTheSameDigitalNumbers) {
@@ -130,6 +158,15 @@ std::vector<BadScene> bad_scenes() {
       {"rock_without_source", with("\"bricks\"", "\"rocks\": [{\"position_m\": [1, 1]}], \"bricks\""), "rocks[0]"},
       {"rock_missing_gltf", with("\"bricks\"", "\"rocks\": [{\"position_m\": [1, 1], \"gltf\": \"nope.glb\"}], \"bricks\""), "rocks[0].gltf"},
       {"terrain_too_fine", with("\"resolution_m\": 0.2", "\"resolution_m\": 0.0001"), "terrain"},
+      {"albedo_unknown_field", with("\"relief_m\": 0.02", "\"relief_m\": 0.02, \"albedo\": {\"meen\": 0.2}"), "terrain.albedo.meen"},
+      {"albedo_range_reversed", with("\"relief_m\": 0.02", "\"relief_m\": 0.02, \"albedo\": {\"range\": [0.4, 0.1]}"),
+       "terrain.albedo.range"},
+      {"albedo_too_many_pebbles", with("\"relief_m\": 0.02", "\"relief_m\": 0.02, \"albedo\": {\"pebble_cover\": 0.9}"),
+       "terrain.albedo.pebble_cover"},
+      {"terrain_dust", with("\"relief_m\": 0.02", "\"relief_m\": 0.02, \"albedo\": {\"dust\": 0.1}"), "terrain.albedo.dust"},
+      {"rock_albedo_not_texture",
+       with("\"bricks\"", "\"rocks\": [{\"position_m\": [1, 1], \"generate\": {}, \"albedo\": \"paint\"}], \"bricks\""),
+       "rocks[0].albedo"},
   };
 }
 
@@ -156,6 +193,8 @@ TEST_F(RenderCli, BadFlagsExitTwo) {
   EXPECT_EQ(run({"render", scene().string(), "--camera", "nope", "--out", out.string()}).status, 2);
   EXPECT_EQ(run({"render", scene().string(), "--camera", "cam", "--spp", "0", "--out", out.string()}).status, 2);
   EXPECT_EQ(run({"render", scene().string(), "--camera", "cam", "--bits", "10", "--out", out.string()}).status, 2);
+  EXPECT_EQ(run({"render", scene().string(), "--camera", "cam", "--exposure", "-1", "--out", out.string()}).status, 2);
+  EXPECT_EQ(run({"render", scene().string(), "--camera", "cam", "--exposure", "bright", "--out", out.string()}).status, 2);
   EXPECT_EQ(run({"render", (dir_ / "missing.json").string(), "--camera", "cam", "--out", out.string()}).status, 2);
   EXPECT_FALSE(fs::exists(out));
 }

@@ -100,7 +100,6 @@ TEST(GlbRoundTrip, UntexturedMeshWithoutUvsAnd32BitIndices) {
   TempDir dir;
   TerrainSpec spec;  // 301 x 301 vertices: more than 65536, so 32-bit indices
   spec.size_m = 30.0;
-  spec.texture_size = 16;
   Mesh m = generate_terrain(3, spec).mesh;
   ASSERT_GT(m.positions.size(), 65536u);
   m.uvs.clear();

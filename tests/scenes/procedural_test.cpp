@@ -209,7 +209,6 @@ TerrainSpec small_terrain() {
   s.resolution_m = 0.1;
   s.relief_m = 0.08;
   s.correlation_m = 0.8;
-  s.texture_size = 64;
   return s;
 }
 
@@ -236,8 +235,11 @@ TEST(Terrain, GridLayoutAndTrianglesFaceUp) {
       ASSERT_EQ(static_cast<double>(p.x()), t.xs[i]);
     }
   }
-  EXPECT_EQ(t.mesh.uvs.size(), t.mesh.positions.size());
-  EXPECT_EQ(t.mesh.uvs.back(), Eigen::Vector2f(1.0f, 1.0f));  // 4 m square, 4 m texture tile
+  // No uvs and no texture: the albedo is procedural, at the hit point.
+  EXPECT_TRUE(t.mesh.uvs.empty());
+  EXPECT_EQ(t.mesh.texture.width, 0);
+  ASSERT_TRUE(t.albedo);
+  EXPECT_EQ(t.albedo->dims(), 2);
 }
 
 TEST(Terrain, HeightAtEqualsTheMeshSurface) {
@@ -291,8 +293,7 @@ TEST(Terrain, OutsideTheSquareClampsAndNaNPropagates) {
 // sd(h^2) / E[h^2] / sqrt(N) ~ sqrt(2 / N) = 1% for N = 20000 (near-Gaussian heights), i.e. 0.5%
 // for the rms: a 5% tolerance is more than 8 standard errors beyond the interpolation bias.
 TEST(Terrain, RmsReliefMatchesTheSpec) {
-  TerrainSpec spec;  // 20 m at 0.1 m, relief 5 cm, correlation 1 m
-  spec.texture_size = 16;
+  const TerrainSpec spec;  // 20 m at 0.1 m, relief 5 cm, correlation 1 m
   const Terrain t = generate_terrain(77, spec);
   double sum = 0, sum2 = 0;
   for (const auto& p : t.mesh.positions) {
@@ -342,28 +343,12 @@ TEST(Terrain, DeterministicAndSeedsDiffer) {
   EXPECT_DOUBLE_EQ(a.height_at(0.31, -1.2), b.height_at(0.31, -1.2));
 }
 
-TEST(Terrain, AlbedoTextureIsMarsLike) {
-  TerrainSpec spec = small_terrain();
-  spec.texture_size = 256;
-  const Terrain t = generate_terrain(8, spec);
-  ASSERT_EQ(t.mesh.texture.width, 256);
-  double sum = 0;
-  for (const float a : t.mesh.texture.albedo) {
-    ASSERT_GE(a, 0.15f);
-    ASSERT_LE(a, 0.40f);
-    sum += a;
-  }
-  const double mean = sum / static_cast<double>(t.mesh.texture.albedo.size());
-  EXPECT_GT(mean, 0.2);
-  EXPECT_LT(mean, 0.3);
-}
-
 TEST(Terrain, BadSpecs) {
   for (auto breaker : std::vector<void (*)(TerrainSpec&)>{
            [](TerrainSpec& s) { s.size_m = 0; }, [](TerrainSpec& s) { s.resolution_m = -1; },
            [](TerrainSpec& s) { s.resolution_m = 1e-4; },  // 200000 cells a side
            [](TerrainSpec& s) { s.relief_m = NAN; }, [](TerrainSpec& s) { s.correlation_m = 0; },
-           [](TerrainSpec& s) { s.texture_size = 1; }}) {
+           [](TerrainSpec& s) { s.albedo.mean = 2; }, [](TerrainSpec& s) { s.albedo.finest_m = 10; }}) {
     TerrainSpec bad;
     breaker(bad);
     EXPECT_THROW(generate_terrain(1, bad), std::invalid_argument);
