@@ -87,7 +87,7 @@ struct RefineOptions {
   // Warped: replace the points' ranges by a robust quadratic fit over the template (stereo noise)
   // unless an occluding edge crosses it. Off for exact (oracle) depth.
   bool smooth_depth = true;
-  bool refine_affine = false;  // also refine the 2×2 part of an affine warp of the template
+  bool refine_affine = true;  // also refine the 2×2 part of an affine warp of the template
 };
 
 // The current view: the current-left image, its model and the target's point in it.
