@@ -66,6 +66,16 @@ FlatFrame flat_frame(const geometry::Rigid3& site_from_local, const Vec3d& origi
   return {rt, rt * (origin - site_from_local.translation), -site_from_local.rotation.col(2)};
 }
 
+// A procedural albedo to evaluate: its inputs at a hit. source -1: none (the surface's albedo is
+// known); 0: the terrain's; 1 + k: rock k's.
+struct AlbedoQuery {
+  int source = -1;
+  double x = 0, y = 0, z = 0;  // the point in the object's frame
+  double range = 0;            // along the ray, metres
+  double cos = 1;              // |cos| of the incidence
+  double up = 0;               // up · the outward normal, in the object's frame
+};
+
 struct Surface {
   float albedo;
   bool retro;
@@ -74,6 +84,7 @@ struct Surface {
   // The albedo of the radiance that decides adaptive refinement: a procedural albedo's mean (so
   // texture, which the footprint already band-limits, does not refine), else the albedo itself.
   float structure_albedo = -1.0f;  // < 0: albedo
+  AlbedoQuery query;               // a procedural albedo: `albedo` is not set, evaluate this
 };
 
 // The angle a pixel subtends at the centre of the model: 1 / sqrt(hs · vs) (for the fish-eye
@@ -92,8 +103,6 @@ constexpr double kMinFootprintCos = 0.05;
 // A rock's procedural albedo and its frame: p_rock = rt · p_cc + offset (camera-centred p_cc).
 struct RockShade {
   const scenes::ProceduralAlbedo* albedo = nullptr;
-  const scenes::VertexAlbedo* vertex = nullptr;
-  const scenes::Mesh* mesh = nullptr;
   Mat3d rt;
   Vec3d offset;
 };
@@ -106,7 +115,6 @@ class Shader {
       : world_(w),
         scene_(w.scene()),
         pixel_angle_(pixel_angle),
-        inv_pixel_angle_(pixel_angle > 0 ? 1.0 / pixel_angle : 0.0),
         fixed_footprint_(fixed_footprint) {
     for (const auto& b : scene_.boards) {
       boards_.push_back(flat_frame(b.site_from_board, w.origin()));
@@ -119,8 +127,6 @@ class Shader {
     for (const auto& r : scene_.rocks) {
       RockShade rs;
       rs.albedo = r.albedo.get();
-      rs.vertex = &r.vertex_albedo;
-      rs.mesh = r.mesh.get();
       rs.rt = r.site_from_rock.rotation.transpose();
       rs.offset = rs.rt * (w.origin() - r.site_from_rock.translation);
       rocks_.push_back(rs);
@@ -133,7 +139,7 @@ class Shader {
   Surface surface(unsigned geom, unsigned prim, float u, float v, const Vec3d& ng_in, const Vec3d& org,
                   const Vec3d& dir, float t_hit, bool shade = true) const {
     const Object& obj = world_.object(geom);
-    Surface s{obj.albedo, false, Vec3d::Zero(), t_hit};
+    Surface s{obj.albedo, false, Vec3d::Zero(), t_hit, -1.0f, {}};
     Vec3d ng = ng_in.normalized();
     switch (obj.material) {
       case Material::terrain:
@@ -141,10 +147,7 @@ class Shader {
         if (terrain_albedo_) {
           // The site frame's (x, y) of the hit: the terrain's own plane coordinates.
           const Vec3d p = org + static_cast<double>(t_hit) * dir + world_.origin();
-          const scenes::VertexAlbedo& va = scene_.terrain->vertex_albedo;
-          const Footprint fp = footprint(t_hit, ng, dir);
-          s.albedo = static_cast<float>(terrain_albedo_->at(p.x(), p.y(), 0.0, fp.width, fp.inv, 0.0, caches_[0],
-                                                            va.octaves, va.at(*terrain_, prim, u, v)));
+          s.query = {0, p.x(), p.y(), 0.0, static_cast<double>(t_hit), std::abs(ng.dot(dir)), 0.0};
           s.structure_albedo = static_cast<float>(terrain_albedo_->spec().mean);
         } else {
           s.albedo = terrain_->albedo_at(prim, u, v);
@@ -158,9 +161,7 @@ class Shader {
           const Vec3d p = r.rt * (org + static_cast<double>(t_hit) * dir) + r.offset;
           // Up (-z, the rock frame is z down like the site's) against the outward normal.
           const Vec3d n = r.rt * (dir.dot(ng) > 0 ? Vec3d(-ng) : ng);
-          const Footprint fp = footprint(t_hit, ng, dir);
-          s.albedo = static_cast<float>(r.albedo->at(p.x(), p.y(), p.z(), fp.width, fp.inv, -n.z(), caches_[1 + k],
-                                                     r.vertex->octaves, r.vertex->at(*r.mesh, prim, u, v)));
+          s.query = {1 + static_cast<int>(k), p.x(), p.y(), p.z(), static_cast<double>(t_hit), std::abs(ng.dot(dir)), -n.z()};
           s.structure_albedo = static_cast<float>(r.albedo->spec().mean);
         } else {
           s.albedo = scene_.rocks[k].mesh->albedo_at(prim, u, v);
@@ -211,17 +212,18 @@ class Shader {
   const Vec3d& to_sun() const { return to_sun_; }
   const scenes::Lighting& lighting() const { return scene_.lighting; }
 
+  // The procedural albedo of a query (source >= 0), band-limited to its footprint.
+  float evaluate(const AlbedoQuery& q) const {
+    const scenes::ProceduralAlbedo& a = q.source == 0 ? *terrain_albedo_ : *rocks_[static_cast<size_t>(q.source - 1)].albedo;
+    return static_cast<float>(a.at(q.x, q.y, q.z, footprint(q.range, q.cos), q.up, caches_[static_cast<size_t>(q.source)]));
+  }
+
  private:
-  // The width of surface a pixel sees at range t on a face of unit normal ng (unit dir),
-  // t·angle / sqrt(cos), and its inverse, with one division.
-  struct Footprint {
-    double width, inv;
-  };
-  Footprint footprint(float t, const Vec3d& ng, const Vec3d& dir) const {
-    if (fixed_footprint_ >= 0) return {fixed_footprint_, fixed_footprint_ > 0 ? 1.0 / fixed_footprint_ : 0.0};
-    const double c = std::max(std::abs(ng.dot(dir)), kMinFootprintCos), sq = std::sqrt(c);
-    const double td = static_cast<double>(t), r = 1.0 / (td * sq);
-    return {td * td * pixel_angle_ * r, c * r * inv_pixel_angle_};
+  // The width of surface a pixel sees at range t where the ray meets the surface at |cos| c:
+  // t·angle / sqrt(c).
+  double footprint(double t, double c) const {
+    if (fixed_footprint_ >= 0) return fixed_footprint_;
+    return t * pixel_angle_ / std::sqrt(std::max(c, kMinFootprintCos));
   }
 
   static void board_pattern(const scenes::Board& b, const scenes::TagPattern& tag, double x, double y, Surface& s) {
@@ -252,7 +254,7 @@ class Shader {
 
   const World& world_;
   const scenes::Scene& scene_;
-  double pixel_angle_, inv_pixel_angle_, fixed_footprint_;
+  double pixel_angle_, fixed_footprint_;
   std::vector<FlatFrame> boards_, bricks_;
   std::vector<scenes::TagPattern> tags_;
   Vec3d to_sun_;
@@ -322,10 +324,12 @@ void clear_lane(Ray& r, int i) {
 }
 
 struct PacketResult {
-  float radiance[16];
-  float structure[16];  // the radiance with a procedural albedo's mean for its albedo (adaptive refinement)
+  float radiance[16];    // without a procedural albedo: the radiance; with one: 0 until resolved
+  float irradiance[16];  // with a procedural albedo: what it multiplies (gain · (ambient + sun if lit))
+  float structure[16];   // the radiance with a procedural albedo's mean for its albedo (adaptive refinement)
   unsigned geom[16];
-  bool valid[16];       // the sample had a ray
+  bool valid[16];        // the sample had a ray
+  AlbedoQuery query[16];
 };
 
 template <int W>
@@ -346,8 +350,9 @@ class Tracer {
     Vec3d org[W], dir[W];
     for (int i = 0; i < W; ++i) {
       valid[i] = 0;
-      out.radiance[i] = 0;
+      out.radiance[i] = out.irradiance[i] = 0;
       out.geom[i] = 0;
+      out.query[i].source = -1;
       if (i < n && load(s[i].x, s[i].y, rh, i, org[i], dir[i])) {
         valid[i] = -1;
         ++primary;
@@ -361,6 +366,7 @@ class Tracer {
     alignas(64) int svalid[W];
     alignas(64) typename P::Ray sr;
     float lit[W], base[W], slit[W], sbase[W];  // s: with the structure albedo (adaptive refinement)
+    float elit[W];                             // a procedural albedo's: the irradiance when lit
     bool any = false;
     for (int i = 0; i < W; ++i) {
       svalid[i] = 0;
@@ -382,8 +388,18 @@ class Tracer {
         cos_sun = su.normal.dot(shader_.to_sun());
         const float ambient = static_cast<float>(shader_.lighting().sky_ambient);
         const float sun = cos_sun > 0 ? static_cast<float>(shader_.lighting().sun_irradiance * cos_sun) : 0.0f;
-        base[i] = su.albedo * gain * ambient;
-        lit[i] = cos_sun > 0 ? su.albedo * gain * sun : 0.0f;
+        if (su.query.source >= 0) {
+          // The albedo comes later (resolve): the radiance is albedo × irradiance.
+          out.query[i] = su.query;
+          base[i] = lit[i] = 0;
+          out.irradiance[i] = gain * ambient;
+          elit[i] = gain * sun;
+          if (!shadows_) out.irradiance[i] += elit[i];
+        } else {
+          base[i] = su.albedo * gain * ambient;
+          lit[i] = cos_sun > 0 ? su.albedo * gain * sun : 0.0f;
+          elit[i] = 0;
+        }
         out.radiance[i] = base[i] + (shadows_ ? 0.0f : lit[i]);
         const float sa = su.structure_albedo < 0 ? su.albedo : su.structure_albedo;
         sbase[i] = sa * gain * ambient;
@@ -414,6 +430,7 @@ class Tracer {
       for (int i = 0; i < W; ++i) {
         if (svalid[i] && sr.tfar[i] >= 0) {  // occluded rays get tfar = -inf
           out.radiance[i] += lit[i];
+          out.irradiance[i] += elit[i];
           sbase[i] += slit[i];
         }
       }
@@ -421,6 +438,8 @@ class Tracer {
     if (!shading) return;
     for (int i = 0; i < W; ++i) out.structure[i] = sbase[i];
   }
+
+  const Shader& shader() const { return shader_; }
 
   // The pixel-centre rays of up to W pixels (x0 .. x0+n-1 of row y), as one coherent packet:
   // object ids and exact ranges. shading == false: the same rays, bare (no surface evaluation).
@@ -500,6 +519,64 @@ void check_options(const camera::CameraModel& m, const RenderOptions& o) {
   }
 }
 
+// A pixel's sample until its procedural albedo is resolved.
+struct SampleRecord {
+  float radiance, irradiance;
+  int quadrant;  // of the pixel: 0..3 (x >= half | y >= half << 1)
+  int group;
+  AlbedoQuery query;
+};
+
+// Procedural albedo is evaluated once per quadrant of a pixel and object: at the centroid of the
+// quadrant's samples on that object (their mean point, range, incidence and up), band-limited to
+// the pixel's footprint there, and the quadrant's samples take it. The albedo is band-limited to the
+// footprint, so it barely varies within a quarter of a pixel, and the pixel still integrates it
+// over four points; geometry, shadows and every other material keep one evaluation per sample.
+// It costs a quarter of the evaluations at 16 spp. The records are summed in sample order, so the
+// pixel does not depend on the packet width.
+double resolve_pixel(const Shader& shader, SampleRecord* rec, int n) {
+  constexpr int kMaxGroups = 16;
+  struct Group {
+    int source, quadrant, count;
+    double x, y, z, range, cos, up;
+    float albedo;
+  };
+  Group groups[kMaxGroups];
+  int ng = 0;
+  for (int i = 0; i < n; ++i) {
+    SampleRecord& r = rec[i];
+    r.group = -1;
+    if (r.query.source < 0) continue;
+    int g = 0;
+    while (g < ng && (groups[g].source != r.query.source || groups[g].quadrant != r.quadrant)) ++g;
+    if (g == ng) {
+      if (ng == kMaxGroups) continue;  // more objects than groups: evaluated alone below
+      groups[ng++] = {r.query.source, r.quadrant, 0, 0, 0, 0, 0, 0, 0, 0.0f};
+    }
+    Group& gr = groups[g];
+    ++gr.count;
+    gr.x += r.query.x, gr.y += r.query.y, gr.z += r.query.z;
+    gr.range += r.query.range, gr.cos += r.query.cos, gr.up += r.query.up;
+    r.group = g;
+  }
+  for (int g = 0; g < ng; ++g) {
+    Group& gr = groups[g];
+    const double c = 1.0 / gr.count;
+    gr.albedo = shader.evaluate({gr.source, gr.x * c, gr.y * c, gr.z * c, gr.range * c, gr.cos * c, gr.up * c});
+  }
+  double sum = 0;
+  for (int i = 0; i < n; ++i) {
+    const SampleRecord& r = rec[i];
+    if (r.query.source < 0) {
+      sum += r.radiance;
+    } else {
+      const float albedo = r.group >= 0 ? groups[r.group].albedo : shader.evaluate(r.query);
+      sum += albedo * r.irradiance;
+    }
+  }
+  return sum;
+}
+
 template <class RowFn>
 void for_rows(int height, int threads, RowFn&& fn) {
   tbb::task_arena arena(threads > 0 ? threads : tbb::task_arena::automatic);
@@ -526,27 +603,36 @@ void render_rows(const World& world, const camera::RayTable& table, const Render
   for_rows(h, o.threads, [&](int y) {
     Tracer<W> tracer(world, table, o.shadows);
     std::vector<Sample> samples(static_cast<size_t>(std::max(o.spp, k2 * k2)));
+    std::vector<SampleRecord> records(static_cast<size_t>(o.spp + k2 * k2));
     uint64_t np = 0, ns = 0, nr = 0;
     PacketResult res;
     for (int x = 0; x < w; ++x) {
       const size_t pix = static_cast<size_t>(y) * w + x;
-      double sum = 0;
+      int total = 0;
+      // Lane i of the packet just traced, samples[b + i], into the next record.
+      auto record = [&](int b, int i) {
+        const Sample& sa = samples[static_cast<size_t>(b + i)];
+        SampleRecord& r = records[static_cast<size_t>(total++)];
+        r.radiance = res.radiance[i];
+        r.irradiance = res.irradiance[i];
+        r.quadrant = (sa.x - (x - 0.5) >= 0.5 ? 1 : 0) | (sa.y - (y - 0.5) >= 0.5 ? 2 : 0);
+        r.query = res.query[i];
+      };
+      const int n = stratified(rng, pix, 0, k, o.spp, x, y, samples.data());
       float lo = kInf, hi = -kInf;
       unsigned first_geom = 0;
       bool mixed = false;
-      const int n = stratified(rng, pix, 0, k, o.spp, x, y, samples.data());
       for (int b = 0; b < n; b += W) {
         const int m = std::min(W, n - b);
         tracer.trace(&samples[static_cast<size_t>(b)], m, res, np, ns, true);
         for (int i = 0; i < m; ++i) {
-          sum += res.radiance[i];
+          record(b, i);
           lo = std::min(lo, res.structure[i]);
           hi = std::max(hi, res.structure[i]);
           if (b + i == 0) first_geom = res.geom[i];
           mixed = mixed || res.geom[i] != first_geom;
         }
       }
-      int total = n;
       // An edge: different objects, or a spread beyond texture-level variation (procedural
       // texture divided out: shadows, creases and board patterns refine, ground texture does not).
       if (o.adaptive && (mixed || hi - lo > 0.02f + 0.15f * hi)) {
@@ -554,12 +640,11 @@ void render_rows(const World& world, const camera::RayTable& table, const Render
         for (int b = 0; b < extra; b += W) {
           const int m = std::min(W, extra - b);
           tracer.trace(&samples[static_cast<size_t>(b)], m, res, np, ns, true);
-          for (int i = 0; i < m; ++i) sum += res.radiance[i];
+          for (int i = 0; i < m; ++i) record(b, i);
         }
-        total += extra;
         ++nr;
       }
-      f.radiance[pix] = static_cast<float>(sum / total);
+      f.radiance[pix] = static_cast<float>(resolve_pixel(tracer.shader(), records.data(), total) / total);
     }
     const size_t row = static_cast<size_t>(y) * w;
     for (int x = 0; x < w; x += W) {
@@ -631,7 +716,10 @@ std::vector<float> preview(const World& world, const camera::RayTable& table, co
   auto flush = [&] {
     tracer.trace(batch, k, res, np, ns, true);
     for (int i = 0; i < k; ++i) {
-      if (res.valid[i]) values.push_back(res.radiance[i]);
+      if (!res.valid[i]) continue;
+      // One ray per block: a quadrant of one sample, its albedo at its own point.
+      SampleRecord r{res.radiance[i], res.irradiance[i], 0, -1, res.query[i]};
+      values.push_back(static_cast<float>(resolve_pixel(tracer.shader(), &r, 1)));
     }
     k = 0;
   };
@@ -694,7 +782,7 @@ SurfaceProbe probe_surface(const World& world, const Vec3d& origin_in_site, cons
   p.id = world.object(rh.hit.geomID).id;
   p.range = su.t;
   p.point = origin_in_site + su.t * dir;
-  p.albedo = su.albedo;
+  p.albedo = su.query.source >= 0 ? shader.evaluate(su.query) : su.albedo;
   return p;
 }
 

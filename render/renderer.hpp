@@ -11,7 +11,8 @@
 // retro-reflective, brighter than white. Flat objects (boards, brick faces) are intersected again
 // in double precision, so dot edges and their depth are exact. Terrain and rocks take their
 // procedural albedo (scenes/albedo.hpp) at the hit point in their own frame, band-limited to the
-// pixel's footprint there (range × the model's pixel angle, widened at grazing incidence). Samples
+// pixel's footprint there (range × the model's pixel angle, widened at grazing incidence) and
+// evaluated once per quadrant of a pixel and object, at the centroid of its samples there. Samples
 // are addressed by counters (seed, item, pixel, sample): the output does not depend on thread
 // count or tile order.
 //

@@ -144,24 +144,6 @@ size_t ProceduralAlbedo::pebble_classes() const {
   return n;
 }
 
-size_t ProceduralAlbedo::vertex_octaves(double edge_m) const {
-  size_t n = 0;
-  while (n < layers_.size() && !layers_[n].pebbles && layers_[n].cell >= kVertexCellsPerEdge * edge_m) ++n;
-  return n;
-}
-
-double ProceduralAlbedo::coarse(double x, double y, double z, size_t n) const {
-  double sum = 0;
-  for (size_t o = 0; o < std::min(n, layers_.size()); ++o) {
-    const Layer& l = layers_[o];
-    const double u = l.r[0][0] * x + l.r[0][1] * y + l.r[0][2] * z + l.off[0];
-    const double v = l.r[1][0] * x + l.r[1][1] * y + l.r[1][2] * z + l.off[1];
-    const double w = l.r[2][0] * x + l.r[2][1] * y + l.r[2][2] * z + l.off[2];
-    sum += l.amp * value_noise(l.key, dims_, u, v, w);
-  }
-  return sum;
-}
-
 ProceduralAlbedo::ProceduralAlbedo(const AlbedoSpec& spec, int dims) : spec_(spec), dims_(dims) {
   check_albedo_spec(spec, dims);
   const CounterRng rng(stream_key(spec.seed, static_cast<uint64_t>(dims), "albedo"));

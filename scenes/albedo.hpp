@@ -13,7 +13,7 @@
 //   points, smoothstep interpolation); amplitudes fall by octave_gain per octave and are scaled so
 //   the noise has rms noise_std over all octaves (each octave's own rms is measured once, below).
 //   Value noise rather than gradient noise: a third of the arithmetic, and the renderer evaluates
-//   it for every sample on the ground.
+//   it four times per pixel on the ground.
 // - pebble_o: the octaves whose cell / 1.5 lies in [pebble_min_m, pebble_max_m] also hold pebbles,
 //   a class per octave (largest diameters 4x apart): a cell holds one pebble with a probability
 //   chosen so the classes together cover pebble_cover of the surface (one class covers at most
@@ -38,6 +38,7 @@
 // in the evaluation but sqrt (exact in IEEE arithmetic): the same bits on every CPU and instruction
 // set, for any thread count.
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <climits>
 #include <cstdint>
@@ -98,31 +99,12 @@ class ProceduralAlbedo {
 
   // The albedo at p (object frame, metres) for a pixel footprint footprint_m (0: the point's own
   // albedo, every octave). up_dot_normal: the cosine between the surface normal and up, for dust.
-  // `cache` belongs to one thread and one ProceduralAlbedo (see AlbedoCache). The first
-  // `first_octave` octaves are not evaluated but given as `coarse` (their sum, from coarse()
-  // sampled at mesh vertices: see vertex_octaves).
-  inline double at(double x, double y, double z, double footprint_m, double up_dot_normal, AlbedoCache& cache,
-                   size_t first_octave = 0, double coarse = 0) const;
-  // The same with 1 / footprint_m given (the renderer has it without a division).
-  inline double at(double x, double y, double z, double footprint_m, double inv_footprint, double up_dot_normal,
-                   AlbedoCache& cache, size_t first_octave, double coarse) const;
+  // `cache` belongs to one thread and one ProceduralAlbedo (see AlbedoCache).
+  inline double at(double x, double y, double z, double footprint_m, double up_dot_normal, AlbedoCache& cache) const;
   double at(double x, double y, double z, double footprint_m = 0, double up_dot_normal = 0) const {
     AlbedoCache cache;
     return at(x, y, z, footprint_m, up_dot_normal, cache);
   }
-
-  // Coarse octaves on a mesh: the leading octaves without pebbles whose cell is at least
-  // kVertexCellsPerEdge times `edge_m` (a mesh's longest edge) vary so little along an edge that
-  // their sum, sampled at the vertices and interpolated across each triangle, is that sum to
-  // within 0.1 of their amplitude, 5e-3 albedo with the defaults (smoothstep value noise has a
-  // second derivative of at most 12 amp / cell², linear interpolation errs by at most edge²/8 of
-  // it: 12 / (8 · 4²) = 0.094), smooth and the same for every camera. The renderer takes them so
-  // and evaluates the rest per sample. They are not faded by the footprint (that would need
-  // footprints of 2 edges and more, far beyond the range any mesh of a scene is seen at).
-  static constexpr double kVertexCellsPerEdge = 4.0;
-  size_t vertex_octaves(double edge_m) const;
-  // The sum of octaves 0 .. n-1 at p, unweighted.
-  double coarse(double x, double y, double z, size_t n) const;
 
   // The rms of one octave of unit value noise in 2-D or 3-D (measured on a fixed lattice of
   // sample points at first use): the normalisation of the octave amplitudes.
@@ -143,15 +125,14 @@ class ProceduralAlbedo {
     uint32_t occupied;  // pebbles: a cell holds one when its hash's low 16 bits are below this
   };
   template <int D>
-  inline double eval(double x, double y, double z, double footprint_m, double inv_footprint, double up_dot_normal,
-                     AlbedoCache& cache, size_t first_octave, double coarse) const;
+  inline double eval(double x, double y, double z, double footprint_m, double up_dot_normal, AlbedoCache& cache) const;
 
   AlbedoSpec spec_;
   int dims_;
   std::vector<Layer> layers_;  // the octaves, coarse to fine
 };
 
-// ----- inline evaluation (the renderer calls it for every sample on natural ground) ---------------
+// ----- inline evaluation (the renderer calls it four times per pixel on natural ground) -----------
 
 namespace albedo_detail {
 
@@ -164,9 +145,31 @@ inline uint32_t mix32(uint32_t h) {
   h ^= h >> 16;
   return h;
 }
-inline uint32_t hash(uint32_t key, int32_t i, int32_t j, int32_t k) {
-  return mix32(key + static_cast<uint32_t>(i) * 0x8da6b343U + static_cast<uint32_t>(j) * 0xd8163841U +
-               static_cast<uint32_t>(k) * 0xcb1ab31fU);
+inline constexpr uint32_t kK1 = 0x8da6b343U, kK2 = 0xd8163841U, kK3 = 0xcb1ab31fU;
+inline uint32_t lattice_key(uint32_t key, int32_t i, int32_t j, int32_t k) {
+  return key + static_cast<uint32_t>(i) * kK1 + static_cast<uint32_t>(j) * kK2 + static_cast<uint32_t>(k) * kK3;
+}
+inline uint32_t hash(uint32_t key, int32_t i, int32_t j, int32_t k) { return mix32(lattice_key(key, i, j, k)); }
+// The offsets of a cell's corners (q = a + 2b + 4e) in lattice_key.
+inline constexpr uint32_t kCorner[8] = {0, kK1, kK2, kK1 + kK2, kK3, kK1 + kK3, kK2 + kK3, kK1 + kK2 + kK3};
+
+// 64 pebble ellipses of unit determinant: axes in the ratio e = 1 + 0.8·(n % 8 + 0.5) / 8, the long
+// one at the angle t = 2 atan(m), m = (n / 8 + 0.5) / 4 - 1 (a half turn); the quadratic form
+// (qa, qb, qc) of d² = du·(qa du + 2 qb dv) + qc dv² and the longest semi-axis sqrt(e).
+struct Ellipse {
+  double qa, qb, qc, reach;
+};
+inline const Ellipse* ellipses() {
+  static const auto table = [] {
+    std::array<Ellipse, 64> t{};
+    for (int n = 0; n < 64; ++n) {
+      const double e = 1.0 + 0.8 * ((n % 8) + 0.5) / 8.0, m = ((n / 8) + 0.5) / 4.0 - 1.0;
+      const double ct = (1.0 - m * m) / (1.0 + m * m), st = 2.0 * m / (1.0 + m * m), ie = 1.0 / e;
+      t[static_cast<size_t>(n)] = {ie * ct * ct + e * st * st, (ie - e) * ct * st, ie * st * st + e * ct * ct, std::sqrt(e)};
+    }
+    return t;
+  }();
+  return table.data();
 }
 // floor for |t| < 2^31 (the renderer's points are metres within kilometres of the origin).
 inline int32_t ifloor(double t) {
@@ -184,17 +187,17 @@ inline double bits12(uint64_t h, int at) { return static_cast<double>((h >> at) 
 }  // namespace albedo_detail
 
 template <int D>
-inline double ProceduralAlbedo::eval(double x, double y, double z, double footprint_m, double inv_footprint,
-                                     double up_dot_normal, AlbedoCache& cache, size_t first_octave, double coarse) const {
+inline double ProceduralAlbedo::eval(double x, double y, double z, double footprint_m, double up_dot_normal,
+                                     AlbedoCache& cache) const {
   using namespace albedo_detail;
-  double a = spec_.mean + coarse;
+  double a = spec_.mean;
   // Weights: an octave's noise weighs 1 for cells of two footprints and more, 0 at one footprint
   // and less (cell · inv_fp - 1); its pebbles 1 from 1.5 footprints, their mean at half a
   // footprint and less (diameter · inv_fp - 0.5). Without a footprint every weight is 1.
   const bool filtered = footprint_m > 0;
-  const double inv_fp = filtered ? inv_footprint : 0.0;
+  const double inv_fp = filtered ? 1.0 / footprint_m : 0.0;
   const size_t n = layers_.size();
-  for (size_t o = first_octave; o < n; ++o) {
+  for (size_t o = 0; o < n; ++o) {
     const Layer& l = layers_[o];
     const double nw = filtered ? std::min(1.0, l.cell * inv_fp - 1.0) : 1.0;
     const double pw = !l.pebbles ? -1.0 : filtered ? std::min(1.0, l.diameter * inv_fp - 0.5) : 1.0;
@@ -215,34 +218,30 @@ inline double ProceduralAlbedo::eval(double x, double y, double z, double footpr
     AlbedoCache::Cell& c = cache.octave[o];
     if (i != c.i || j != c.j || k != c.k) {
       c.i = i, c.j = j, c.k = k;
-      for (int q = 0; q < (D == 2 ? 4 : 8); ++q) c.v[q] = lattice_value(hash(l.key, i + (q & 1), j + (q >> 1 & 1), k + (q >> 2)));
+      // The corners' hashes: hash(key, i + a, j + b, k + e) is mix32 of base + a·K1 + b·K2 + e·K3.
+      const uint32_t base = lattice_key(l.key, i, j, k);
+      for (int q = 0; q < (D == 2 ? 4 : 8); ++q) c.v[q] = lattice_value(mix32(base + kCorner[q]));
       c.offset = 0;
       if (l.pebbles) {
         const uint32_t h = hash(l.key ^ 0x68e31da4U, i, j, k);
         if ((h & 0xffffU) < l.occupied) {
-          // 60 more bits for the pebble: radius, centre, size and sign of the offset.
+          // 64 more bits for the pebble: radius, centre, size of the offset, shape; h's upper bits
+          // give the sign.
           const uint64_t b = static_cast<uint64_t>(mix32(h ^ 0x5bd1e995U)) << 32 | mix32(h + 0x68e31da4U);
           c.radius = l.max_radius * (0.25 + 0.75 * bits12(b, 0));  // in cells; at most 1/3
           double reach = c.radius;  // its largest semi-axis
           if constexpr (D == 2) {
-            // An ellipse of axes radius·sqrt(e) and radius / sqrt(e), the long one at angle t:
-            // d² = du·(qa du + 2 qb dv) + qc dv² in units of the radius (det = 1).
-            // The angle from the rational parametrisation of the circle (no libm): t = 2 atan(m),
-            // m in [-1, 1), so t covers the half turn an ellipse's orientation needs.
-            const uint32_t g = mix32(h ^ 0x2545f491U);
-            const double e = 1.0 + 0.8 * bits12(g, 0), m = 2.0 * bits12(g, 12) - 1.0;
-            const double ct = (1.0 - m * m) / (1.0 + m * m), st = 2.0 * m / (1.0 + m * m), ie = 1.0 / e;
-            c.qa = ie * ct * ct + e * st * st;
-            c.qb = (ie - e) * ct * st;
-            c.qc = ie * st * st + e * ct * ct;
-            reach = c.radius * std::sqrt(e);
+            // An ellipse of axes radius·sqrt(e) and radius / sqrt(e) (one of 64, `ellipses`).
+            const Ellipse& q = ellipses()[b >> 58];
+            c.qa = q.qa, c.qb = q.qb, c.qc = q.qc;
+            reach = c.radius * q.reach;
           }
           const double span = 1.0 - 2.0 * reach;
           c.cu = i + reach + span * bits12(b, 12);
           c.cv = j + reach + span * bits12(b, 24);
           c.cw = D == 3 ? k + reach + span * bits12(mix32(h ^ 0x2545f491U), 0) : 0.0;
           const double size = spec_.pebble_contrast * (0.4 + 0.6 * bits12(b, 36));
-          c.offset = bits12(b, 48) < spec_.pebble_bright_fraction ? size : -size;
+          c.offset = bits12(h, 16) < spec_.pebble_bright_fraction ? size : -size;
         }
       }
     }
@@ -282,14 +281,8 @@ inline double ProceduralAlbedo::eval(double x, double y, double z, double footpr
 }
 
 inline double ProceduralAlbedo::at(double x, double y, double z, double footprint_m, double up_dot_normal,
-                                   AlbedoCache& cache, size_t first_octave, double coarse) const {
-  return at(x, y, z, footprint_m, footprint_m > 0 ? 1.0 / footprint_m : 0.0, up_dot_normal, cache, first_octave, coarse);
-}
-
-inline double ProceduralAlbedo::at(double x, double y, double z, double footprint_m, double inv_footprint,
-                                   double up_dot_normal, AlbedoCache& cache, size_t first_octave, double coarse) const {
-  return dims_ == 2 ? eval<2>(x, y, z, footprint_m, inv_footprint, up_dot_normal, cache, first_octave, coarse)
-                    : eval<3>(x, y, z, footprint_m, inv_footprint, up_dot_normal, cache, first_octave, coarse);
+                                   AlbedoCache& cache) const {
+  return dims_ == 2 ? eval<2>(x, y, z, footprint_m, up_dot_normal, cache) : eval<3>(x, y, z, footprint_m, up_dot_normal, cache);
 }
 
 }  // namespace mastsim::scenes

@@ -363,7 +363,6 @@ Terrain generate_terrain(uint64_t seed, const TerrainSpec& spec) {
   }
   m.base_albedo = static_cast<float>(spec.albedo.mean);  // only for code that ignores `albedo`
   t.albedo = std::make_shared<const ProceduralAlbedo>(spec.albedo, 2);
-  t.vertex_albedo = sample_vertex_albedo(*t.albedo, m);
   return t;
 }
 
@@ -421,45 +420,6 @@ Eigen::Vector3d Terrain::normal_at(double x, double y) const {
   const double dzds = c.s >= c.t ? z10 - z00 : z11 - z01;
   const double dzdt = c.s >= c.t ? z11 - z10 : z01 - z00;
   return Eigen::Vector3d(dzds / c.dx, dzdt / c.dy, -1.0).normalized();
-}
-
-double Terrain::albedo_at(double x, double y, double footprint_m) const {
-  const CellHit c = cell_at(*this, x, y);
-  // The triangle over (x, y) and its barycentric weights of v00, v10, v01, v11.
-  double w00, w10, w01, w11;
-  if (c.s >= c.t) {  // triangle (v00, v11, v10)
-    w00 = 1 - c.s, w10 = c.s - c.t, w11 = c.t, w01 = 0;
-  } else {  // triangle (v00, v01, v11)
-    w00 = 1 - c.t, w01 = c.t - c.s, w11 = c.s, w10 = 0;
-  }
-  double coarse = 0;
-  if (vertex_albedo.octaves > 0) {
-    const auto& v = vertex_albedo.values;
-    coarse = w00 * v[c.v00] + w10 * v[c.v10] + w01 * v[c.v01] + w11 * v[c.v11];
-  }
-  AlbedoCache cache;
-  const double z = height_at(x, y);
-  return albedo->at(x, y, z, footprint_m, 0.0, cache, vertex_albedo.octaves, coarse);
-}
-
-VertexAlbedo sample_vertex_albedo(const ProceduralAlbedo& albedo, const Mesh& mesh) {
-  double longest = 0;
-  for (size_t k = 0; k + 2 < mesh.indices.size(); k += 3) {
-    for (int e = 0; e < 3; ++e) {
-      const Eigen::Vector3f& a = mesh.positions[mesh.indices[k + e]];
-      const Eigen::Vector3f& b = mesh.positions[mesh.indices[k + (e + 1) % 3]];
-      longest = std::max(longest, static_cast<double>((a - b).norm()));
-    }
-  }
-  VertexAlbedo v;
-  v.octaves = mesh.indices.empty() ? 0 : albedo.vertex_octaves(longest);
-  if (v.octaves == 0) return v;
-  v.values.resize(mesh.positions.size());
-  for (size_t i = 0; i < mesh.positions.size(); ++i) {
-    const Eigen::Vector3d p = mesh.positions[i].cast<double>();
-    v.values[i] = static_cast<float>(albedo.coarse(p.x(), p.y(), p.z(), v.octaves));
-  }
-  return v;
 }
 
 std::vector<ShippedRock> shipped_rocks() {

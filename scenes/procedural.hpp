@@ -48,21 +48,6 @@ struct TerrainSpec {
   AlbedoSpec albedo = AlbedoSpec::terrain(1);  // evaluated at (x, y) of the site frame (scenes/albedo.hpp)
 };
 
-// The coarse octaves of a procedural albedo sampled at a mesh's vertices
-// (ProceduralAlbedo::vertex_octaves of its longest edge): the renderer interpolates them across
-// each triangle and evaluates only the finer octaves per sample.
-struct VertexAlbedo {
-  size_t octaves = 0;         // the leading octaves held here (0: none, values empty)
-  std::vector<float> values;  // per vertex: the sum of those octaves there
-  // Their sum at barycentric (b1, b2) of triangle `tri` (Embree's u, v); 0 without octaves.
-  float at(const Mesh& m, uint32_t tri, float b1, float b2) const {
-    if (octaves == 0) return 0.0f;
-    const size_t k = static_cast<size_t>(tri) * 3;
-    return (1.0f - b1 - b2) * values[m.indices[k]] + b1 * values[m.indices[k + 1]] + b2 * values[m.indices[k + 2]];
-  }
-};
-VertexAlbedo sample_vertex_albedo(const ProceduralAlbedo& albedo, const Mesh& mesh);
-
 // A height field in the site frame (x north, y east, z DOWN): the height h (up) of the ground is
 // z = -h. The mesh has (cells + 1)^2 vertices, vertex k = i * (cells + 1) + j at
 // (xs[i], ys[j], z), and two triangles per cell split along the diagonal from (xs[i], ys[j]) to
@@ -73,7 +58,6 @@ struct Terrain {
   std::vector<double> xs, ys;  // vertex coordinates, cells + 1 each: exactly the mesh's float values
   Mesh mesh;                   // no uvs, no texture: the albedo is `albedo`, at the hit point
   std::shared_ptr<const ProceduralAlbedo> albedo;  // 2-D, in the site frame's x and y
-  VertexAlbedo vertex_albedo;                      // its coarse octaves at the mesh vertices
 
   double min_x() const { return xs.front(); }
   double max_x() const { return xs.back(); }
@@ -86,9 +70,7 @@ struct Terrain {
   double height_at(double x, double y) const;
   // The unit normal of that triangle, pointing up (z < 0).
   Eigen::Vector3d normal_at(double x, double y) const;
-  // The albedo the renderer gives the surface point over (x, y) for a pixel footprint footprint_m:
-  // the coarse octaves interpolated in that triangle from the vertices, the rest evaluated there.
-  double albedo_at(double x, double y, double footprint_m) const;
+
 };
 
 // Seeded fractal relief (gradient-noise fBm, octaves from a lattice of 2.8 correlation_m down to

@@ -211,7 +211,6 @@ Rock parse_rock(const Node& n, const Scene& scene, const std::filesystem::path& 
     for (auto& v : scaled.positions) v *= static_cast<float>(scale);
     r.mesh = std::make_shared<const Mesh>(std::move(scaled));
   }
-  if (r.albedo) r.vertex_albedo = sample_vertex_albedo(*r.albedo, *r.mesh);
   const Node pos = n.at("position_m");
   if (!pos.raw().is_array() || (pos.size() != 2 && pos.size() != 3)) pos.fail("must be [x, y] (on the ground) or [x, y, z]");
   const double x = pos.at(size_t{0}).number(), y = pos.at(size_t{1}).number();

@@ -73,7 +73,6 @@ struct Rock {
   std::shared_ptr<const Mesh> mesh;
   // Solid albedo in the rock's frame (scenes/albedo.hpp); null: the mesh's own texture.
   std::shared_ptr<const ProceduralAlbedo> albedo;
-  VertexAlbedo vertex_albedo;  // its coarse octaves at the mesh vertices
 };
 
 

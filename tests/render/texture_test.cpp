@@ -130,8 +130,7 @@ TEST(Texture, GroundContrastIsSeveralTimesTheSensorNoise) {
 
 // A surface point has one albedo whichever camera sees it: rays from the Navcam's and the left
 // Hazcam's centres (Worlds centred on each, so the camera-centred float geometry differs) to the
-// same ground points return the albedo the terrain itself gives those points
-// (Terrain::albedo_at: its own triangle lookup, not Embree's). The
+// same ground points return the albedo of the terrain's own function at those points. The
 // footprint is fixed (2 mm) so the comparison is of the same band-limited function, whose steepest
 // slope is a pebble edge softened over that footprint: 0.12 albedo over 2 mm, 60 per metre. The
 // hit points differ from the exact points by the float geometry's rounding in the camera-centred
@@ -152,10 +151,7 @@ TEST(Texture, APointHasTheSameAlbedoFromEveryCamera) {
     const SurfaceProbe b = probe_surface(wh, haz.c(), p - haz.c(), kFootprint);
     if (!a.hit || !b.hit || a.id != terrain_id(wn) || b.id != terrain_id(wh)) continue;  // a board or brick in the way
     if ((a.point - p).norm() > 1e-5 || (b.point - p).norm() > 1e-5) continue;              // not the first surface
-    const double truth = scene.terrain->albedo_at(p.x(), p.y(), kFootprint);
-    // Within the coarse octaves' vertex interpolation (ProceduralAlbedo::vertex_octaves: 0.1 of
-    // their amplitude at most) of the point's own function.
-    EXPECT_NEAR(truth, albedo.at(p.x(), p.y(), 0, kFootprint), 0.01) << k;
+    const double truth = albedo.at(p.x(), p.y(), 0, kFootprint);
     EXPECT_NEAR(a.albedo, truth, kTolerance) << k;
     EXPECT_NEAR(b.albedo, truth, kTolerance) << k;
     ++compared;
