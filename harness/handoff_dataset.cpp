@@ -36,6 +36,16 @@ std::string clicks_name(Clicks c) {
   return "integer";
 }
 
+render::RenderOptions depth_probe_options() {
+  render::RenderOptions o;
+  o.spp = 1;
+  o.adaptive = false;
+  o.shadows = false;
+  o.threads = 1;
+  o.sensor.noise = false;
+  return o;
+}
+
 namespace handoff_dataset_detail {
 
 struct Point {
@@ -48,13 +58,7 @@ struct Point {
 std::optional<Point> seen_along(const render::World& world, const CameraModel& model, const Vec2d& px) {
   const auto ray = camera::unproject(model, px);
   if (!ray) return std::nullopt;
-  render::RenderOptions o;
-  o.spp = 1;
-  o.adaptive = false;
-  o.shadows = false;
-  o.threads = 1;
-  o.sensor.noise = false;
-  const render::Frame f = render::render_frame(world, camera::subframe(model, px.x(), px.y(), 1, 1), o);
+  const render::Frame f = render::render_frame(world, camera::subframe(model, px.x(), px.y(), 1, 1), depth_probe_options());
   if (!std::isfinite(f.depth[0])) return std::nullopt;
   return Point{ray->origin + static_cast<double>(f.depth[0]) * ray->direction, f.ids[0]};
 }

@@ -28,6 +28,10 @@ inline constexpr int kTextureWindow = 31;
 // "none within it".
 inline constexpr double kEdgeSearchPx = 60;
 
+// Render options for probing what pixel-centre rays hit (depth and ids only): one sample, no
+// refinement, no shadows, no sensor noise, one thread.
+render::RenderOptions depth_probe_options();
+
 struct HandoffTargets {
   nlohmann::json targets = nlohmann::json::array();  // public: target, kind, left_u/v, right_u/v
   nlohmann::json truth = nlohmann::json::array();    // truth rows (docs/handoff.md)

@@ -20,6 +20,7 @@
 #include "core/version.hpp"
 #include "handoff/handoff.hpp"
 #include "harness/dataset.hpp"
+#include "harness/handoff_dataset.hpp"
 #include "harness/handoff_score.hpp"
 #include "harness/render_job.hpp"
 #include "io/csv.hpp"
@@ -306,13 +307,8 @@ RunResult run_methods(const HandoffRunRequest& req) {
             const int n = 2 * opt.half + 1;
             const Vec2d corner = *pred[s] - Vec2d(opt.half, opt.half);
             const CameraModel truth_site = item_scene.camera_in_site(names[s], truth_item->pan, truth_item->tilt);
-            render::RenderOptions ro;
-            ro.spp = 1;
-            ro.adaptive = false;
-            ro.shadows = false;
-            ro.threads = 1;
-            ro.sensor.noise = false;
-            const render::Frame f = render::render_frame(*world, camera::subframe(truth_site, corner.x(), corner.y(), n, n), ro);
+            const render::Frame f =
+                render::render_frame(*world, camera::subframe(truth_site, corner.x(), corner.y(), n, n), depth_probe_options());
             const geometry::Rigid3 rover_from_site = item_scene.rover.site_from_rover.inverse();
             const auto t2 = std::chrono::steady_clock::now();
             r = handoff::refine_warped(

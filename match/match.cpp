@@ -53,6 +53,22 @@ double distance_to_polyline(const Vec2d& p, const std::vector<Vec2d>& line) {
   return best;
 }
 
+// The pixels of `im` covering image pixels [x_lo, x_hi] × [y_lo, y_hi] plus `margin` on each
+// side, clipped to the window, in window coordinates; none when the box is not finite or what is
+// left is under 2·margin + min_inner pixels wide.
+bool crop_rect(const GreyWindow& im, double x_lo, double y_lo, double x_hi, double y_hi, int margin, int min_inner,
+               cv::Rect& out) {
+  if (!(std::isfinite(x_lo) && std::isfinite(y_lo) && std::isfinite(x_hi) && std::isfinite(y_hi)) || im.v.empty()) return false;
+  const auto clampi = [](double v) { return static_cast<int>(std::clamp(v, -1e8, 1e8)); };
+  const int gx0 = std::max(0, clampi(std::floor(x_lo)) - im.x0 - margin);
+  const int gy0 = std::max(0, clampi(std::floor(y_lo)) - im.y0 - margin);
+  const int gx1 = std::min(im.width - 1, clampi(std::ceil(x_hi)) - im.x0 + margin);
+  const int gy1 = std::min(im.height - 1, clampi(std::ceil(y_hi)) - im.y0 + margin);
+  if (gx1 - gx0 < 2 * margin + min_inner || gy1 - gy0 < 2 * margin + min_inner) return false;
+  out = cv::Rect(gx0, gy0, gx1 - gx0 + 1, gy1 - gy0 + 1);
+  return true;
+}
+
 }  // namespace
 
 bool sample_bicubic(const GreyWindow& im, double x, double y, double& value, double* gx, double* gy) {
@@ -104,18 +120,12 @@ double correlation(const std::vector<double>& a, const std::vector<double>& b) {
 GreyWindow blurred_crop(const GreyWindow& im, double x_lo, double y_lo, double x_hi, double y_hi, double sigma) {
   const int m = static_cast<int>(std::ceil(3 * sigma)) + 1;
   GreyWindow out;
-  if (!(std::isfinite(x_lo) && std::isfinite(y_lo) && std::isfinite(x_hi) && std::isfinite(y_hi)) || im.v.empty())
-    return out;
-  const auto clampi = [](double v) { return static_cast<int>(std::clamp(v, -1e8, 1e8)); };
-  const int gx0 = std::max(0, clampi(std::floor(x_lo)) - im.x0 - m);
-  const int gy0 = std::max(0, clampi(std::floor(y_lo)) - im.y0 - m);
-  const int gx1 = std::min(im.width - 1, clampi(std::ceil(x_hi)) - im.x0 + m);
-  const int gy1 = std::min(im.height - 1, clampi(std::ceil(y_hi)) - im.y0 + m);
-  if (gx1 - gx0 < 2 * m + 4 || gy1 - gy0 < 2 * m + 4) return out;
+  cv::Rect rect;
+  if (!crop_rect(im, x_lo, y_lo, x_hi, y_hi, m, 4, rect)) return out;
+  const int gx0 = rect.x, gy0 = rect.y, gx1 = rect.x + rect.width - 1, gy1 = rect.y + rect.height - 1;
   const cv::Mat whole(im.height, im.width, CV_32F, const_cast<float*>(im.v.data()));
   cv::Mat blurred;
-  cv::GaussianBlur(whole(cv::Rect(gx0, gy0, gx1 - gx0 + 1, gy1 - gy0 + 1)), blurred, cv::Size(0, 0), sigma, sigma,
-                   cv::BORDER_REPLICATE);
+  cv::GaussianBlur(whole(rect), blurred, cv::Size(0, 0), sigma, sigma, cv::BORDER_REPLICATE);
   // Keep only what lies at least m pixels inside the source window.
   const int kx0 = std::max(gx0, m), ky0 = std::max(gy0, m);
   const int kx1 = std::min(gx1, im.width - 1 - m), ky1 = std::min(gy1, im.height - 1 - m);
@@ -154,15 +164,10 @@ ScaledWindow blurred_crop_scaled(const GreyWindow& im, double x_lo, double y_lo,
   }
   const double f = std::pow(2.0, levels);
   const int m = static_cast<int>(std::ceil((3 * rest + 4) * f)) + 8;  // full-resolution margin
-  if (!(std::isfinite(x_lo) && std::isfinite(y_lo) && std::isfinite(x_hi) && std::isfinite(y_hi)) || im.v.empty()) return out;
-  const auto clampi = [](double v) { return static_cast<int>(std::clamp(v, -1e8, 1e8)); };
-  const int gx0 = std::max(0, clampi(std::floor(x_lo)) - im.x0 - m);
-  const int gy0 = std::max(0, clampi(std::floor(y_lo)) - im.y0 - m);
-  const int gx1 = std::min(im.width - 1, clampi(std::ceil(x_hi)) - im.x0 + m);
-  const int gy1 = std::min(im.height - 1, clampi(std::ceil(y_hi)) - im.y0 + m);
-  if (gx1 - gx0 < 2 * m + 8 || gy1 - gy0 < 2 * m + 8) return out;
+  cv::Rect rect;
+  if (!crop_rect(im, x_lo, y_lo, x_hi, y_hi, m, 8, rect)) return out;
   const cv::Mat whole(im.height, im.width, CV_32F, const_cast<float*>(im.v.data()));
-  cv::Mat cur = whole(cv::Rect(gx0, gy0, gx1 - gx0 + 1, gy1 - gy0 + 1)).clone();
+  cv::Mat cur = whole(rect).clone();
   const double pre = std::sqrt(kAntiAlias * kAntiAlias - 1);
   for (int l = 0; l < levels; ++l) {
     cv::Mat smooth, down;
@@ -183,7 +188,7 @@ ScaledWindow blurred_crop_scaled(const GreyWindow& im, double x_lo, double y_lo,
     for (int x = 0; x < out.window.width; ++x)
       out.window.v[static_cast<size_t>(y) * out.window.width + x] = blurred.at<float>(ky0 + y, kx0 + x);
   out.factor = f;
-  out.origin = Vec2d(im.x0 + gx0 + kx0 * f, im.y0 + gy0 + ky0 * f);
+  out.origin = Vec2d(im.x0 + rect.x + kx0 * f, im.y0 + rect.y + ky0 * f);
   return out;
 }
 
