@@ -108,7 +108,7 @@ void check_albedo_spec(const AlbedoSpec& s, int dims) {
     char limit[32];
     std::snprintf(limit, sizeof limit, "%.3f", 1.0 - std::pow(1.0 - full_class_cover(dims), classes));
     bad("pebble_cover", std::string("at most ") + limit + " with " + std::to_string(classes) +
-                            " pebble classes (a wider pebble_min_m .. pebble_max_m has more classes)");
+                            " pebble classes (a wider range of pebble diameters has more classes)");
   }
   if (!(s.pebble_contrast >= 0 && s.pebble_contrast <= 1)) bad("pebble_contrast", "in [0, 1]");
   if (!(s.pebble_bright_fraction >= 0 && s.pebble_bright_fraction <= 1)) bad("pebble_bright_fraction", "in [0, 1]");

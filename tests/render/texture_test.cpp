@@ -97,8 +97,8 @@ RenderOptions auto_exposed() {
 }
 
 // The measure: 31 × 31 windows of natural ground in the default scene. Before the
-// procedural albedo and auto-exposure their standard deviation was 2.2-2.5 DN at a mean of 40 DN,
-// 2.8-3.3 times the sensor noise (docs/render.md, "Texture"); real Mars ground shows several times
+// procedural albedo and auto-exposure their standard deviation was 2.2-2.6 DN at a mean of 40 DN,
+// 2.8-3.4 times the sensor noise (docs/render.md, "Texture"); real Mars ground shows several times
 // that. The bound: the median window's standard deviation is at least kMinContrastOverNoise times
 // the noise the sensor model alone gives at that window's mean (shot, read and quantisation
 // noise), in each of the three views: the Hazcam's near ground (0.8-1.5 m), the Navcam's at
