@@ -18,10 +18,6 @@ struct HandoffArgs {
   uint64_t seed = 1;
 };
 
-std::optional<std::filesystem::path> opt_path(const std::string& s) {
-  return s.empty() ? std::nullopt : std::optional<std::filesystem::path>(s);
-}
-
 }  // namespace
 
 void register_handoff(CLI::App& app, std::function<int()>& run) {
@@ -52,11 +48,10 @@ void register_handoff(CLI::App& app, std::function<int()>& run) {
     run = [args] {
       harness::HandoffRunRequest q;
       q.dataset = args->dataset;
-      q.scene = opt_path(args->scene);
-      q.cal = opt_path(args->cal);
+      q.scene = optional_path(args->scene);
+      q.cal = optional_path(args->cal);
       q.methods = harness::parse_handoff_methods(args->method);
       q.perturb = args->perturb;
-      if (q.perturb != "none" && q.perturb != "paper") throw InputError("--perturb", 0, "", "'" + q.perturb + "' is not none or paper");
       q.timing = args->timing == "on";
       q.out = args->out;
       q.progress = true;
@@ -132,10 +127,10 @@ void register_handoff(CLI::App& app, std::function<int()>& run) {
   e->callback([&run, args] {
     run = [args] {
       harness::HandoffExperimentRequest q;
-      q.scene = opt_path(args->scene);
+      q.scene = optional_path(args->scene);
       q.from = args->from;
       q.to = args->to;
-      q.cal = opt_path(args->cal);
+      q.cal = optional_path(args->cal);
       q.trials = args->trials;
       q.seed = args->seed;
       q.noise = args->noise == "default";

@@ -19,10 +19,6 @@ struct ExperimentArgs {
   harness::PointingExperimentRequest req;
 };
 
-std::optional<std::filesystem::path> optional_path(const std::string& s) {
-  return s.empty() ? std::nullopt : std::optional<std::filesystem::path>(s);
-}
-
 }  // namespace
 
 void register_point(CLI::App& app, std::function<int()>& run) {

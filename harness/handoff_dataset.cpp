@@ -240,7 +240,6 @@ HandoffTargets choose_handoff_targets(const render::World& world, const scenes::
       p = seen->xyz;
     } else if (clicks == Clicks::detected) {
       // The blob's size in pixels: the tape's diameter at its range.
-      const double range = (tapes[k].xyz - L.model.c()).norm();
       const auto px_per_m = [&](const CameraModel& m, const Vec3d& x) {
         const auto a = camera::project(m, x), b = camera::project(m, x + 0.01 * (x - m.c()).cross(Vec3d::UnitZ()).normalized());
         return a && b ? (*b - *a).norm() / 0.01 : 0.0;
@@ -248,7 +247,7 @@ HandoffTargets choose_handoff_targets(const render::World& world, const scenes::
       const double rl = 1.5 * brick->tape_diameter * px_per_m(L.model, tapes[k].xyz) + 4;
       const double rr = 1.5 * brick->tape_diameter * px_per_m(R.model, tapes[k].xyz) + 4;
       const auto dl = d::tape_centroid(*L.frame, left, rl), dr = d::tape_centroid(*R.frame, right, rr);
-      if (!dl || !dr || range <= 0) continue;
+      if (!dl || !dr) continue;
       left = *dl;
       right = *dr;
       const auto seen = d::seen_along(world, L.model, left);

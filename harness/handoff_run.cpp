@@ -59,9 +59,13 @@ std::vector<std::string> parse_handoff_methods(const std::string& spec) {
   return out;
 }
 
+void check_perturb(const std::string& perturb) {
+  if (perturb != "none" && perturb != "paper") throw InputError("--perturb", 0, "", "'" + perturb + "' is not none or paper");
+}
+
 rover::Rig perturb_rig(const rover::Rig& rig, const std::string& next_pair, const std::string& perturb) {
+  check_perturb(perturb);
   if (perturb == "none") return rig;
-  if (perturb != "paper") throw InputError("--perturb", 0, "", "'" + perturb + "' is not none or paper");
   // The paper (section V) measured geometric handoff biases of about 1.5 px (Pancam→Navcam) and
   // 2 px (Navcam→Hazcam), traced to reference-frame discrepancies between the calibrations. The
   // next pair is turned as a whole about its left camera's centre, in its mount frame, by a
@@ -413,7 +417,6 @@ json bench_handoff(const HandoffBenchRequest& req) {
   rr.dataset = dataset;
   rr.methods = {"geometric", "ncc-warped", "ncc", "ecc"};
   std::map<std::string, std::map<std::string, double>> best;  // method -> row key -> min µs
-  std::map<std::string, double> stereo;                       // per target order -> min ms
   std::vector<double> stereo_best;
   for (int k = 0; k < req.repeats; ++k) {
     const d::RunResult r = d::run_methods(rr);
@@ -478,7 +481,7 @@ json run_handoff_experiment(const HandoffExperimentRequest& req) {
   if (plan_name != "handoff-pancam-navcam" && plan_name != "handoff-navcam-hazcam")
     throw InputError("--from", 0, "", "the handoffs are --from pancam --to navcam and --from navcam --to hazcam");
   parse_clicks(req.clicks);
-  if (req.perturb != "none" && req.perturb != "paper") throw InputError("--perturb", 0, "", "'" + req.perturb + "' is not none or paper");
+  check_perturb(req.perturb);
   if (fs::exists(req.out) && !fs::is_directory(req.out)) throw InputError("--out", 0, "", req.out.string() + " is not a folder");
   const scenes::Scene scene = load_scene_or_default(req.scene);
   std::string plan = plan_name;

@@ -24,6 +24,8 @@ std::vector<std::string> parse_handoff_methods(const std::string& spec);
 // (--perturb paper): the pair turned about its left camera's centre, as a reference-frame
 // discrepancy between calibrations would. none or paper; InputError naming --perturb otherwise.
 rover::Rig perturb_rig(const rover::Rig& rig, const std::string& next_pair, const std::string& perturb);
+// Throws that InputError for a --perturb that is neither none nor paper.
+void check_perturb(const std::string& perturb);
 
 struct HandoffRunRequest {
   std::filesystem::path dataset;

@@ -53,6 +53,15 @@ double distance_to_polyline(const Vec2d& p, const std::vector<Vec2d>& line) {
   return best;
 }
 
+// The bounding box of a non-empty polyline.
+void band_box(const std::vector<Vec2d>& band, Vec2d& lo, Vec2d& hi) {
+  lo = hi = band.front();
+  for (const Vec2d& p : band) {
+    lo = lo.cwiseMin(p);
+    hi = hi.cwiseMax(p);
+  }
+}
+
 // The pixels of `im` covering image pixels [x_lo, x_hi] × [y_lo, y_hi] plus `margin` on each
 // side, clipped to the window, in window coordinates; none when the box is not finite or what is
 // left is under 2·margin + min_inner pixels wide.
@@ -213,17 +222,12 @@ Peak ncc_search(const Template& t, const GreyWindow& dst, const std::vector<Vec2
   double bx0 = dst.x0 + margin, by0 = dst.y0 + margin;
   double bx1 = dst.x0 + dst.width - 1 - margin, by1 = dst.y0 + dst.height - 1 - margin;
   if (!band.empty()) {
-    double lx = std::numeric_limits<double>::infinity(), ly = lx, hx = -lx, hy = -lx;
-    for (const Vec2d& p : band) {
-      lx = std::min(lx, p.x());
-      ly = std::min(ly, p.y());
-      hx = std::max(hx, p.x());
-      hy = std::max(hy, p.y());
-    }
-    bx0 = std::max(bx0, lx - band_px);
-    by0 = std::max(by0, ly - band_px);
-    bx1 = std::min(bx1, hx + band_px);
-    by1 = std::min(by1, hy + band_px);
+    Vec2d lo, hi;
+    band_box(band, lo, hi);
+    bx0 = std::max(bx0, lo.x() - band_px);
+    by0 = std::max(by0, lo.y() - band_px);
+    bx1 = std::min(bx1, hi.x() + band_px);
+    by1 = std::min(by1, hi.y() + band_px);
   }
   if (!(bx0 <= bx1 && by0 <= by1)) {
     res.reason = "the search region is outside the image";
@@ -524,18 +528,13 @@ MatchResult match_patch(const GreyWindow& src_in, const Vec2d& src_pixel, const 
                          opt.blur_sigma);
     double lx = dst_in.x0, ly = dst_in.y0, hx = dst_in.x0 + dst_in.width - 1, hy = dst_in.y0 + dst_in.height - 1;
     if (!band.empty()) {
-      double bx = std::numeric_limits<double>::infinity(), by = bx, ex = -bx, ey = -bx;
-      for (const Vec2d& p : band) {
-        bx = std::min(bx, p.x());
-        by = std::min(by, p.y());
-        ex = std::max(ex, p.x());
-        ey = std::max(ey, p.y());
-      }
+      Vec2d blo, bhi;
+      band_box(band, blo, bhi);
       const double rd = band_px + 1.5 * h * std::max(1.0, predicted.norm()) + opt.max_refine_px + 8;
-      lx = std::max(lx, bx - rd);
-      ly = std::max(ly, by - rd);
-      hx = std::min(hx, ex + rd);
-      hy = std::min(hy, ey + rd);
+      lx = std::max(lx, blo.x() - rd);
+      ly = std::max(ly, blo.y() - rd);
+      hx = std::min(hx, bhi.x() + rd);
+      hy = std::min(hy, bhi.y() + rd);
     }
     dst_b = blurred_crop(dst_in, lx, ly, hx, hy, opt.blur_sigma);
     if (src_b.v.empty() || dst_b.v.empty()) {

@@ -133,10 +133,9 @@ TEST_F(HandoffBench, GeometricWithTheTrueRigIsExact) {
 
 // The warped-template refinement from exact predictions, on noise-free images: its floor. Over
 // the results it calls ok, the median stays under 0.3 px and the maximum under 1 px (measured on
-// this 4-spp set: median 0.08 / 0.15 px, max 0.13 / 0.25 px, left / right; on the full
-// handoff-pancam-navcam plan at 16 spp: median 0.05 / 0.11 px. The floor is the template's
-// resampling from the 2.7x finer Pancam and SGBM's disparity noise); and no result off by more
-// than 5 px is called ok.
+// this 4-spp set: median 0.067 / 0.073 px, max 0.23 / 0.21 px, left / right. The floor is the
+// template's resampling from the 2.7x finer Pancam and SGBM's disparity noise); and no result off
+// by more than 5 px is called ok.
 TEST_F(HandoffBench, WarpedRefinementLandsWithinItsFloor) {
   const auto rep = run_and_score({"ncc-warped"}, "warped");
   for (const char* cam : {"navcam_left", "navcam_right"}) {
