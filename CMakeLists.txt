@@ -137,7 +137,9 @@ target_include_directories(mastsim_match SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 # (calib3d) and findTransformECC (video).
 find_package(OpenCV REQUIRED COMPONENTS core imgproc calib3d video)
 mastsim_library(handoff DEPS mastsim_match mastsim_pointing mastsim_io opencv_calib3d opencv_video)
-mastsim_library(harness DEPS mastsim_render mastsim_calib mastsim_pointing mastsim_match mastsim_handoff mastsim_camera
+# Visual target tracking: a solver (images, models, the rover's motion estimate; never the renderer).
+mastsim_library(tracking DEPS mastsim_match mastsim_pointing mastsim_handoff)
+mastsim_library(harness DEPS mastsim_render mastsim_calib mastsim_pointing mastsim_match mastsim_handoff mastsim_tracking mastsim_camera
   nlohmann_json::nlohmann_json)
 
 file(GLOB cli_sources CONFIGURE_DEPENDS "${PROJECT_SOURCE_DIR}/cli/*.cpp")

@@ -10,6 +10,7 @@ void register_commands(CLI::App& app, std::function<int()>& run) {
   register_point(app, run);
   register_handoff(app, run);
   register_calibrate(app, run);
+  register_approach(app, run);
 }
 
 }  // namespace mastsim::cli

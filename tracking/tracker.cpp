@@ -1,0 +1,255 @@
+#include "tracking/tracker.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+
+#include "camera/move.hpp"
+
+namespace mastsim::tracking {
+
+std::string status_name(Status s) {
+  switch (s) {
+    case Status::ok: return "ok";
+    case Status::degraded: return "degraded";
+    case Status::lost: return "lost";
+  }
+  return "lost";
+}
+
+namespace tracker_detail {
+
+std::string fmt(const char* f, double v) {
+  char b[64];
+  std::snprintf(b, sizeof b, f, v);
+  return b;
+}
+
+// The point where the ray of `pixel` in `model` meets the plane through `x` with normal `n`.
+std::optional<Vec3d> on_plane(const CameraModel& model, const Vec2d& pixel, const Vec3d& x, const Vec3d& n) {
+  const auto ray = camera::unproject(model, pixel);
+  if (!ray) return std::nullopt;
+  const double den = ray->direction.dot(n);
+  if (!(std::abs(den) > 1e-9)) return std::nullopt;
+  const double t = (x - ray->origin).dot(n) / den;
+  if (!(t > 0)) return std::nullopt;
+  return ray->origin + t * ray->direction;
+}
+
+// The warp that transfers offsets around `pixel` of `from` to `to` through the plane (x, n), and
+// the image of x in `to`; none when any sample leaves either camera.
+std::optional<Eigen::Matrix2d> plane_warp(const CameraModel& from, const Vec2d& pixel, const Vec3d& x, const Vec3d& n,
+                                          const CameraModel& to, const Rigid3& to_from_from) {
+  constexpr double h = 2;  // px: the template's scale, far above rounding, small against its curvature
+  Eigen::Matrix2d w;
+  for (int k = 0; k < 2; ++k) {
+    Vec2d d(0, 0);
+    d[k] = h;
+    const auto a = on_plane(from, pixel + d, x, n), b = on_plane(from, pixel - d, x, n);
+    if (!a || !b) return std::nullopt;
+    const auto qa = camera::project(to, to_from_from * *a), qb = camera::project(to, to_from_from * *b);
+    if (!qa || !qb) return std::nullopt;
+    w.col(k) = (*qa - *qb) / (2 * h);
+  }
+  if (!w.allFinite() || !(std::abs(w.determinant()) > 1e-6)) return std::nullopt;
+  return w;
+}
+
+Track from_match(const match::MatchResult& m, const Vec2d& predicted, const TrackOptions& o) {
+  Track t;
+  t.pixel = predicted;
+  t.peak_ncc = m.peak.score;
+  t.second_ratio = m.peak.score > 0 && m.peak.second > 0 ? m.peak.second / m.peak.score : 0;
+  t.sharpness = m.peak.sharpness;
+  if (!m.ok) {
+    t.status = Status::lost;
+    t.reason = m.reason.empty() ? "no match" : m.reason;
+    return t;
+  }
+  if (m.peak.on_border) {
+    // The best correlation is on the edge of the searched region: the target may lie outside it.
+    t.status = Status::lost;
+    t.reason = "the correlation peak is on the edge of the search region";
+    return t;
+  }
+  t.pixel = m.pixel;
+  t.ncc = m.refined_ncc;
+  t.moved_px = (m.pixel - predicted).norm();
+  t.status = Status::ok;
+  if (t.ncc < o.min_ok_ncc) {
+    t.status = Status::degraded;
+    t.reason = "refined NCC " + fmt("%.3f", t.ncc) + " below " + fmt("%.2f", o.min_ok_ncc);
+  } else if (t.second_ratio > o.max_second_ratio) {
+    t.status = Status::degraded;
+    t.reason = "ambiguous: a second peak at " + fmt("%.2f", t.second_ratio) + " of the first";
+  } else if (t.sharpness < o.min_sharpness) {
+    t.status = Status::degraded;
+    t.reason = "flat correlation peak (" + fmt("%.3f", t.sharpness) + ")";
+  }
+  return t;
+}
+
+}  // namespace tracker_detail
+
+Prediction predict(const CameraModel& prev, const Vec2d& prev_pixel, const Vec3d& target_prev, const CameraModel& next,
+                   const Rigid3& next_from_prev) {
+  namespace d = tracker_detail;
+  Prediction p;
+  if (!target_prev.allFinite() || !prev_pixel.allFinite()) {
+    p.reason = "the target estimate is not finite";
+    return p;
+  }
+  const Vec3d x_next = next_from_prev * target_prev;
+  const auto q = camera::project(next, x_next);
+  if (!q || !q->allFinite()) {
+    p.reason = "the predicted target has no image in the new view (behind the camera)";
+    return p;
+  }
+  const Vec3d n = (target_prev - prev.c()).normalized();
+  const auto w = d::plane_warp(prev, prev_pixel, target_prev, n, next, next_from_prev);
+  if (!w) {
+    p.reason = "the plane around the target leaves a camera";
+    return p;
+  }
+  p.ok = true;
+  p.pixel = *q;
+  p.warp = *w;
+  return p;
+}
+
+Track track(const GreyWindow& prev_image, const Vec2d& prev_pixel, const GreyWindow& next_image, const Prediction& prediction,
+            const TrackOptions& options) {
+  if (!prediction.ok) {
+    Track t;
+    t.reason = prediction.reason;
+    return t;
+  }
+  const match::MatchResult m =
+      match::match_patch(prev_image, prev_pixel, next_image, prediction.warp, {prediction.pixel}, options.search_px, options.match);
+  return tracker_detail::from_match(m, prediction.pixel, options);
+}
+
+PairTrack track_pair(const PairView& prev, const Vec3d& target_prev, const PairView& next, const Rigid3& next_from_prev,
+                     const TrackOptions& options) {
+  PairTrack r;
+  const Prediction pl = predict(prev.left_model, prev.left_pixel, target_prev, next.left_model, next_from_prev);
+  const Prediction pr = predict(prev.right_model, prev.right_pixel, target_prev, next.right_model, next_from_prev);
+  r.left = track(*prev.left, prev.left_pixel, *next.left, pl, options);
+  r.right = track(*prev.right, prev.right_pixel, *next.right, pr, options);
+  if (r.left.status == Status::lost || r.right.status == Status::lost) {
+    r.status = Status::lost;
+    r.reason = r.left.status == Status::lost ? "left: " + r.left.reason : "right: " + r.right.reason;
+    return r;
+  }
+  r.point = handoff::triangulate_optimal(next.left_model, next.right_model, r.left.pixel, r.right.pixel);
+  if (!r.point.ok) {
+    r.status = Status::lost;
+    r.reason = "triangulation: " + r.point.reason;
+    return r;
+  }
+  r.status = Status::ok;
+  if (r.left.status == Status::degraded || r.right.status == Status::degraded) {
+    r.status = Status::degraded;
+    r.reason = r.left.status == Status::degraded ? "left: " + r.left.reason : "right: " + r.right.reason;
+  } else if (r.point.rms_px > kMaxPairRmsPx) {
+    r.status = Status::degraded;
+    r.reason = "the pair's rays miss each other: " + tracker_detail::fmt("%.2f", r.point.rms_px) + " px rms";
+  }
+  return r;
+}
+
+PairTrack track_pair_warped(const PairView& prev, const Vec3d& target_prev, const PairView& next, const Rigid3& next_from_prev,
+                            const TrackOptions& options, double* stereo_ms) {
+  PairTrack r;
+  const Vec3d x_next = next_from_prev * target_prev;
+  handoff::RefineOptions ro;
+  ro.half = options.match.half;
+  ro.search_px = options.search_px;
+  ro.blur_sigma = options.match.blur_sigma;
+  const auto t0 = std::chrono::steady_clock::now();
+  const handoff::StereoPatch stereo(next.left_model, next.right_model, *next.left, *next.right, x_next,
+                                    ro.half + static_cast<int>(std::ceil(ro.search_px)) + 4);
+  if (stereo_ms) *stereo_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  Track* out[2] = {&r.left, &r.right};
+  for (int s = 0; s < 2; ++s) {
+    const CameraModel& pm = s == 0 ? prev.left_model : prev.right_model;
+    const CameraModel& nm = s == 0 ? next.left_model : next.right_model;
+    const GreyWindow& pi = s == 0 ? *prev.left : *prev.right;
+    const GreyWindow& ni = s == 0 ? *next.left : *next.right;
+    const Vec2d pp = s == 0 ? prev.left_pixel : prev.right_pixel;
+    const Prediction pred = predict(pm, pp, target_prev, nm, next_from_prev);
+    // The affine tracker: the fallback, and the check that the warped result is the same target.
+    const Track affine = track(pi, pp, ni, pred, options);
+    Track& t = *out[s];
+    t = affine;
+    if (!pred.ok || !stereo.ok()) {
+      if (t.status == Status::ok) {
+        t.status = Status::degraded;
+        t.reason = !pred.ok ? pred.reason : "no stereo: " + stereo.reason() + " (affine template)";
+      }
+      continue;
+    }
+    const handoff::Source src{&pi, camera::move_model(pm, next_from_prev), pp};
+    const handoff::Refined w = handoff::refine_warped(src, nm, ni, pred.pixel,
+                                                      [&](const Vec2d&, const camera::Ray& ray) { return stereo.point(s, ray); }, ro);
+    if (!w.ok()) {
+      if (t.status == Status::ok) {
+        t.status = Status::degraded;
+        t.reason = "warped template: " + w.status + (w.detail.empty() ? "" : " (" + w.detail + ")") + "; affine template kept";
+      }
+      continue;
+    }
+    t.pixel = w.pixel;
+    t.ncc = w.evidence.score;
+    t.peak_ncc = w.evidence.peak_score;
+    t.second_ratio = w.evidence.second_ratio;
+    t.sharpness = w.evidence.sharpness;
+    t.moved_px = (w.pixel - pred.pixel).norm();
+    t.status = Status::ok;
+    t.reason.clear();
+  }
+  if (r.left.status == Status::lost || r.right.status == Status::lost) {
+    r.status = Status::lost;
+    r.reason = r.left.status == Status::lost ? "left: " + r.left.reason : "right: " + r.right.reason;
+    return r;
+  }
+  r.point = handoff::triangulate_optimal(next.left_model, next.right_model, r.left.pixel, r.right.pixel);
+  if (!r.point.ok) {
+    r.status = Status::lost;
+    r.reason = "triangulation: " + r.point.reason;
+    return r;
+  }
+  r.status = Status::ok;
+  if (r.left.status == Status::degraded || r.right.status == Status::degraded) {
+    r.status = Status::degraded;
+    r.reason = r.left.status == Status::degraded ? "left: " + r.left.reason : "right: " + r.right.reason;
+  } else if (r.point.rms_px > kMaxPairRmsPx) {
+    r.status = Status::degraded;
+    r.reason = "the pair's rays miss each other: " + tracker_detail::fmt("%.2f", r.point.rms_px) + " px rms";
+  }
+  return r;
+}
+
+Track stereo_match(const GreyWindow& left_image, const CameraModel& left_model, const Vec2d& left_pixel,
+                   const GreyWindow& right_image, const CameraModel& right_model, const Vec2d& right_guess,
+                   double range_guess, double search_px, const TrackOptions& options) {
+  namespace d = tracker_detail;
+  Track t;
+  t.pixel = right_guess;
+  const auto ray = camera::unproject(left_model, left_pixel);
+  if (!ray || !(range_guess > 0)) {
+    t.reason = !ray ? "the left pixel has no ray" : "the range guess is not positive";
+    return t;
+  }
+  const Vec3d x = ray->origin + range_guess * ray->direction;
+  const auto w = d::plane_warp(left_model, left_pixel, x, ray->direction, right_model, Rigid3::identity());
+  if (!w) {
+    t.reason = "the plane around the target leaves a camera";
+    return t;
+  }
+  const match::MatchResult m =
+      match::match_patch(left_image, left_pixel, right_image, *w, {right_guess}, search_px, options.match);
+  return d::from_match(m, right_guess, options);
+}
+
+}  // namespace mastsim::tracking

@@ -1,0 +1,127 @@
+#pragma once
+// 2-D/3-D visual target tracking (the paper's section II; docs/approach.md): a target seen in a
+// stereo pair is followed from one rover position to the next, of the kind MER's visual target
+// tracker flew (Kim et al., AIAA 2005): the template is the neighbourhood of the target in the
+// previous image, warped by the motion the rover believes it made (its pose estimate) and the
+// target's depth, found by NCC around the predicted pixel, then refined to sub-pixel by
+// Lucas-Kanade (translation and the 2×2 affine part; the shared matcher, match/). Every step gets
+// a status with its evidence: ok, degraded (a weak or ambiguous correlation, or a pair whose rays
+// do not meet), or lost (no correlation peak, or none inside the search region). A lost track is
+// never reported as a position.
+//
+// This layer reads images, camera models (rover frame, at the joints of their step), and the
+// rover's own motion estimate; never the renderer or the scenes.
+#include <optional>
+#include <string>
+
+#include <Eigen/Core>
+
+#include "camera/camera_model.hpp"
+#include "geometry/rigid.hpp"
+#include "handoff/handoff.hpp"
+#include "match/match.hpp"
+
+namespace mastsim::tracking {
+
+using camera::CameraModel;
+using camera::Vec2d;
+using geometry::Rigid3;
+using Vec3d = Eigen::Vector3d;
+using match::GreyWindow;
+
+enum class Status { ok, degraded, lost };
+std::string status_name(Status s);  // "ok", "degraded", "lost"
+
+// Where the target should appear in the new view, and the local affine map from offsets in the
+// previous image to offsets in the new one.
+struct Prediction {
+  bool ok = false;
+  Vec2d pixel{0, 0};
+  Eigen::Matrix2d warp = Eigen::Matrix2d::Identity();
+  std::string reason;  // when !ok
+};
+
+// The target at `prev_pixel` of the previous view (model `prev`, previous rover frame), whose 3-D
+// point is estimated at `target_prev` (previous rover frame), predicted in the new view (model
+// `next`, new rover frame) through `next_from_prev`, the motion the rover believes it made. The
+// surface around the target is taken as a plane facing the previous camera (the scaled and
+// rotated template VTT used); the warp is the derivative of that plane's transfer at the target
+// (central differences of ±2 px). Not ok when the target or the plane falls behind either camera.
+Prediction predict(const CameraModel& prev, const Vec2d& prev_pixel, const Vec3d& target_prev, const CameraModel& next,
+                   const Rigid3& next_from_prev);
+
+struct TrackOptions {
+  match::MatchOptions match = [] {
+    match::MatchOptions m;
+    m.half = 15;         // 31 × 31 template
+    m.min_ncc = 0.5;     // below: lost
+    m.max_refine_px = 3;
+    m.blur_sigma = 1.0;
+    return m;
+  }();
+  double search_px = 16;           // the NCC search radius around the prediction
+  double min_ok_ncc = 0.85;        // refined NCC below this: degraded
+  double max_second_ratio = 0.92;  // a second NCC peak this close to the first: degraded
+  double min_sharpness = 0.02;     // a flatter peak: degraded
+};
+
+// One camera's step.
+struct Track {
+  Status status = Status::lost;
+  Vec2d pixel{0, 0};  // the refined position (the prediction when lost)
+  double ncc = 0;           // the refined patch's NCC
+  double peak_ncc = 0;      // the coarse search's peak
+  double second_ratio = 0;  // second peak / peak
+  double sharpness = 0;
+  double moved_px = 0;      // |pixel - predicted|
+  std::string reason;       // why it is not ok
+};
+
+// Finds the neighbourhood of `prev_pixel` in `prev_image` in `next_image`, within
+// options.search_px of the prediction, with the predicted warp.
+Track track(const GreyWindow& prev_image, const Vec2d& prev_pixel, const GreyWindow& next_image, const Prediction& prediction,
+            const TrackOptions& options = {});
+
+// A stereo pair's step: both cameras tracked, then the target re-triangulated (reprojection-
+// optimal, handoff::triangulate_optimal). The pair is degraded when either side is, or when the
+// rays miss each other by more than max_pair_rms_px (rms reprojection residual); lost when
+// either side is lost or the triangulation fails.
+struct PairTrack {
+  Status status = Status::lost;
+  Track left, right;
+  handoff::Triangulation point;  // rover frame of the new view
+  std::string reason;
+};
+inline constexpr double kMaxPairRmsPx = 1.0;
+
+struct PairView {
+  const GreyWindow* left = nullptr;
+  const GreyWindow* right = nullptr;
+  CameraModel left_model, right_model;  // rover frame of the view's step
+  Vec2d left_pixel{0, 0}, right_pixel{0, 0};  // the target (previous view only)
+};
+
+PairTrack track_pair(const PairView& prev, const Vec3d& target_prev, const PairView& next, const Rigid3& next_from_prev,
+                     const TrackOptions& options = {});
+
+// The same with the paper's warped template from step to step (docs/approach.md): the new pair's
+// dense stereo (handoff::StereoPatch, SGBM) around the predicted target gives the surface that
+// each new template pixel sees (a robust plane plus quadratic fit); the previous view's
+// neighbourhood, taken into the new rover frame by the believed motion, is resampled through it
+// into the new camera's geometry, found by NCC within search_px and refined
+// (handoff::refine_warped). An affine template assumes the patch is planar, and the centre of its
+// fit drifts where the surface curves (a rock's does at the template's scale: measured 1 px at
+// 6 m and 4 px at 1 m after a Pancam-Navcam-Hazcam approach). Where the warped refinement does
+// not vouch for itself (no stereo, an occluding edge, a weak score), the affine tracker's result
+// is taken and the side is at best degraded. `stereo_ms`, when given, receives the stereo's time.
+PairTrack track_pair_warped(const PairView& prev, const Vec3d& target_prev, const PairView& next, const Rigid3& next_from_prev,
+                            const TrackOptions& options = {}, double* stereo_ms = nullptr);
+
+// The target's right-image point from its left-image point: the left patch matched into the right
+// image within `search_px` of `right_guess` (e.g. a person's click), with the warp of a plane
+// facing the left camera at `range_guess` metres along the left pixel's ray. Statuses as track().
+Track stereo_match(const GreyWindow& left_image, const CameraModel& left_model, const Vec2d& left_pixel,
+                   const GreyWindow& right_image, const CameraModel& right_model, const Vec2d& right_guess,
+                   double range_guess, double search_px, const TrackOptions& options = {});
+
+}  // namespace mastsim::tracking
