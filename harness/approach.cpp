@@ -1137,8 +1137,9 @@ json run_approach(const ApproachRequest& req) {
       } catch (const InputError&) {
       }
     }
-    if (req.progress) std::fprintf(stderr, tty ? "\rapproach: trial %d/%d" : "approach: trial %d/%d\n", t + 1, req.trials);
     const json result = sim.run_trial(t);
+    // After the trial: a bad target is refused by the first one with nothing printed before.
+    if (req.progress) std::fprintf(stderr, tty ? "\rapproach: trial %d/%d done" : "approach: trial %d/%d done\n", t + 1, req.trials);
     if (!folder_made) {
       fs::create_directories(req.out / "trials");
       write_file_atomic(req.out / "campaign.json", campaign.dump(1) + "\n");

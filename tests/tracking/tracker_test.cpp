@@ -1,0 +1,129 @@
+// The visual tracker against analytic geometry and rendered truth: the predicted warp of a
+// fronto-parallel plane under pure approach is the exact scale, a rendered terrain point is
+// followed to a fraction of a pixel over a 1 m step, and a search region that misses the target
+// is reported lost, never as a position.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "camera/move.hpp"
+#include "harness/handoff_dataset.hpp"
+#include "render/renderer.hpp"
+#include "render/world.hpp"
+#include "rover/rig.hpp"
+#include "scenes/scene.hpp"
+#include "tracking/tracker.hpp"
+
+namespace mastsim::tracking {
+namespace {
+
+camera::CameraModel ideal_camera() {
+  rover::CameraSpec s;
+  s.name = "ideal";
+  s.imperfect = false;
+  s.distortion_px = 0;
+  return rover::make_camera_model(s);
+}
+
+// Moving straight towards a plane facing the camera scales the image about the principal point by
+// Z / (Z - d), exactly (a pinhole with no distortion). The warp comes from central differences of
+// a transfer that is linear here: exact to rounding, 1e-9.
+TEST(Predict, ApproachingAFrontoParallelPlaneScalesByTheRangeRatio) {
+  const camera::CameraModel cam = ideal_camera();
+  const Vec2d c((cam.width - 1) / 2.0, (cam.height - 1) / 2.0);
+  const auto ray = camera::unproject(cam, c);
+  ASSERT_TRUE(ray);
+  const double Z = 8, d = 1.5;
+  const Vec3d target = ray->origin + Z * ray->direction;
+  // The camera moved forward by d along its axis: points move back by d in the new frame.
+  const Rigid3 next_from_prev = Rigid3::from_translation(-d * ray->direction);
+  const Prediction p = predict(cam, c, target, cam, next_from_prev);
+  ASSERT_TRUE(p.ok) << p.reason;
+  EXPECT_NEAR((p.pixel - c).norm(), 0, 1e-9);
+  const double scale = Z / (Z - d);
+  EXPECT_NEAR(p.warp(0, 0), scale, 1e-9);
+  EXPECT_NEAR(p.warp(1, 1), scale, 1e-9);
+  EXPECT_NEAR(p.warp(0, 1), 0, 1e-9);
+  EXPECT_NEAR(p.warp(1, 0), 0, 1e-9);
+}
+
+TEST(Predict, ATargetBehindTheNewViewIsNotPredicted) {
+  const camera::CameraModel cam = ideal_camera();
+  const Vec2d c((cam.width - 1) / 2.0, (cam.height - 1) / 2.0);
+  const auto ray = camera::unproject(cam, c);
+  const Vec3d target = ray->origin + 3 * ray->direction;
+  const Prediction p = predict(cam, c, target, cam, Rigid3::from_translation(-5 * ray->direction));
+  EXPECT_FALSE(p.ok);
+  EXPECT_FALSE(p.reason.empty());
+}
+
+// Two noiseless renders of the default scene's terrain through the Navcam, the rover 1 m closer
+// in the second; a ground point 5 m ahead is tracked from the first to the second with the
+// rover's exact motion. Bound 0.1 px: the matcher's floor on this texture is ~0.02 px (the
+// handoff benchmark's oracle figures); the terrain is a plane at the template's scale.
+struct TerrainViews : ::testing::Test {
+  scenes::Scene scene = scenes::default_scene();
+  render::RenderOptions opt = [] {
+    render::RenderOptions o;
+    o.spp = 4;
+    o.sensor.noise = false;
+    o.threads = 0;
+    return o;
+  }();
+
+  match::GreyWindow render_at(const scenes::Scene& s, const camera::CameraModel& site_model, const Vec2d& at) {
+    render::World world(s, site_model.c());
+    const int w = 200, h = 200;
+    const int x0 = static_cast<int>(std::lround(at.x())) - w / 2, y0 = static_cast<int>(std::lround(at.y())) - h / 2;
+    const render::Frame f = render::render_frame(world, camera::subframe(site_model, x0, y0, w, h), opt);
+    match::GreyWindow g;
+    g.x0 = x0;
+    g.y0 = y0;
+    g.width = w;
+    g.height = h;
+    g.v.assign(f.image.dn.begin(), f.image.dn.end());
+    return g;
+  }
+};
+
+TEST_F(TerrainViews, AGroundPointIsFollowedOverAOneMetreStep) {
+  const double pan = 0.25, tilt = -0.35;
+  // A ground point 5 m ahead, 1.3 m right (clear of the bricks and boards).
+  const Vec3d ground(5.0, 1.3, scene.ground_z(5.0, 1.3));
+  scenes::Scene s1 = scene, s2 = scene;
+  s2.rover.site_from_rover = Rigid3::from_translation(Vec3d(1.0, 0, 0)) * scene.rover.site_from_rover;
+  const rover::Rig& rig = scene.rover.rig;
+  const camera::CameraModel m1 = rig.model_in_rover(rig.camera("navcam_left"), pan, tilt);
+  const camera::CameraModel m2 = rig.model_in_rover(rig.camera("navcam_left"), pan, tilt);
+  const Vec3d x1 = s1.rover.site_from_rover.inverse() * ground, x2 = s2.rover.site_from_rover.inverse() * ground;
+  const auto q1 = camera::project(m1, x1), q2 = camera::project(m2, x2);
+  ASSERT_TRUE(q1 && q2);
+  const match::GreyWindow w1 = render_at(s1, camera::move_model(m1, s1.rover.site_from_rover), *q1);
+  const match::GreyWindow w2 = render_at(s2, camera::move_model(m2, s2.rover.site_from_rover), *q2);
+  const Rigid3 next_from_prev = s2.rover.site_from_rover.inverse() * s1.rover.site_from_rover;
+  const Prediction p = predict(m1, *q1, x1, m2, next_from_prev);
+  ASSERT_TRUE(p.ok) << p.reason;
+  // The prediction is exact (exact motion and depth); the tracker must still find it in the image.
+  EXPECT_NEAR((p.pixel - *q2).norm(), 0, 1e-9);
+  Prediction off = p;
+  off.pixel += Vec2d(3.4, -2.1);  // as a drifting pose estimate would place it
+  TrackOptions o;
+  o.search_px = 8;
+  const Track t = track(w1, *q1, w2, off, o);
+  ASSERT_EQ(t.status, Status::ok) << t.reason;
+  EXPECT_LT((t.pixel - *q2).norm(), 0.1) << "tracked " << t.pixel.transpose() << " truth " << q2->transpose();
+  EXPECT_GT(t.ncc, 0.95);
+
+  // The same search centred 40 px away, radius 8: the target is outside, and the tracker says so.
+  Prediction far = p;
+  far.pixel += Vec2d(40, 0);
+  const Track lost = track(w1, *q1, w2, far, o);
+  EXPECT_NE(lost.status, Status::ok);
+  if (lost.status != Status::lost) {
+    // A match elsewhere on the texture may correlate, but never as a confident one near the truth.
+    EXPECT_GT((lost.pixel - *q2).norm(), 20);
+  }
+}
+
+}  // namespace
+}  // namespace mastsim::tracking
