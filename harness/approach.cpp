@@ -623,9 +623,41 @@ class Simulation {
     Vec2d pl = *gl, pr = *gr;
     std::string status = "ok", reason;
     if (req_.ablation != "geometric-handoff") {
-      const handoff::RefineOptions opt;
+      // The tracker's template size (tracking::TrackOptions::warped_half: smaller templates are
+      // less biased by a rock's relief).
+      handoff::RefineOptions opt;
+      opt.half = tracking::TrackOptions().warped_half;
       handoff::StereoPatch stereo(nl.model, nr.model, nl.image, nr.image, tri.point, opt.half + static_cast<int>(opt.search_px) + 4);
       handoff::Source src{&cur_l_.image, cur_l_.model, cur_l_.pixel};
+      // Navcam->Hazcam: the fused variant (docs/handoff.md). The warp's surface is refitted to the
+      // current (Navcam) pair's stereo on the template's footprint: at 2 m a Navcam pixel is a fifth
+      // of a Hazcam pixel, and the Hazcam pair's 10 cm baseline leaves its SGBM surface ~1 %
+      // off in range, which shifts the warped template by ~1 Hazcam px (measured 1.3 px median).
+      const bool fused = next == "hazcam";
+      std::optional<handoff::StereoPatch> current;
+      const handoff::FootprintPoints current_points = [&](const std::vector<Vec2d>& where, const std::vector<Vec3d>& near) {
+        std::vector<Vec3d> pts;
+        if (!current) {
+          Vec2d half(0, 0);
+          for (const Vec2d& q : where) half = half.cwiseMax((q - cur_l_.pixel).cwiseAbs());
+          auto side = [](double v) { return static_cast<int>(std::ceil(std::min(v + 4, 400.0))); };
+          // The disparities of 90 % of the next pair's footprint points, plus 5 % (as handoff run).
+          const double r0 = (tri.point - cur_l_.model.c()).norm();
+          std::vector<double> dev;
+          for (const Vec3d& x : near) dev.push_back(std::abs(r0 / std::max(1e-3, (x - cur_l_.model.c()).norm()) - 1));
+          double spread = 0.25;
+          if (!dev.empty()) {
+            const auto q = dev.begin() + static_cast<long>((dev.size() * 9) / 10);
+            std::nth_element(dev.begin(), q, dev.end());
+            spread = std::min(*q, 0.25);
+          }
+          current.emplace(cur_l_.model, cur_r_.model, cur_l_.image, cur_r_.image, tri.point, side(half.x()), side(half.y()), spread + 0.05);
+        }
+        if (!current->ok()) return pts;
+        for (const Vec2d& q : where)
+          if (const auto x = current->point(0, q)) pts.push_back(*x);
+        return pts;
+      };
       std::string st[2];
       for (int s = 0; s < 2; ++s) {
         const Vec2d g = s == 0 ? *gl : *gr;
@@ -635,13 +667,15 @@ class Simulation {
           rf.pixel = g;
         } else {
           rf = handoff::refine_warped(src, s == 0 ? nl.model : nr.model, s == 0 ? nl.image : nr.image, g,
-                                      [&](const Vec2d&, const camera::Ray& ray) { return stereo.point(s, ray); }, opt);
+                                      [&](const Vec2d&, const camera::Ray& ray) { return stereo.point(s, ray); }, opt, nullptr,
+                                      fused ? &current_points : nullptr);
         }
         st[s] = rf.status;
         // A refinement that does not vouch for itself leaves the geometric prediction.
         if (rf.ok()) (s == 0 ? pl : pr) = rf.pixel;
       }
       h["refine_status"] = {st[0], st[1]};
+      h["method"] = fused ? "ncc-warped-fused" : "ncc-warped";
       if (st[0] != "ok" || st[1] != "ok") {
         status = "degraded";
         reason = "refinement: " + st[0] + " / " + st[1] + " (the geometric prediction kept where it failed)";

@@ -39,6 +39,7 @@ mastsim_test(calib DEPS mastsim_calib mastsim_render mastsim_harness)
 mastsim_test(pointing DEPS mastsim_pointing mastsim_harness Ceres::ceres)
 mastsim_test(match DEPS mastsim_match mastsim_render mastsim_harness)
 mastsim_test(handoff DEPS mastsim_handoff mastsim_harness)
+mastsim_test(tracking DEPS mastsim_tracking mastsim_harness)
 foreach(t test_cli test_e2e)
   if(TARGET ${t})
     add_dependencies(${t} mastsim)
@@ -49,6 +50,14 @@ endforeach()
 add_test(NAME mrcal_crosscheck
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/camera/mrcal_crosscheck.py
           --mastsim $<TARGET_FILE:mastsim>)
+
+# The demo's one-page report (scripts/demo_report.py) made from small real outputs and opened in
+# headless Chromium: its tables and embedded PNGs in the rendered DOM, no console errors; its
+# self-test shows the checks catching a deliberate console error and an undecodable image.
+add_test(NAME report_html
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/e2e/report_html_test.py
+          --mastsim $<TARGET_FILE:mastsim> --script ${PROJECT_SOURCE_DIR}/scripts/demo_report.py)
+set_tests_properties(report_html PROPERTIES TIMEOUT 300)
 
 # A user's clone has only the repository: no tracked file may refer to a path outside it
 # (scripts/check-outside-paths.py); its self-test shows it catching a deliberate reference.

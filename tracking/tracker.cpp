@@ -163,7 +163,7 @@ PairTrack track_pair_warped(const PairView& prev, const Vec3d& target_prev, cons
   PairTrack r;
   const Vec3d x_next = next_from_prev * target_prev;
   handoff::RefineOptions ro;
-  ro.half = options.match.half;
+  ro.half = options.warped_half;
   ro.search_px = options.search_px;
   ro.blur_sigma = options.match.blur_sigma;
   const auto t0 = std::chrono::steady_clock::now();

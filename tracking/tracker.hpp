@@ -59,6 +59,12 @@ struct TrackOptions {
     m.blur_sigma = 1.0;
     return m;
   }();
+  // The warped template's half side (track_pair_warped): 19 × 19. On a rock, the surface fit and
+  // the stereo under a template miss some of its relief, and the flow of what they miss biases
+  // the refined centre in proportion to the template's area. Measured over 4 approaches (default
+  // noise, true rig), final 3σ error: half 15, 4.9 cm; 9, 0.84 cm (with the handoffs' half 9);
+  // 7, 2.2 cm (too little texture for the Hazcam's blurred fish-eye view).
+  int warped_half = 9;
   double search_px = 16;           // the NCC search radius around the prediction
   double min_ok_ncc = 0.85;        // refined NCC below this: degraded
   double max_second_ratio = 0.92;  // a second NCC peak this close to the first: degraded
