@@ -160,37 +160,34 @@ PairTrack track_pair(const PairView& prev, const Vec3d& target_prev, const PairV
 
 PairTrack track_pair_warped(const PairView& prev, const Vec3d& target_prev, const PairView& next, const Rigid3& next_from_prev,
                             const TrackOptions& options, double* stereo_ms) {
-  PairTrack r;
-  const Vec3d x_next = next_from_prev * target_prev;
+  // First the affine template (VTT's): it finds the target within the navigation's search radius
+  // and is the fallback. The warped template is then built around what it found, from the stereo
+  // there, and searched within a few pixels.
+  PairTrack r = track_pair(prev, target_prev, next, next_from_prev, options);
+  if (stereo_ms) *stereo_ms = 0;
+  if (r.status == Status::lost) return r;
   handoff::RefineOptions ro;
   ro.half = options.warped_half;
-  ro.search_px = options.search_px;
+  ro.search_px = kWarpedSearchPx;
   ro.blur_sigma = options.match.blur_sigma;
   const auto t0 = std::chrono::steady_clock::now();
-  const handoff::StereoPatch stereo(next.left_model, next.right_model, *next.left, *next.right, x_next,
+  const handoff::StereoPatch stereo(next.left_model, next.right_model, *next.left, *next.right, r.point.point,
                                     ro.half + static_cast<int>(std::ceil(ro.search_px)) + 4);
   if (stereo_ms) *stereo_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   Track* out[2] = {&r.left, &r.right};
   for (int s = 0; s < 2; ++s) {
-    const CameraModel& pm = s == 0 ? prev.left_model : prev.right_model;
-    const CameraModel& nm = s == 0 ? next.left_model : next.right_model;
-    const GreyWindow& pi = s == 0 ? *prev.left : *prev.right;
-    const GreyWindow& ni = s == 0 ? *next.left : *next.right;
-    const Vec2d pp = s == 0 ? prev.left_pixel : prev.right_pixel;
-    const Prediction pred = predict(pm, pp, target_prev, nm, next_from_prev);
-    // The affine tracker: the fallback, and the check that the warped result is the same target.
-    const Track affine = track(pi, pp, ni, pred, options);
     Track& t = *out[s];
-    t = affine;
-    if (!pred.ok || !stereo.ok()) {
+    if (!stereo.ok()) {
       if (t.status == Status::ok) {
         t.status = Status::degraded;
-        t.reason = !pred.ok ? pred.reason : "no stereo: " + stereo.reason() + " (affine template)";
+        t.reason = "no stereo: " + stereo.reason() + " (affine template)";
       }
       continue;
     }
-    const handoff::Source src{&pi, camera::move_model(pm, next_from_prev), pp};
-    const handoff::Refined w = handoff::refine_warped(src, nm, ni, pred.pixel,
+    const handoff::Source src{s == 0 ? prev.left : prev.right,
+                              camera::move_model(s == 0 ? prev.left_model : prev.right_model, next_from_prev),
+                              s == 0 ? prev.left_pixel : prev.right_pixel};
+    const handoff::Refined w = handoff::refine_warped(src, s == 0 ? next.left_model : next.right_model, s == 0 ? *next.left : *next.right, t.pixel,
                                                       [&](const Vec2d&, const camera::Ray& ray) { return stereo.point(s, ray); }, ro);
     if (!w.ok()) {
       if (t.status == Status::ok) {
@@ -199,19 +196,14 @@ PairTrack track_pair_warped(const PairView& prev, const Vec3d& target_prev, cons
       }
       continue;
     }
+    t.moved_px += (w.pixel - t.pixel).norm();
     t.pixel = w.pixel;
     t.ncc = w.evidence.score;
     t.peak_ncc = w.evidence.peak_score;
     t.second_ratio = w.evidence.second_ratio;
     t.sharpness = w.evidence.sharpness;
-    t.moved_px = (w.pixel - pred.pixel).norm();
     t.status = Status::ok;
     t.reason.clear();
-  }
-  if (r.left.status == Status::lost || r.right.status == Status::lost) {
-    r.status = Status::lost;
-    r.reason = r.left.status == Status::lost ? "left: " + r.left.reason : "right: " + r.right.reason;
-    return r;
   }
   r.point = handoff::triangulate_optimal(next.left_model, next.right_model, r.left.pixel, r.right.pixel);
   if (!r.point.ok) {
@@ -220,6 +212,7 @@ PairTrack track_pair_warped(const PairView& prev, const Vec3d& target_prev, cons
     return r;
   }
   r.status = Status::ok;
+  r.reason.clear();
   if (r.left.status == Status::degraded || r.right.status == Status::degraded) {
     r.status = Status::degraded;
     r.reason = r.left.status == Status::degraded ? "left: " + r.left.reason : "right: " + r.right.reason;

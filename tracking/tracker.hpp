@@ -99,6 +99,9 @@ struct PairTrack {
   std::string reason;
 };
 inline constexpr double kMaxPairRmsPx = 1.0;
+// The warped template's search around the affine result: the affine centre's bias on a rock is
+// below ~1 px per step (measured), 3 px covers it with the template's own slack.
+inline constexpr double kWarpedSearchPx = 3;
 
 struct PairView {
   const GreyWindow* left = nullptr;
@@ -110,11 +113,12 @@ struct PairView {
 PairTrack track_pair(const PairView& prev, const Vec3d& target_prev, const PairView& next, const Rigid3& next_from_prev,
                      const TrackOptions& options = {});
 
-// The same with the paper's warped template from step to step (docs/approach.md): the new pair's
-// dense stereo (handoff::StereoPatch, SGBM) around the predicted target gives the surface that
-// each new template pixel sees (a robust plane plus quadratic fit); the previous view's
-// neighbourhood, taken into the new rover frame by the believed motion, is resampled through it
-// into the new camera's geometry, found by NCC within search_px and refined
+// The same with the paper's warped template from step to step (docs/approach.md). track_pair
+// first finds the target (the affine template, within search_px of the prediction); the new
+// pair's dense stereo (handoff::StereoPatch, SGBM) there gives the surface that each new template
+// pixel sees (a robust plane plus quadratic fit); the previous view's neighbourhood, taken into
+// the new rover frame by the believed motion, is resampled through it into the new camera's
+// geometry, found by NCC within kWarpedSearchPx of the affine result and refined
 // (handoff::refine_warped). An affine template assumes the patch is planar, and the centre of its
 // fit drifts where the surface curves (a rock's does at the template's scale: measured 1 px at
 // 6 m and 4 px at 1 m after a Pancam-Navcam-Hazcam approach). Where the warped refinement does
