@@ -420,6 +420,19 @@ Refined search_and_refine(const match::Template& t, const GreyWindow& dst, const
 
 }  // namespace
 
+double footprint_disparity_spread(const Vec3d& centre, const Vec3d& camera_centre, const std::vector<Vec3d>& next_points) {
+  const double r0 = (centre - camera_centre).norm();
+  std::vector<double> dev;
+  for (const Vec3d& x : next_points) dev.push_back(std::abs(r0 / std::max(1e-3, (x - camera_centre).norm()) - 1));
+  double spread = 0.25;
+  if (!dev.empty()) {
+    const auto q = dev.begin() + static_cast<long>((dev.size() * 9) / 10);
+    std::nth_element(dev.begin(), q, dev.end());
+    spread = std::min(*q, 0.25);
+  }
+  return spread + 0.05;
+}
+
 Refined refine_warped(const Source& src, const CameraModel& next, const GreyWindow& next_image, const Vec2d& predicted,
                       const PointSource& points, const RefineOptions& o, const camera::RayTable* next_rays,
                       const FootprintPoints* current_points) {

@@ -163,6 +163,11 @@ using PointSource = std::function<std::optional<Vec3d>(const Vec2d& pixel, const
 // Evidence::fused says whether the refit happened.
 using FootprintPoints =
     std::function<std::vector<Vec3d>(const std::vector<Vec2d>& current_pixels, const std::vector<Vec3d>& next_points)>;
+// The disparity spread (StereoPatch's last argument) a current pair's stereo needs over a
+// template's footprint, from the next pair's points there: that of 90 % of them about the centre's
+// range as seen from `camera_centre` (disparity goes as 1 / range; the rest may be stereo
+// outliers), at most 0.25, plus a margin of 0.05.
+double footprint_disparity_spread(const Vec3d& centre, const Vec3d& camera_centre, const std::vector<Vec3d>& next_points);
 Refined refine_warped(const Source& src, const CameraModel& next, const GreyWindow& next_image, const Vec2d& predicted,
                       const PointSource& points, const RefineOptions& options = {},
                       const camera::RayTable* next_rays = nullptr, const FootprintPoints* current_points = nullptr);

@@ -71,6 +71,10 @@ constexpr double kPositionQ =
 // pose's pitch, roll and height are the least-squares plane through the ground under them.
 const Vec3d kWheels[6] = {{0.35, -0.30, 0}, {0.35, 0.30, 0}, {0, -0.32, 0}, {0, 0.32, 0}, {-0.35, -0.30, 0}, {-0.35, 0.30, 0}};
 
+// The start range's spread about --start-range (uniform, ±): half a metre is a Navcam disparity
+// pixel at 10 m and many Pancam ones.
+constexpr double kStartJitterM = 0.5;
+
 // The template a tracked step keeps for the thumbnails (pixels around the tracked point).
 constexpr int kThumbHalf = 15;
 // Side of the window of the active pair rendered at each step, centred on the prediction.
@@ -106,16 +110,6 @@ json v2(const Vec2d& v) { return json::array({v.x(), v.y()}); }
 json v3(const Vec3d& v) { return json::array({v.x(), v.y(), v.z()}); }
 Vec3d to_v3(const json& j) { return {j.at(0).get<double>(), j.at(1).get<double>(), j.at(2).get<double>()}; }
 json num_or_null(double x) { return std::isfinite(x) ? json(x) : json(); }
-
-GreyWindow to_grey(const render::Frame& f, int x0, int y0) {
-  GreyWindow g;
-  g.x0 = x0;
-  g.y0 = y0;
-  g.width = f.width;
-  g.height = f.height;
-  g.v.assign(f.image.dn.begin(), f.image.dn.end());
-  return g;
-}
 
 double millis(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
@@ -382,8 +376,13 @@ class Simulation {
     Eigen::Vector2d dir(tgt.x() - from.x(), tgt.y() - from.y());
     if (!(dir.norm() > 1e-6)) dir = Eigen::Vector2d(1, 0);
     dir.normalize();
-    // The rover origin start_range from the target, facing it.
-    start_ = {tgt.x() - req_.start_range_m * dir.x(), tgt.y() - req_.start_range_m * dir.y(), std::atan2(dir.y(), dir.x())};
+    // The rover origin about start_range from the target, facing it. The range is drawn uniform in
+    // ±kStartJitterM per trial: a rover parks about 10 m out, and without it every trial would see
+    // the target at the same sub-pixel phase, so a click's rounding, and the stereo disparity's,
+    // would be one fixed error instead of a random one.
+    const CounterRng rng(stream_key(req_.seed, static_cast<uint64_t>(trial_), "approach/start"));
+    const double range = req_.start_range_m + kStartJitterM * (2 * rng.uniform(0) - 1);
+    start_ = {tgt.x() - range * dir.x(), tgt.y() - range * dir.y(), std::atan2(dir.y(), dir.x())};
   }
 
   void drive(double turn, double d, int step) {
@@ -458,11 +457,11 @@ class Simulation {
     const int x0 = std::clamp(static_cast<int>(std::lround(at.x())) - w / 2, 0, m.width - w);
     const int y0 = std::clamp(static_cast<int>(std::lround(at.y())) - h / 2, 0, m.height - h);
     const render::Frame f = render::render_frame(*world_, camera::subframe(m, x0, y0, w, h), render_options(step, side));
-    return to_grey(f, x0, y0);
+    return grey_window(f, x0, y0);
   }
   GreyWindow render_full(const std::string& cam, int step, int side) {
     const render::Frame f = render::render_frame(*world_, true_model(cam), render_options(step, side + 2));
-    return to_grey(f, 0, 0);
+    return grey_window(f, 0, 0);
   }
   render::RenderOptions render_options(int step, int side) const {
     render::RenderOptions o;
@@ -503,7 +502,8 @@ class Simulation {
     build_world();
     joints_ = {0, 0};
     approach_sign_ = 1;
-    const std::string cam = (req_.ablation == "no-handoff" ? "navcam" : "pancam") + std::string("_left");
+    // The Pancam, the finest view, whatever pair then tracks (the person picks the point there).
+    const std::string cam = "pancam_left";
     point_mast(cam, true_pose_.inverse() * guess, "the start");
     const CameraModel m = true_model(cam);
     const int w = std::min(kWindow, m.width), h = std::min(kWindow, m.height);
@@ -641,17 +641,8 @@ class Simulation {
           Vec2d half(0, 0);
           for (const Vec2d& q : where) half = half.cwiseMax((q - cur_l_.pixel).cwiseAbs());
           auto side = [](double v) { return static_cast<int>(std::ceil(std::min(v + 4, 400.0))); };
-          // The disparities of 90 % of the next pair's footprint points, plus 5 % (as handoff run).
-          const double r0 = (tri.point - cur_l_.model.c()).norm();
-          std::vector<double> dev;
-          for (const Vec3d& x : near) dev.push_back(std::abs(r0 / std::max(1e-3, (x - cur_l_.model.c()).norm()) - 1));
-          double spread = 0.25;
-          if (!dev.empty()) {
-            const auto q = dev.begin() + static_cast<long>((dev.size() * 9) / 10);
-            std::nth_element(dev.begin(), q, dev.end());
-            spread = std::min(*q, 0.25);
-          }
-          current.emplace(cur_l_.model, cur_r_.model, cur_l_.image, cur_r_.image, tri.point, side(half.x()), side(half.y()), spread + 0.05);
+          current.emplace(cur_l_.model, cur_r_.model, cur_l_.image, cur_r_.image, tri.point, side(half.x()), side(half.y()),
+                          handoff::footprint_disparity_spread(tri.point, cur_l_.model.c(), near));
         }
         if (!current->ok()) return pts;
         for (const Vec2d& q : where)
@@ -810,6 +801,7 @@ json campaign_json(const ApproachRequest& req, const scenes::Scene& scene) {
   c["spp"] = req.spp;
   c["ranges_m"] = {{"start", req.start_range_m}, {"pancam_navcam", req.pancam_navcam_m}, {"navcam_hazcam", req.navcam_hazcam_m}, {"final", req.final_range_m}};
   c["timing"] = req.timing;
+  c["start_jitter_m"] = kStartJitterM;
   c["navigation"] = {{"heading_q_rad2_per_m", kHeadingQ}, {"position_q_m2_per_m", kPositionQ},
                      {"3sigma_at_10m_m", kNav3SigmaAt10m},
                      {"what", "random walks in the distance driven: heading N(0, q d) per move, position N(0, q d) along and across"}};
@@ -950,7 +942,7 @@ void write_plots(const fs::path& out, const json& trials, const json& report) {
     if (f.value("ok", false))
       nt.emplace_back(100 * f["final_error_xyz_m"][1].get<double>(), 100 * f["final_error_xyz_m"][0].get<double>());
   }
-  scatter("final_error.png", tracking ? "final error at " + io::csv_number(report["ranges_m"]["final"].get<double>()) + " m (tracking, " +
+  scatter("final_error.png", tracking ? "final error at " + io::csv_number(report["ranges_m"]["final"].get<double>()) + " m (tracking, ablation " +
                                             report["ablation"].get<std::string>() + ")"
                                       : "final error at the end (no tracking: Pancam fix + dead reckoning)",
           fin);
@@ -1050,7 +1042,7 @@ json build_report(const json& campaign, const json& trials) {
   }
   t1["tracking"] = {{"paper_cm", 1.5},
                     {"chain", campaign["ablation"] == "no-handoff" ? "navcam only" : campaign["ablation"] == "no-tracking" ? "none" : "pancam -> navcam -> hazcam"},
-                    {"handoff", campaign["ablation"] == "geometric-handoff" ? "geometric" : "ncc-warped"},
+                    {"handoff", campaign["ablation"] == "geometric-handoff" ? "geometric" : campaign["ablation"] == "no-handoff" ? "none" : "ncc-warped (Navcam->Hazcam fused)"},
                     {"measured_3sigma_cm", tracking ? json(300 * rms(finals)) : json()},
                     {"goal_cm", 1.0}};
   r["table_i"] = t1;
@@ -1140,8 +1132,8 @@ json run_approach(const ApproachRequest& req) {
   if (req.trials < 1 || req.trials > 100000) throw InputError("--trials", 0, "", "must be 1 to 100000");
   if (req.spp < 1 || req.spp > 1024) throw InputError("--spp", 0, "", "must be 1 to 1024");
   if (!(req.final_range_m > 0.3 && req.navcam_hazcam_m > req.final_range_m && req.pancam_navcam_m > req.navcam_hazcam_m &&
-        req.start_range_m > req.pancam_navcam_m && req.start_range_m <= 50))
-    throw InputError("--ranges", 0, "", "needs 0.3 < final < navcam->hazcam < pancam->navcam < start <= 50 m");
+        req.start_range_m - approach_detail::kStartJitterM > req.pancam_navcam_m && req.start_range_m <= 50))
+    throw InputError("--start-range", 0, "", "needs 0.3 < final < navcam->hazcam (2 m) < pancam->navcam (6 m) < start - 0.5 <= 50 m");
   if (req.target_xyz && !req.target_xyz->allFinite()) throw InputError("--target-xyz", 0, "", "must be three finite numbers");
   rover::ErrorProfile profile;
   try {

@@ -317,19 +317,8 @@ RunResult run_methods(const HandoffRunRequest& req) {
                 Vec2d half(0, 0);
                 for (const Vec2d& q : where) half = half.cwiseMax((q - t->left).cwiseAbs());
                 auto side = [](double v) { return static_cast<int>(std::ceil(std::min(v + 4, 400.0))); };
-                // The disparities to search: those of 90 % of the next pair's points on the
-                // footprint (disparity goes as 1 / range; the rest may be stereo outliers), with
-                // a margin of 5 % of the centre's, and never more than the default ±30 %.
-                const double r0 = (tri.point - mcl.c()).norm();
-                std::vector<double> dev;
-                for (const Vec3d& x : near) dev.push_back(std::abs(r0 / std::max(1e-3, (x - mcl.c()).norm()) - 1));
-                double spread = 0.25;
-                if (!dev.empty()) {
-                  const auto q = dev.begin() + static_cast<long>((dev.size() * 9) / 10);
-                  std::nth_element(dev.begin(), q, dev.end());
-                  spread = std::min(*q, 0.25);
-                }
-                current_stereo.emplace(mcl, mcr, img[cl], img[cr], tri.point, side(half.x()), side(half.y()), spread + 0.05);
+                current_stereo.emplace(mcl, mcr, img[cl], img[cr], tri.point, side(half.x()), side(half.y()),
+                                       handoff::footprint_disparity_spread(tri.point, mcl.c(), near));
                 current_stereo_us = d::micros(ts);
                 target_stereo_ms += current_stereo_us / 1000;
               }

@@ -218,16 +218,6 @@ struct Stats {
   }
 };
 
-GreyWindow to_grey(const render::Frame& f, int x0, int y0) {
-  GreyWindow g;
-  g.x0 = x0;
-  g.y0 = y0;
-  g.width = f.width;
-  g.height = f.height;
-  g.v.assign(f.image.dn.begin(), f.image.dn.end());
-  return g;
-}
-
 // Integer window [x0, x0 + w) × [y0, y0 + h) covering the box (lo, hi) plus `pad`, clipped to the image.
 struct Rect {
   int x0 = 0, y0 = 0, w = 0, h = 0;
@@ -383,7 +373,7 @@ class Experiment {
                            uint64_t item) const {
     const CameraModel sub = subframe(true_site(cam, j, approach), r.x0, r.y0, r.w, r.h);
     const render::Frame f = render::render_frame(world_, sub, options(item));
-    return to_grey(f, r.x0, r.y0);
+    return grey_window(f, r.x0, r.y0);
   }
 
   void setup_range(int ri, double range) {
@@ -397,8 +387,8 @@ class Experiment {
     initial_approach_ = initial_.pan < 0 ? -1 : 1;
     const render::Frame fl = render::render_frame(world_, true_site(left_, initial_, initial_approach_), options(item(ri, 0, 0)));
     const render::Frame fr = render::render_frame(world_, true_site(right_, initial_, initial_approach_), options(item(ri, 0, 1)));
-    left0_ = to_grey(fl, 0, 0);
-    right0_ = to_grey(fr, 0, 0);
+    left0_ = grey_window(fl, 0, 0);
+    right0_ = grey_window(fr, 0, 0);
     depth0_ = fl.depth;
     ids0_ = fl.ids;
     ids_right0_ = fr.ids;

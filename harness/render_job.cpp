@@ -150,4 +150,14 @@ nlohmann::json bench_render(const RenderRequest& req) {
           {"tilt_rad", req.tilt}};
 }
 
+match::GreyWindow grey_window(const render::Frame& f, int x0, int y0) {
+  match::GreyWindow g;
+  g.x0 = x0;
+  g.y0 = y0;
+  g.width = f.width;
+  g.height = f.height;
+  g.v.assign(f.image.dn.begin(), f.image.dn.end());
+  return g;
+}
+
 }  // namespace mastsim::harness

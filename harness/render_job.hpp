@@ -6,10 +6,15 @@
 
 #include <nlohmann/json.hpp>
 
+#include "match/match.hpp"
 #include "render/renderer.hpp"
 #include "render/truth.hpp"
 
 namespace mastsim::harness {
+
+// A rendered frame's sensor image as a grey window of the camera's image whose top-left pixel is
+// (x0, y0) (a subframe rendered through camera::subframe(model, x0, y0, ...)).
+match::GreyWindow grey_window(const render::Frame& f, int x0, int y0);
 
 // The scene file, or the embedded default scene when none is given.
 scenes::Scene load_scene_or_default(const std::optional<std::filesystem::path>& path);
