@@ -73,11 +73,11 @@ TEST_F(ApproachCli, TracksToOneMetreAndShardsMergeToTheSameBytes) {
 // Dead reckoning from the Pancam fix: the error is the navigation's random walks over the distance
 // driven plus the fix's range error. The model's own prediction (docs/approach.md): per axis
 // variance q_p·D plus the heading walk's cross-track q_h·D³/3 and its rotation of the target at
-// the final range, and the start fix's disparity error (the right click, 1/√12 px). 30 trials
-// estimate a 3σ to ±13 % (1σ); the band is ±40 %.
+// the final range, and the start fix's disparity error (the right click, 1/√12 px). 100 trials
+// estimate a 3σ to ±7 % (1σ); the bands are ±25 % (3.5σ).
 TEST_F(ApproachCli, NoTrackingMatchesTheNavigationModel) {
   const fs::path a = dir_ / "nt";
-  succeed({"approach", "--ablation", "no-tracking", "--trials", "30", "--timing", "off", "--out", a.string()});
+  succeed({"approach", "--ablation", "no-tracking", "--trials", "100", "--timing", "off", "--out", a.string()});
   const json r = load(a / "report.json");
   const double qh = r["navigation"]["heading_q_rad2_per_m"].get<double>(), qp = r["navigation"]["position_q_m2_per_m"].get<double>();
   // The distance driven: 10 m to 1 m from the target.
@@ -90,8 +90,7 @@ TEST_F(ApproachCli, NoTrackingMatchesTheNavigationModel) {
   var += stereo * stereo;
   const double predicted_cm = 300 * std::sqrt(var);
   const double measured_cm = p["measured_no_tracking_3sigma_cm"].get<double>();
-  EXPECT_GT(measured_cm, 0.6 * predicted_cm) << "predicted " << predicted_cm;
-  EXPECT_LT(measured_cm, 1.4 * predicted_cm) << "predicted " << predicted_cm;
+  EXPECT_NEAR(measured_cm / predicted_cm, 1.0, 0.25) << "measured " << measured_cm << " cm, predicted " << predicted_cm;
   // And the paper's 22.2 cm is the same figure from its own assumptions: within 25 %.
   EXPECT_NEAR(measured_cm / 22.2, 1.0, 0.25) << measured_cm;
 }
