@@ -205,6 +205,20 @@ PairTrack track_pair_warped(const PairView& prev, const Vec3d& target_prev, cons
     t.status = Status::ok;
     t.reason.clear();
   }
+  if (options.right_from_left && r.left.status != Status::lost) {
+    // The right point from the left one at the same instant (stereo correspondence), so the pair's
+    // disparity does not carry the two sides' independent drifts.
+    const handoff::Triangulation guess = handoff::triangulate_optimal(next.left_model, next.right_model, r.left.pixel, r.right.pixel);
+    const auto q = guess.ok ? camera::project(next.right_model, guess.point) : std::nullopt;
+    if (q) {
+      const Track m = stereo_match(*next.left, next.left_model, r.left.pixel, *next.right, next.right_model, *q,
+                                   (guess.point - next.left_model.c()).norm(), kWarpedSearchPx, options);
+      if (m.status != Status::lost) {
+        r.right = m;
+        if (m.status == Status::ok) r.right.reason.clear();
+      }
+    }
+  }
   r.point = handoff::triangulate_optimal(next.left_model, next.right_model, r.left.pixel, r.right.pixel);
   if (!r.point.ok) {
     r.status = Status::lost;

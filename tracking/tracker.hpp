@@ -66,6 +66,9 @@ struct TrackOptions {
   // 7, 2.2 cm (too little texture for the Hazcam's blurred fish-eye view).
   int warped_half = 9;
   double search_px = 16;           // the NCC search radius around the prediction
+  // track_pair_warped: the right point matched from the left one at each step (stereo) rather than
+  // tracked over time on its own.
+  bool right_from_left = true;
   double min_ok_ncc = 0.85;        // refined NCC below this: degraded
   double max_second_ratio = 0.92;  // a second NCC peak this close to the first: degraded
   double min_sharpness = 0.02;     // a flatter peak: degraded
