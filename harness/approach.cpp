@@ -145,6 +145,10 @@ class Simulation {
     trial_ = trial;
     drive_rng_ = CounterRng(stream_key(req_.seed, static_cast<uint64_t>(trial), "approach/drive"));
     click_rng_ = CounterRng(stream_key(req_.seed, static_cast<uint64_t>(trial), "approach/click"));
+    // Nothing carries over from the previous trial a process ran (a shard runs other trials).
+    clicks_ = 0;
+    last_range_ = req_.start_range_m;
+    last_move_ = 1;
     json out;
     out["trial"] = trial;
     choose_start();
@@ -401,9 +405,8 @@ class Simulation {
     true_pose_ = pose_on_terrain(base_, true2_);
     // The believed pose: odometry in x, y and heading; pitch, roll and height from the IMU and
     // the suspension, taken as exact.
-    const Rigid3 flat = pose_on_terrain(base_, true2_);
-    const Eigen::Matrix3d tilt = geometry::rot_z(-true2_.yaw) * flat.rotation;
-    belief_pose_ = {geometry::rot_z(belief2_.yaw) * tilt, Vec3d(belief2_.x, belief2_.y, flat.translation.z())};
+    const Eigen::Matrix3d tilt = geometry::rot_z(-true2_.yaw) * true_pose_.rotation;
+    belief_pose_ = {geometry::rot_z(belief2_.yaw) * tilt, Vec3d(belief2_.x, belief2_.y, true_pose_.translation.z())};
   }
 
   void build_world() {

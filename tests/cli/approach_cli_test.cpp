@@ -95,6 +95,24 @@ TEST_F(ApproachCli, NoTrackingMatchesTheNavigationModel) {
   EXPECT_NEAR(measured_cm / 22.2, 1.0, 0.25) << measured_cm;
 }
 
+// Under rocky8 every click draws the person's aim: a shard that runs other trials first must draw
+// the same aims for its own (the click streams are per trial). No-tracking keeps it quick.
+TEST_F(ApproachCli, Rocky8ShardsMergeToTheSameBytes) {
+  const fs::path a = dir_ / "r8", b = dir_ / "r8s";
+  const std::vector<std::string> base = {"approach", "--ablation", "no-tracking", "--noise", "rocky8", "--trials", "4", "--timing", "off"};
+  auto with = [&](std::vector<std::string> extra) {
+    std::vector<std::string> v = base;
+    v.insert(v.end(), extra.begin(), extra.end());
+    return v;
+  };
+  succeed(with({"--out", a.string()}));
+  succeed(with({"--shard", "2/3", "--out", b.string()}));
+  succeed(with({"--shard", "1/3", "--out", b.string()}));
+  succeed(with({"--shard", "3/3", "--out", b.string()}));
+  succeed({"approach", "merge", b.string()});
+  EXPECT_EQ(read_text(a / "report.json"), read_text(b / "report.json"));
+}
+
 TEST_F(ApproachCli, BadInputIsOneLineAndLeavesNothing) {
   const fs::path a = dir_ / "bad";
   expect_input_error(run({"approach", "--target", "no_such_rock", "--trials", "1", "--out", a.string()}), "--target", 0, "target");
