@@ -89,6 +89,27 @@ Track from_match(const match::MatchResult& m, const Vec2d& predicted, const Trac
   return t;
 }
 
+
+// The pair's point and status from its two sides (neither lost): the reprojection-optimal
+// triangulation; degraded when a side is, or when the rays miss each other by > kMaxPairRmsPx.
+void finish_pair(PairTrack& r, const PairView& next) {
+  r.point = handoff::triangulate_optimal(next.left_model, next.right_model, r.left.pixel, r.right.pixel);
+  r.reason.clear();
+  if (!r.point.ok) {
+    r.status = Status::lost;
+    r.reason = "triangulation: " + r.point.reason;
+    return;
+  }
+  r.status = Status::ok;
+  if (r.left.status == Status::degraded || r.right.status == Status::degraded) {
+    r.status = Status::degraded;
+    r.reason = r.left.status == Status::degraded ? "left: " + r.left.reason : "right: " + r.right.reason;
+  } else if (r.point.rms_px > kMaxPairRmsPx) {
+    r.status = Status::degraded;
+    r.reason = "the pair's rays miss each other: " + fmt("%.2f", r.point.rms_px) + " px rms";
+  }
+}
+
 }  // namespace tracker_detail
 
 Prediction predict(const CameraModel& prev, const Vec2d& prev_pixel, const Vec3d& target_prev, const CameraModel& next,
@@ -141,20 +162,7 @@ PairTrack track_pair(const PairView& prev, const Vec3d& target_prev, const PairV
     r.reason = r.left.status == Status::lost ? "left: " + r.left.reason : "right: " + r.right.reason;
     return r;
   }
-  r.point = handoff::triangulate_optimal(next.left_model, next.right_model, r.left.pixel, r.right.pixel);
-  if (!r.point.ok) {
-    r.status = Status::lost;
-    r.reason = "triangulation: " + r.point.reason;
-    return r;
-  }
-  r.status = Status::ok;
-  if (r.left.status == Status::degraded || r.right.status == Status::degraded) {
-    r.status = Status::degraded;
-    r.reason = r.left.status == Status::degraded ? "left: " + r.left.reason : "right: " + r.right.reason;
-  } else if (r.point.rms_px > kMaxPairRmsPx) {
-    r.status = Status::degraded;
-    r.reason = "the pair's rays miss each other: " + tracker_detail::fmt("%.2f", r.point.rms_px) + " px rms";
-  }
+  tracker_detail::finish_pair(r, next);
   return r;
 }
 
@@ -219,21 +227,7 @@ PairTrack track_pair_warped(const PairView& prev, const Vec3d& target_prev, cons
       }
     }
   }
-  r.point = handoff::triangulate_optimal(next.left_model, next.right_model, r.left.pixel, r.right.pixel);
-  if (!r.point.ok) {
-    r.status = Status::lost;
-    r.reason = "triangulation: " + r.point.reason;
-    return r;
-  }
-  r.status = Status::ok;
-  r.reason.clear();
-  if (r.left.status == Status::degraded || r.right.status == Status::degraded) {
-    r.status = Status::degraded;
-    r.reason = r.left.status == Status::degraded ? "left: " + r.left.reason : "right: " + r.right.reason;
-  } else if (r.point.rms_px > kMaxPairRmsPx) {
-    r.status = Status::degraded;
-    r.reason = "the pair's rays miss each other: " + tracker_detail::fmt("%.2f", r.point.rms_px) + " px rms";
-  }
+  tracker_detail::finish_pair(r, next);
   return r;
 }
 
