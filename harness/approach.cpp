@@ -22,6 +22,7 @@
 #include "geometry/rotation.hpp"
 #include "handoff/handoff.hpp"
 #include "harness/handoff_dataset.hpp"
+#include "harness/handoff_run.hpp"
 #include "harness/plot.hpp"
 #include "harness/render_job.hpp"
 #include "io/csv.hpp"
@@ -1251,6 +1252,12 @@ json bench_approach(const ApproachRequest& req_in) {
   b["spp"] = req.spp;
   b["threads"] = req.threads;
   b["final_error_m"] = r["trials"][0]["final_error_m"];
+  // The peer in the same run: one OpenCV matchTemplate of the affine stage's 31 x 31 template over
+  // a search of ±16 px (a 63 x 63 window), as a VTT-style tracker's core would run it.
+  const json peer = matchtemplate_peer_us(31, 63);
+  b["opencv_matchtemplate_us"] = peer;
+  const json& t = r["summary"]["tracker_ms_per_step"];
+  if (t.is_object()) b["tracker_over_matchtemplate"] = 1000 * t["median"].get<double>() / peer["median"].get<double>();
   return b;
 }
 

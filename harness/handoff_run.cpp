@@ -423,6 +423,23 @@ json run_handoff(const HandoffRunRequest& req) {
   return run;
 }
 
+json matchtemplate_peer_us(int template_px, int window_px) {
+  const int cv_threads = cv::getNumThreads();
+  cv::setNumThreads(1);
+  cv::Mat img(window_px, window_px, CV_32F), tpl(template_px, template_px, CV_32F), res;
+  cv::randu(img, 0, 255);
+  img(cv::Rect((window_px - template_px) / 2, (window_px - template_px) / 2, template_px, template_px)).copyTo(tpl);
+  std::vector<double> mt;
+  for (int k = 0; k < 400; ++k) {
+    const auto t0 = std::chrono::steady_clock::now();
+    cv::matchTemplate(img, tpl, res, cv::TM_CCOEFF_NORMED);
+    mt.push_back(handoff_run_detail::micros(t0));
+  }
+  cv::setNumThreads(cv_threads);
+  std::sort(mt.begin(), mt.end());
+  return json{{"n", mt.size()}, {"median", mt[mt.size() / 2]}, {"p95", mt[std::min(mt.size() - 1, (mt.size() * 95) / 100)]}};
+}
+
 json bench_handoff(const HandoffBenchRequest& req) {
   namespace d = handoff_run_detail;
   if (req.repeats < 1 || req.repeats > 100) throw InputError("--repeats", 0, "", "must be 1 to 100");
@@ -478,16 +495,7 @@ json bench_handoff(const HandoffBenchRequest& req) {
     methods[m]["unit"] = "us per call (min over repeats), ok results";
   }
   // The peer anchor in the same run: OpenCV matchTemplate of 31x31 in 71x71 (TM_CCOEFF_NORMED).
-  cv::Mat img(71, 71, CV_32F), tpl(31, 31, CV_32F), res;
-  cv::randu(img, 0, 255);
-  img(cv::Rect(20, 20, 31, 31)).copyTo(tpl);
-  std::vector<double> mt;
-  for (int k = 0; k < 400; ++k) {
-    const auto t0 = std::chrono::steady_clock::now();
-    cv::matchTemplate(img, tpl, res, cv::TM_CCOEFF_NORMED);
-    mt.push_back(d::micros(t0));
-  }
-  const json peer = stats(mt);
+  const json peer = matchtemplate_peer_us(31, 71);
   cv::setNumThreads(cv_threads);
   json out = {{"benchmark", "handoff"},
               {"software", std::string("mastsim ") + kVersion},

@@ -45,6 +45,10 @@ struct HandoffRunRequest {
 // returns run.json. Everything is checked before anything is written.
 nlohmann::json run_handoff(const HandoffRunRequest& request);
 
+// The peer anchor of the benchmarks: OpenCV matchTemplate (TM_CCOEFF_NORMED) of a template_px
+// square in a window_px square, on one thread; µs per call over 400 calls (n, median, p95).
+nlohmann::json matchtemplate_peer_us(int template_px, int window_px);
+
 struct HandoffBenchRequest {
   std::optional<std::filesystem::path> dataset;  // default: a small generated one (removed after)
   std::string from = "pancam", to = "navcam";
