@@ -4,7 +4,9 @@
 // tracker flew (Kim et al., AIAA 2005): the template is the neighbourhood of the target in the
 // previous image, warped by the motion the rover believes it made (its pose estimate) and the
 // target's depth, found by NCC around the predicted pixel, then refined to sub-pixel by
-// Lucas-Kanade (translation and the 2×2 affine part; the shared matcher, match/). Every step gets
+// Lucas-Kanade (translation and the 2×2 affine part; the shared matcher, match/); then, in
+// track_pair_warped, the paper's template warped by the new pair's stereo around that result, and
+// the right point matched from the left one at the same instant. Every step gets
 // a status with its evidence: ok, degraded (a weak or ambiguous correlation, or a pair whose rays
 // do not meet), or lost (no correlation peak, or none inside the search region). A lost track is
 // never reported as a position.
