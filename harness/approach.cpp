@@ -130,8 +130,6 @@ double focal_px(const CameraModel& m) {
   return 1 / std::acos(std::clamp(a->direction.dot(b->direction), -1.0, 1.0));
 }
 
-std::string pair_of(const std::string& cam) { return cam.substr(0, cam.find('_')); }
-
 // What one view of the active pair holds: the image (a window or a full frame), the rover's
 // belief of the camera's model (rover frame of its step) and the target in it.
 struct View {
@@ -215,16 +213,14 @@ class Simulation {
       tracker_ms += millis(t0);
       if (!tri.ok) throw InputError(target_source(), 0, "target", "the start pair cannot triangulate the target: " + tri.reason);
       estimate = tri.point;
-      prev_estimate_ = last_estimate_ = estimate;
-      cur_l_ = l;
-      cur_r_ = r;
+      prev_estimate_ = estimate;
       prev_l_ = std::move(l);
       prev_r_ = std::move(r);
-      prev_pose_ = last_pose_ = belief_pose_;
+      prev_pose_ = belief_pose_;
       json s0 = step_json(0, estimate, m.status == tracking::Status::lost ? "degraded" : tracking::status_name(m.status), m.reason);
       s0["right_designation"] = {{"click_px", v2(right_click)}, {"matched_px", v2(prev_r_.pixel)}, {"status", tracking::status_name(m.status)}};
       steps.push_back(s0);
-      thumbs.push_back(thumb(cur_l_));
+      thumbs.push_back(thumb(prev_l_));
     } else {
       estimate = no_tracking_estimate(no_tracking["pancam"]);
     }
@@ -243,18 +239,15 @@ class Simulation {
       const double d = std::min(std::max(0.1 * r, 0.25), r - stop);
       const double turn = std::atan2(estimate.y(), estimate.x());
       drive(turn, d, step);
+      // The target predicted from the last good step's estimate through the believed motion.
       const Rigid3 next_from_prev = belief_pose_.inverse() * prev_pose_;
-      // The target predicted from the last estimate (in the last good step's frame).
-      const Vec3d predicted = belief_pose_.inverse() * last_pose_ * last_estimate_;
-      // ... and in the template view's frame.
-      const Vec3d in_prev = next_from_prev.inverse() * predicted;
+      const Vec3d predicted = next_from_prev * prev_estimate_;
       const double planned = r - d;
       if (!tracking) {
         estimate = belief_pose_.inverse() * start_belief_ * no_tracking_start_;
         json s = step_json(step, estimate, "untracked", "");
         s["planned_range_m"] = planned;
         steps.push_back(s);
-        prev_pose_ = belief_pose_;
         continue;
       }
       build_world();
@@ -273,14 +266,14 @@ class Simulation {
       tracking::PairTrack pt;
       double step_ms = 0;
       if (status != "lost") {
-        const tracking::Prediction pl = tracking::predict(prev_l_.model, prev_l_.pixel, in_prev, l.model, next_from_prev);
-        const tracking::Prediction pr = tracking::predict(prev_r_.model, prev_r_.pixel, in_prev, r2.model, next_from_prev);
+        const tracking::Prediction pl = tracking::predict(prev_l_.model, prev_l_.pixel, prev_estimate_, l.model, next_from_prev);
+        const tracking::Prediction pr = tracking::predict(prev_r_.model, prev_r_.pixel, prev_estimate_, r2.model, next_from_prev);
         l.image = render_window(Lc, pl.ok ? pl.pixel : centre(l.model), step, 0);
         r2.image = render_window(Rc, pr.ok ? pr.pixel : centre(r2.model), step, 1);
         tracking::PairView pv{&prev_l_.image, &prev_r_.image, prev_l_.model, prev_r_.model, prev_l_.pixel, prev_r_.pixel};
         tracking::PairView nv{&l.image, &r2.image, l.model, r2.model, {}, {}};
         const auto t0 = std::chrono::steady_clock::now();
-        pt = tracking::track_pair_warped(pv, in_prev, nv, next_from_prev, options(Lc));
+        pt = tracking::track_pair_warped(pv, prev_estimate_, nv, next_from_prev, options(Lc));
         step_ms = millis(t0);
         status = tracking::status_name(pt.status);
         reason = pt.reason;
@@ -290,10 +283,6 @@ class Simulation {
         l.pixel = pt.left.pixel;
         r2.pixel = pt.right.pixel;
         estimate = pt.point.point;
-        last_pose_ = belief_pose_;
-        last_estimate_ = estimate;
-        cur_l_ = l;
-        cur_r_ = r2;
         // The template's source is the latest view (MER's VTT updated it at every step too).
         prev_l_ = std::move(l);
         prev_r_ = std::move(r2);
@@ -309,7 +298,7 @@ class Simulation {
       if (status != "lost") {
         s["ncc"] = {pt.left.ncc, pt.right.ncc};
         s["triangulation_rms_px"] = pt.point.rms_px;
-        thumbs.push_back(thumb(cur_l_));
+        thumbs.push_back(thumb(prev_l_));
       }
       // ---- handoff at the milestones ----
       std::string next;
@@ -324,10 +313,7 @@ class Simulation {
         h["time_ms"] = req_.timing ? json(ms) : json();
         s["handoff"] = h;
         handoffs.push_back(h);
-        if (h["status"] != "lost") {
-          estimate = prev_estimate_;
-          thumbs.push_back(thumb(cur_l_));
-        }
+        if (h["status"] != "lost") thumbs.push_back(thumb(prev_l_));
       }
       steps.push_back(s);
     }
@@ -598,8 +584,8 @@ class Simulation {
   Vec3d no_tracking_estimate(const json& fix) {
     if (!fix.value("ok", false)) throw InputError(target_source(), 0, "target", "Pancam cannot designate the target at the start: " + fix.value("reason", std::string()));
     no_tracking_start_ = to_v3(fix["start_estimate_rover_m"]);
-    prev_estimate_ = last_estimate_ = no_tracking_start_;
-    prev_pose_ = last_pose_ = belief_pose_;
+    prev_estimate_ = no_tracking_start_;
+    prev_pose_ = belief_pose_;
     return no_tracking_start_;
   }
 
@@ -617,7 +603,7 @@ class Simulation {
     nr.image = render_full(NR, step, 1);
     const auto t0 = std::chrono::steady_clock::now();
     // Geometric: the current pair's triangulation projected into the next pair.
-    const handoff::Triangulation tri = handoff::triangulate_optimal(cur_l_.model, cur_r_.model, cur_l_.pixel, cur_r_.pixel);
+    const handoff::Triangulation tri = handoff::triangulate_optimal(prev_l_.model, prev_r_.model, prev_l_.pixel, prev_r_.pixel);
     const auto gl = tri.ok ? camera::project(nl.model, tri.point) : std::nullopt;
     const auto gr = tri.ok ? camera::project(nr.model, tri.point) : std::nullopt;
     const auto ql = camera::project(true_model(NL), target_site_), qr = camera::project(true_model(NR), target_site_);
@@ -638,7 +624,7 @@ class Simulation {
       handoff::RefineOptions opt;
       opt.half = tracking::TrackOptions().warped_half;
       handoff::StereoPatch stereo(nl.model, nr.model, nl.image, nr.image, tri.point, opt.half + static_cast<int>(opt.search_px) + 4);
-      handoff::Source src{&cur_l_.image, cur_l_.model, cur_l_.pixel};
+      handoff::Source src{&prev_l_.image, prev_l_.model, prev_l_.pixel};
       // Navcam->Hazcam: the fused variant (docs/handoff.md). The warp's surface is refitted to the
       // current (Navcam) pair's stereo on the template's footprint: at 2 m a Navcam pixel is a fifth
       // of a Hazcam pixel, and the Hazcam pair's 10 cm baseline leaves its SGBM surface ~1 %
@@ -649,10 +635,10 @@ class Simulation {
         std::vector<Vec3d> pts;
         if (!current) {
           Vec2d half(0, 0);
-          for (const Vec2d& q : where) half = half.cwiseMax((q - cur_l_.pixel).cwiseAbs());
+          for (const Vec2d& q : where) half = half.cwiseMax((q - prev_l_.pixel).cwiseAbs());
           auto side = [](double v) { return static_cast<int>(std::ceil(std::min(v + 4, 400.0))); };
-          current.emplace(cur_l_.model, cur_r_.model, cur_l_.image, cur_r_.image, tri.point, side(half.x()), side(half.y()),
-                          handoff::footprint_disparity_spread(tri.point, cur_l_.model.c(), near));
+          current.emplace(prev_l_.model, prev_r_.model, prev_l_.image, prev_r_.image, tri.point, side(half.x()), side(half.y()),
+                          handoff::footprint_disparity_spread(tri.point, prev_l_.model.c(), near));
         }
         if (!current->ok()) return pts;
         for (const Vec2d& q : where)
@@ -695,12 +681,10 @@ class Simulation {
     h["reason"] = reason;
     nl.pixel = pl;
     nr.pixel = pr;
-    cur_l_ = nl;
-    cur_r_ = nr;
     prev_l_ = std::move(nl);
     prev_r_ = std::move(nr);
-    prev_pose_ = last_pose_ = belief_pose_;
-    prev_estimate_ = last_estimate_ = t2.point;
+    prev_pose_ = belief_pose_;
+    prev_estimate_ = t2.point;
     estimate = t2.point;
     active_ = next;
     return h;
@@ -728,9 +712,9 @@ class Simulation {
       const auto ql = camera::project(true_model(L), target_site_), qr = camera::project(true_model(R), target_site_);
       s["truth_px"] = {ql ? v2(*ql) : json(), qr ? v2(*qr) : json()};
       if (status != "lost") {
-        s["tracked_px"] = {v2(cur_l_.pixel), v2(cur_r_.pixel)};
-        s["pixel_error_px"] = ql ? num_or_null((cur_l_.pixel - *ql).norm()) : json();
-        s["right_pixel_error_px"] = qr ? num_or_null((cur_r_.pixel - *qr).norm()) : json();
+        s["tracked_px"] = {v2(prev_l_.pixel), v2(prev_r_.pixel)};
+        s["pixel_error_px"] = ql ? num_or_null((prev_l_.pixel - *ql).norm()) : json();
+        s["right_pixel_error_px"] = qr ? num_or_null((prev_r_.pixel - *qr).norm()) : json();
       } else {
         s["pixel_error_px"] = json();
       }
@@ -761,16 +745,17 @@ class Simulation {
   CounterRng drive_rng_{0}, click_rng_{0};
   uint64_t clicks_ = 0;
   Pose2 start_, true2_, belief2_;
-  Rigid3 true_pose_, belief_pose_, start_belief_, start_true_, prev_pose_;
+  Rigid3 true_pose_, belief_pose_, start_belief_, start_true_;
   pointing::Joints joints_;
   int approach_sign_ = 1;
   std::string active_ = "pancam";
   Vec3d target_site_ = Vec3d::Zero();
-  View prev_l_, prev_r_;  // the template's source view (the last good one)
-  View cur_l_, cur_r_;    // the latest tracked view
-  Rigid3 last_pose_;
-  Vec3d last_estimate_ = Vec3d::Zero();
-  Vec3d prev_estimate_ = Vec3d::Zero(), no_tracking_start_ = Vec3d::Zero();
+  // The last good view of the active pair (the template's source), its believed pose and the
+  // target estimate in its frame.
+  View prev_l_, prev_r_;
+  Rigid3 prev_pose_;
+  Vec3d prev_estimate_ = Vec3d::Zero();
+  Vec3d no_tracking_start_ = Vec3d::Zero();
   double last_range_ = 10, last_move_ = 1;
   std::vector<GreyWindow> thumbs_;
 };
@@ -1060,10 +1045,11 @@ json build_report(const json& campaign, const json& trials) {
   return r;
 }
 
-std::string fmt_cm(const json& v) {
+// A number of a report in printf format `f`; "-" where it is not a number.
+std::string fmt_num(const json& v, const char* f) {
   if (!v.is_number()) return "-";
-  char b[32];
-  std::snprintf(b, sizeof b, "%.1f", v.get<double>());
+  char b[48];
+  std::snprintf(b, sizeof b, f, v.get<double>());
   return b;
 }
 
@@ -1096,12 +1082,8 @@ void check_folder(const fs::path& out, const json& campaign) {
 std::string approach_table_text(const json& report) {
   std::string s;
   const json& sum = report["summary"];
-  auto num = [](const json& v, const char* f) {
-    if (!v.is_number()) return std::string("-");
-    char b[48];
-    std::snprintf(b, sizeof b, f, v.get<double>());
-    return std::string(b);
-  };
+  const auto num = approach_detail::fmt_num;
+  auto cm = [](const json& v) { return approach_detail::fmt_num(v, "%.1f"); };
   s += "# Target approach (paper section II, Table I)\n\n";
   s += "Scene '" + report["scene"]["name"].get<std::string>() + "', " + std::to_string(report["trials"].size()) + " trials, noise " +
        report["noise"].get<std::string>() + ", rig " + report["rig"].get<std::string>() + ", ablation " + report["ablation"].get<std::string>() +
@@ -1109,11 +1091,11 @@ std::string approach_table_text(const json& report) {
   s += "| | paper (3σ) | measured (3σ) |\n| --- | --- | --- |\n";
   s += "| final error with tracking (" + report["table_i"]["tracking"]["chain"].get<std::string>() + ", " +
        report["table_i"]["tracking"]["handoff"].get<std::string>() + " handoff) | 1.5 cm | " +
-       approach_detail::fmt_cm(report["table_i"]["tracking"]["measured_3sigma_cm"]) + " cm |\n";
+       cm(report["table_i"]["tracking"]["measured_3sigma_cm"]) + " cm |\n";
   for (const char* p : {"pancam", "navcam", "hazcam"}) {
     const json& j = report["table_i"]["no_tracking"][p];
-    s += std::string("| no tracking, ") + p + " fix at the start | " + approach_detail::fmt_cm(j["paper_no_tracking_cm"]) + " cm | " +
-         approach_detail::fmt_cm(j["measured_no_tracking_3sigma_cm"]) + " cm (start fix " + approach_detail::fmt_cm(j["measured_start_fix_3sigma_cm"]) +
+    s += std::string("| no tracking, ") + p + " fix at the start | " + cm(j["paper_no_tracking_cm"]) + " cm | " +
+         cm(j["measured_no_tracking_3sigma_cm"]) + " cm (start fix " + cm(j["measured_start_fix_3sigma_cm"]) +
          " cm) |\n";
   }
   s += "\nFinal error: mean " + num(sum["final_error_mean_m"], "%.4f") + " m, sigma " + num(sum["final_error_sigma_m"], "%.4f") + " m, 3 sigma " +
