@@ -311,6 +311,10 @@ std::optional<double> Surface::intersect(const camera::Ray& ray) const {
 std::optional<Surface> fit_surface(const std::vector<Vec3d>& points) {
   Surface s;
   std::vector<uint8_t> use(points.size(), 1);
+  std::vector<Vec3d> local;  // the used points in the round's plane frame
+  std::vector<double> res, sorted;
+  local.reserve(points.size());
+  res.reserve(points.size());
   for (int round = 0; round < 3; ++round) {
     int count = 0;
     Vec3d m = Vec3d::Zero();
@@ -333,24 +337,23 @@ std::optional<Surface> fit_surface(const std::vector<Vec3d>& points) {
     s.scale = std::sqrt(std::max(es.eigenvalues()(2), 1e-12));
     Eigen::Matrix<double, 6, 6> M = Eigen::Matrix<double, 6, 6>::Zero();
     Eigen::Matrix<double, 6, 1> rhs = Eigen::Matrix<double, 6, 1>::Zero();
+    local.clear();
     for (size_t k = 0; k < points.size(); ++k)
       if (use[k]) {
         const Vec3d l = s.local(points[k]);
+        local.push_back(l);
         Eigen::Matrix<double, 6, 1> f;
         f << 1, l.x(), l.y(), l.x() * l.x(), l.x() * l.y(), l.y() * l.y();
-        M += f * f.transpose();
+        M.selfadjointView<Eigen::Lower>().rankUpdate(f);
         rhs += f * l.z();
       }
+    M = M.selfadjointView<Eigen::Lower>();
     s.coef = M.ldlt().solve(rhs);
     if (!s.coef.allFinite()) return std::nullopt;
     if (round == 2) break;
-    std::vector<double> res;
-    for (size_t k = 0; k < points.size(); ++k)
-      if (use[k]) {
-        const Vec3d l = s.local(points[k]);
-        res.push_back(std::abs(l.z() - s.height(l.x(), l.y())));
-      }
-    std::vector<double> sorted = res;
+    res.clear();
+    for (const Vec3d& l : local) res.push_back(std::abs(l.z() - s.height(l.x(), l.y())));
+    sorted = res;
     std::nth_element(sorted.begin(), sorted.begin() + static_cast<long>(sorted.size() / 2), sorted.end());
     const double sigma = 1.4826 * sorted[sorted.size() / 2];
     size_t r = 0;
@@ -400,7 +403,8 @@ Refined search_and_refine(const match::Template& t, const GreyWindow& dst, const
   ro.max_move_px = 3;
   // A thousandth of a pixel: far below the refinement's floor (~0.02 px with exact depth).
   ro.tolerance_px = 1e-3;
-  const match::Refinement r = match::refine(t, dst, peak.pixel, Eigen::Matrix2d::Identity(), ro);
+  // From the peak's parabola vertex (a step closer than the integer peak).
+  const match::Refinement r = match::refine(t, dst, peak.subpixel, Eigen::Matrix2d::Identity(), ro);
   out.pixel = r.ok ? r.pixel : peak.pixel;
   ev.score = r.ok ? r.ncc : peak.score;
   ev.moved_px = (out.pixel - predicted).norm();
@@ -433,6 +437,38 @@ double footprint_disparity_spread(const Vec3d& centre, const Vec3d& camera_centr
   return spread + 0.05;
 }
 
+namespace {
+
+// Cubic Lagrange interpolation of a function known at nodes 0, 1, ..., m - 1 (every other
+// template pixel) at the midpoint between nodes a and a + 1: the four nearest nodes, the stencil
+// shifted inwards at the ends. The midpoint's weights: (-1, 9, 9, -1) / 16 centred, (5, 15, -5,
+// 1) / 16 on the first interval (mirrored on the last).
+template <class Get>
+bool midpoint_cubic(int a, int m, Get&& get, Vec2d& out) {
+  if (m < 4) return false;
+  int first;
+  double w[4];
+  if (a == 0) {
+    first = 0;
+    w[0] = 5.0 / 16, w[1] = 15.0 / 16, w[2] = -5.0 / 16, w[3] = 1.0 / 16;
+  } else if (a == m - 2) {
+    first = m - 4;
+    w[0] = 1.0 / 16, w[1] = -5.0 / 16, w[2] = 15.0 / 16, w[3] = 5.0 / 16;
+  } else {
+    first = a - 1;
+    w[0] = -1.0 / 16, w[1] = 9.0 / 16, w[2] = 9.0 / 16, w[3] = -1.0 / 16;
+  }
+  out = Vec2d::Zero();
+  for (int q = 0; q < 4; ++q) {
+    const Vec2d* v = get(first + q);
+    if (!v) return false;
+    out += w[q] * *v;
+  }
+  return true;
+}
+
+}  // namespace
+
 Refined refine_warped(const Source& src, const CameraModel& next, const GreyWindow& next_image, const Vec2d& predicted,
                       const PointSource& points, const RefineOptions& o, const camera::RayTable* next_rays,
                       const FootprintPoints* current_points) {
@@ -440,45 +476,53 @@ Refined refine_warped(const Source& src, const CameraModel& next, const GreyWind
   out.pixel = predicted;
   const int h = o.half, n = 2 * h + 1;
   const size_t nn = static_cast<size_t>(n) * n;
-  // The 3-D point of the template pixels, as ranges along the next camera's pixel rays: with
-  // smoothing first on every other pixel (the surface fit below needs no more, and fills the
-  // rest), then on all of them where an occluding edge asks for the raw points.
+  auto key = [&](int i, int j) { return static_cast<size_t>(j + h) * n + static_cast<size_t>(i + h); };
+  // The warp is computed at the template's nodes, every other pixel (with smoothing: the surface
+  // fit needs no more, and c(v) is interpolated between them), or at every pixel (exact depth, or
+  // an occluding edge, which asks for the raw points).
   const int stride = o.smooth_depth ? 2 : 1;
+  auto is_node = [&](int i, int j) { return (i + h) % stride == 0 && (j + h) % stride == 0; };
   std::vector<Vec3d> origin(nn), dir(nn);
   std::vector<double> range(nn, 0);
-  std::vector<uint8_t> has(nn, 0), has_ray(nn, 0);
+  std::vector<uint8_t> has(nn, 0), has_ray(nn, 0), tried_ray(nn, 0);
+  // The next camera's ray of a template pixel (looked up once).
+  auto ray_at = [&](int i, int j) {
+    const size_t k = key(i, j);
+    if (tried_ray[k]) return has_ray[k] != 0;
+    tried_ray[k] = 1;
+    std::optional<camera::Ray> ray;
+    if (next_rays) {
+      camera::Ray r;
+      if (next_rays->lookup(predicted.x() + i, predicted.y() + j, r)) ray = r;
+    } else {
+      ray = camera::unproject(next, predicted + Vec2d(i, j));
+    }
+    if (!ray) return false;
+    origin[k] = ray->origin;
+    dir[k] = ray->direction;
+    has_ray[k] = 1;
+    return true;
+  };
+  // The point source's range along a pixel's ray.
   auto point_at = [&](int i, int j) {
-    const size_t k = static_cast<size_t>(j + h) * n + (i + h);
-    const camera::Ray ray{origin[k], dir[k]};
-    const auto x = points(predicted + Vec2d(i, j), ray);
+    if (!ray_at(i, j)) return;
+    const size_t k = key(i, j);
+    const auto x = points(predicted + Vec2d(i, j), camera::Ray{origin[k], dir[k]});
     if (!x) return;
-    range[k] = (*x - ray.origin).dot(ray.direction);
+    range[k] = (*x - origin[k]).dot(dir[k]);
     has[k] = range[k] > 0;
   };
   for (int j = -h; j <= h; ++j)
-    for (int i = -h; i <= h; ++i) {
-      const size_t k = static_cast<size_t>(j + h) * n + (i + h);
-      std::optional<camera::Ray> ray;
-      if (next_rays) {
-        camera::Ray r;
-        if (next_rays->lookup(predicted.x() + i, predicted.y() + j, r)) ray = r;
-      } else {
-        ray = camera::unproject(next, predicted + Vec2d(i, j));
-      }
-      if (!ray) continue;
-      origin[k] = ray->origin;
-      dir[k] = ray->direction;
-      has_ray[k] = 1;
-      if ((i + h) % stride == 0 && (j + h) % stride == 0) point_at(i, j);
-    }
+    for (int i = -h; i <= h; ++i)
+      if (is_node(i, j)) point_at(i, j);
   Evidence ev;
   // An occluding edge: a line of neighbouring (sampled) template pixels whose ranges jump by over
-  // 5 % (a smooth surface, even foreshortened, changes by well under 1 % per pixel). The ranges
+  // 10 % (a smooth surface, even foreshortened, changes by well under 1 % per pixel). The ranges
   // are 3 × 3 median-filtered first and at least m/4 jumps are needed (m samples a side), so
   // isolated stereo outliers do not count; an edge crossing the template makes about m.
+  const int m = (n - 1) / stride + 1;
+  auto node_key = [&](int gi, int gj) { return static_cast<size_t>(gj * stride) * n + static_cast<size_t>(gi * stride); };
   {
-    const int m = (n - 1) / stride + 1;
-    auto key = [&](int gi, int gj) { return static_cast<size_t>(gj * stride) * n + static_cast<size_t>(gi * stride); };
     std::vector<double> med(static_cast<size_t>(m) * m, 0);
     std::vector<uint8_t> mhas(med.size(), 0);
     for (int j = 0; j < m; ++j)
@@ -489,7 +533,7 @@ Refined refine_warped(const Source& src, const CameraModel& next, const GreyWind
           for (int di = -1; di <= 1; ++di) {
             const int x = i + di, y = j + dj;
             if (x < 0 || y < 0 || x >= m || y >= m) continue;
-            const size_t k = key(x, y);
+            const size_t k = node_key(x, y);
             if (has[k]) w[c++] = range[k];
           }
         if (c < 3) continue;
@@ -508,21 +552,24 @@ Refined refine_warped(const Source& src, const CameraModel& next, const GreyWind
       }
     ev.occluding_edge = jumps >= m / 4;
   }
+  // With an edge, every pixel's own point (no surface, no interpolation). Without interpolation,
+  // every pixel's point on the surface.
+  const bool per_pixel = stride == 1 || ev.occluding_edge;
+  const bool all_pixels = per_pixel || !o.interpolate_warp;
+  const int step = all_pixels ? 1 : stride;
   if (stride > 1 && ev.occluding_edge)
     for (int j = -h; j <= h; ++j)
-      for (int i = -h; i <= h; ++i) {
-        const size_t k = static_cast<size_t>(j + h) * n + (i + h);
-        if (has_ray[k] && !((i + h) % stride == 0 && (j + h) % stride == 0)) point_at(i, j);
-      }
-  // Every template pixel's range from a fitted surface (none where its ray misses it).
-  auto intersect_all = [&](const Surface& surface) {
-    for (size_t k = 0; k < nn; ++k) {
-      has[k] = 0;
-      if (!has_ray[k]) continue;
-      if (const auto t = surface.intersect(camera::Ray{origin[k], dir[k]})) {
-        range[k] = *t;
-        has[k] = 1;
-      }
+      for (int i = -h; i <= h; ++i)
+        if (!is_node(i, j)) point_at(i, j);
+  // The surface the warp uses where the scene is smooth, and a pixel's range along its ray to it.
+  std::optional<Surface> surface;
+  auto surface_at = [&](int i, int j) {
+    const size_t k = key(i, j);
+    has[k] = 0;
+    if (!ray_at(i, j)) return;
+    if (const auto t = surface->intersect(camera::Ray{origin[k], dir[k]})) {
+      range[k] = *t;
+      has[k] = 1;
     }
   };
   if (o.smooth_depth && !ev.occluding_edge) {
@@ -538,26 +585,31 @@ Refined refine_warped(const Source& src, const CameraModel& next, const GreyWind
       if (has[k]) X.push_back(origin[k] + range[k] * dir[k]);
     // The surface also fills the stereo's holes, so the template has none and is matched by the
     // unmasked (fast) correlation.
-    if (const auto surface = fit_surface(X)) intersect_all(*surface);
+    surface = fit_surface(X);
+    if (surface)
+      for (int j = -h; j <= h; j += step)
+        for (int i = -h; i <= h; i += step) surface_at(i, j);
   }
-  // Each point's image in the current-left camera.
+  // Each point's image in the current-left camera, c(v): at the nodes, or at every pixel.
   std::vector<Vec2d> c(nn);
-  int valid = 0;
-  auto project_all = [&] {
-    valid = 0;
-    for (size_t k = 0; k < nn; ++k) {
-      if (!has[k]) continue;
-      const auto q = proj(src.model, origin[k] + range[k] * dir[k]);
-      if (!q) {
-        has[k] = 0;
-        continue;
-      }
+  std::vector<uint8_t> has_c(nn, 0);
+  auto project_at = [&](size_t k) {
+    has_c[k] = 0;
+    if (!has[k]) return;
+    if (const auto q = proj(src.model, origin[k] + range[k] * dir[k])) {
       c[k] = *q;
-      ++valid;
+      has_c[k] = 1;
     }
   };
-  project_all();
-  if (current_points && !ev.occluding_edge && valid > 0) {
+  auto count_c = [&] {
+    int v = 0;
+    for (const uint8_t b : has_c) v += b;
+    return v;
+  };
+  for (int j = -h; j <= h; ++j)
+    for (int i = -h; i <= h; ++i)
+      if (all_pixels || is_node(i, j)) project_at(key(i, j));
+  if (current_points && !ev.occluding_edge && count_c() > 0) {
     // The fused variant: the next pair's depth has found where the template lies in the current
     // image (its footprint) and that no occluding edge crosses it; the surface the warp uses is
     // refitted to the current pair's stereo points on that footprint, the more precise of the
@@ -566,32 +618,70 @@ Refined refine_warped(const Source& src, const CameraModel& next, const GreyWind
     // Every other template pixel's footprint position (the fit needs no more).
     std::vector<Vec2d> where;
     std::vector<Vec3d> next_points;
-    for (int j = 0; j < n; j += 2)
-      for (int i = 0; i < n; i += 2) {
-        const size_t k = static_cast<size_t>(j) * n + i;
-        if (!has[k]) continue;
+    for (int j = -h; j <= h; j += 2)
+      for (int i = -h; i <= h; i += 2) {
+        const size_t k = key(i, j);
+        if (!has_c[k]) continue;
         where.push_back(c[k]);
         next_points.push_back(origin[k] + range[k] * dir[k]);
       }
-    if (const auto surface = fit_surface((*current_points)(where, next_points))) {
+    if (const auto refit = fit_surface((*current_points)(where, next_points))) {
+      const std::optional<Surface> surface0 = surface;
       const std::vector<double> range0 = range;
-      const std::vector<uint8_t> has0 = has;
-      const std::vector<Vec2d> c0 = c;
-      const int valid0 = valid;
-      intersect_all(*surface);
-      project_all();
-      ev.fused = valid >= valid0;
+      const std::vector<uint8_t> has0 = has, has_c0 = has_c;
+      const std::vector<Vec2d> c_next = c;
+      const int valid0 = count_c();
+      surface = refit;
+      for (int j = -h; j <= h; j += step)
+        for (int i = -h; i <= h; i += step) {
+          surface_at(i, j);
+          project_at(key(i, j));
+        }
+      ev.fused = count_c() >= valid0;
       if (!ev.fused) {
         // The refitted surface leaves template pixels without a point (it curves away from
         // their rays beyond the footprint's points): the next pair's surface stays.
+        surface = surface0;
         range = range0;
         has = has0;
-        c = c0;
-        valid = valid0;
+        has_c = has_c0;
+        c = c_next;
       }
     }
   }
-  ev.valid_fraction = static_cast<double>(valid) / static_cast<double>(nn);
+  if (!all_pixels) {
+    // Between the nodes, c by cubic interpolation along the rows, then along the columns: on a
+    // smooth surface c is smooth, and the cubic's error at a midpoint ((9/16) s⁴/4! of c's fourth
+    // derivative for a node spacing s: 3/8 of it at s = 2 px) is far below a current pixel's
+    // thousandth on the handoffs' surfaces (test `WarpedTemplate.InterpolatedWarpMatchesTheExactOne`:
+    // 8e-8 px in the refined result). A pixel whose stencil lacks a node is computed exactly.
+    auto exact = [&](int i, int j) {
+      if (surface) surface_at(i, j);
+      project_at(key(i, j));
+    };
+    for (int j = -h; j <= h; j += 2)
+      for (int i = -h + 1; i < h; i += 2) {
+        const int gj = (j + h) / 2;
+        auto get = [&](int gi) -> const Vec2d* {
+          const size_t k = node_key(gi, gj);
+          return has_c[k] ? &c[k] : nullptr;
+        };
+        const size_t k = key(i, j);
+        if (midpoint_cubic((i + h) / 2, m, get, c[k])) has_c[k] = 1;
+        else exact(i, j);
+      }
+    for (int j = -h + 1; j < h; j += 2)
+      for (int i = -h; i <= h; ++i) {
+        auto get = [&](int gj) -> const Vec2d* {
+          const size_t k = key(i, 2 * gj - h);
+          return has_c[k] ? &c[k] : nullptr;
+        };
+        const size_t k = key(i, j);
+        if (midpoint_cubic((j + h) / 2, m, get, c[k])) has_c[k] = 1;
+        else exact(i, j);
+      }
+  }
+  ev.valid_fraction = static_cast<double>(count_c()) / static_cast<double>(nn);
   if (ev.valid_fraction < o.min_valid_fraction) {
     out.status = "no_depth";
     out.evidence = ev;
@@ -599,21 +689,33 @@ Refined refine_warped(const Source& src, const CameraModel& next, const GreyWind
   }
   // T(v) = I(p + c(v) - c0): c0 anchors the template on the target; c(v) ≈ c0 + J v by least
   // squares over the valid pixels sets the source blur (J: the scale between the cameras).
-  Eigen::Matrix3d A = Eigen::Matrix3d::Zero();
-  Eigen::Matrix<double, 3, 2> B = Eigen::Matrix<double, 3, 2>::Zero();
+  double s1 = 0, si = 0, sj = 0, sii = 0, sij = 0, sjj = 0;
+  Vec2d sc = Vec2d::Zero(), sic = Vec2d::Zero(), sjc = Vec2d::Zero();
   for (int j = -h; j <= h; ++j)
     for (int i = -h; i <= h; ++i) {
-      const size_t k = static_cast<size_t>(j + h) * n + (i + h);
-      if (!has[k]) continue;
-      const Eigen::Vector3d f(1, i, j);
-      A += f * f.transpose();
-      B += f * c[k].transpose();
+      const size_t k = key(i, j);
+      if (!has_c[k]) continue;
+      s1 += 1;
+      si += i;
+      sj += j;
+      sii += i * i;
+      sij += i * j;
+      sjj += j * j;
+      sc += c[k];
+      sic += i * c[k];
+      sjc += j * c[k];
     }
+  Eigen::Matrix3d A;
+  A << s1, si, sj, si, sii, sij, sj, sij, sjj;
+  Eigen::Matrix<double, 3, 2> B;
+  B.row(0) = sc.transpose();
+  B.row(1) = sic.transpose();
+  B.row(2) = sjc.transpose();
   const Eigen::Matrix<double, 3, 2> fit = A.ldlt().solve(B);
   // The anchor is the centre pixel's own point when it has one (the fit's intercept is biased by
   // the warp's curvature over the template: a fish-eye sees 4 Navcam pixels per pixel).
-  const size_t centre = static_cast<size_t>(h) * n + h;
-  const Vec2d c0 = has[centre] ? c[centre] : Vec2d(fit.row(0).transpose());
+  const size_t centre = key(0, 0);
+  const Vec2d c0 = has_c[centre] ? c[centre] : Vec2d(fit.row(0).transpose());
   Eigen::Matrix2d J;
   J.col(0) = fit.row(1).transpose();
   J.col(1) = fit.row(2).transpose();
@@ -623,22 +725,26 @@ Refined refine_warped(const Source& src, const CameraModel& next, const GreyWind
     return out;
   }
   const double scale = std::sqrt(std::abs(J.determinant()));
-  // The template samples src.pixel + c(v) - c0: as far from src.pixel as c(v) is from c0 (the
-  // blurred crop itself keeps the bicubic support beyond that).
-  double reach = 0;
-  for (size_t k = 0; k < c.size(); ++k)
-    if (has[k]) reach = std::max(reach, (c[k] - c0).cwiseAbs().maxCoeff());
-  reach += 1;
+  // The template samples src.pixel + c(v) - c0, within the box of c(v) - c0 (the blurred crop
+  // itself keeps the bicubic support beyond it).
+  Vec2d lo = Vec2d::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
+  for (size_t k = 0; k < nn; ++k)
+    if (has_c[k]) {
+      lo = lo.cwiseMin(c[k] - c0);
+      hi = hi.cwiseMax(c[k] - c0);
+    }
+  lo -= Vec2d::Ones();
+  hi += Vec2d::Ones();
   // The source at the next camera's scale: blurred by the scale (through a pyramid when large).
   const match::ScaledWindow sb =
-      match::blurred_crop_scaled(*src.image, src.pixel.x() - reach, src.pixel.y() - reach, src.pixel.x() + reach,
-                                 src.pixel.y() + reach, o.blur_sigma * std::max(1.0, scale));
+      match::blurred_crop_scaled(*src.image, src.pixel.x() + lo.x(), src.pixel.y() + lo.y(), src.pixel.x() + hi.x(),
+                                 src.pixel.y() + hi.y(), o.blur_sigma * std::max(1.0, scale));
   match::Template t;
   t.half = h;
-  t.v.assign(c.size(), 0);
-  t.valid.assign(c.size(), 0);
-  for (size_t k = 0; k < c.size(); ++k) {
-    if (!has[k]) continue;
+  t.v.assign(nn, 0);
+  t.valid.assign(nn, 0);
+  for (size_t k = 0; k < nn; ++k) {
+    if (!has_c[k]) continue;
     const Vec2d s = sb.to_window(src.pixel + (c[k] - c0));
     double v;
     if (sb.window.empty() || !match::sample_bicubic(sb.window, s.x(), s.y(), v)) continue;

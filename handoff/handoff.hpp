@@ -88,6 +88,9 @@ struct RefineOptions {
   // Warped: replace the points' ranges by a robust quadratic fit over the template (stereo noise)
   // unless an occluding edge crosses it. Off for exact (oracle) depth.
   bool smooth_depth = true;
+  // With smoothing, the warp c(v) is computed at every other pixel and interpolated between
+  // (cubic; a quarter of the geometry's cost). False: every pixel exactly (for tests).
+  bool interpolate_warp = true;
   bool refine_affine = true;  // also refine the 2×2 part of an affine warp of the template
 };
 

@@ -375,6 +375,7 @@ RunResult run_methods(const HandoffRunRequest& req) {
           if (std::getenv("MASTSIM_HANDOFF_DEBUG") && !r.detail.empty())
             std::fprintf(stderr, "handoff %s %s %s: %s %s\n", m.c_str(), t->id.c_str(), names[s].c_str(), r.status.c_str(), r.detail.c_str());
           rows[m].push_back(row);
+          if (req.after_call) req.after_call();
         }
       }
       if (target_stereo_ms > 0) stereo_ms.push_back(target_stereo_ms);
@@ -423,18 +424,24 @@ json run_handoff(const HandoffRunRequest& req) {
   return run;
 }
 
+MatchTemplatePeer::MatchTemplatePeer(int template_px, int window_px)
+    : img_(window_px, window_px, CV_32F), tpl_(template_px, template_px, CV_32F) {
+  cv::randu(img_, 0, 255);
+  img_(cv::Rect((window_px - template_px) / 2, (window_px - template_px) / 2, template_px, template_px)).copyTo(tpl_);
+}
+
+double MatchTemplatePeer::time() {
+  const auto t0 = std::chrono::steady_clock::now();
+  cv::matchTemplate(img_, tpl_, res_, cv::TM_CCOEFF_NORMED);
+  return handoff_run_detail::micros(t0);
+}
+
 json matchtemplate_peer_us(int template_px, int window_px) {
   const int cv_threads = cv::getNumThreads();
   cv::setNumThreads(1);
-  cv::Mat img(window_px, window_px, CV_32F), tpl(template_px, template_px, CV_32F), res;
-  cv::randu(img, 0, 255);
-  img(cv::Rect((window_px - template_px) / 2, (window_px - template_px) / 2, template_px, template_px)).copyTo(tpl);
+  MatchTemplatePeer peer(template_px, window_px);
   std::vector<double> mt;
-  for (int k = 0; k < 400; ++k) {
-    const auto t0 = std::chrono::steady_clock::now();
-    cv::matchTemplate(img, tpl, res, cv::TM_CCOEFF_NORMED);
-    mt.push_back(handoff_run_detail::micros(t0));
-  }
+  for (int k = 0; k < 400; ++k) mt.push_back(peer.time());
   cv::setNumThreads(cv_threads);
   std::sort(mt.begin(), mt.end());
   return json{{"n", mt.size()}, {"median", mt[mt.size() / 2]}, {"p95", mt[std::min(mt.size() - 1, (mt.size() * 95) / 100)]}};
@@ -470,8 +477,16 @@ json bench_handoff(const HandoffBenchRequest& req) {
   rr.methods = {"geometric", "ncc-warped", "ncc-warped-fused", "ncc", "ecc"};
   std::map<std::string, std::map<std::string, double>> best;  // method -> row key -> min µs
   std::vector<double> stereo_best;
+  // The peer, interleaved: one matchTemplate after every method call, each call's time the
+  // fastest over the repeats (the calls come in the same order every repeat), like the methods'.
+  MatchTemplatePeer peer_calls(31, 71);
+  std::vector<double> peer_best, peer_run;
+  rr.after_call = [&] { peer_run.push_back(peer_calls.time()); };
   for (int k = 0; k < req.repeats; ++k) {
+    peer_run.clear();
     const d::RunResult r = d::run_methods(rr);
+    if (peer_best.empty()) peer_best = peer_run;
+    for (size_t i = 0; i < peer_run.size() && i < peer_best.size(); ++i) peer_best[i] = std::min(peer_best[i], peer_run[i]);
     for (const auto& [m, rows] : r.rows)
       for (const d::Row& row : rows) {
         if (row.status != "ok" && m != "geometric") continue;
@@ -495,7 +510,7 @@ json bench_handoff(const HandoffBenchRequest& req) {
     methods[m]["unit"] = "us per call (min over repeats), ok results";
   }
   // The peer anchor in the same run: OpenCV matchTemplate of 31x31 in 71x71 (TM_CCOEFF_NORMED).
-  const json peer = matchtemplate_peer_us(31, 71);
+  const json peer = stats(peer_best);
   cv::setNumThreads(cv_threads);
   json out = {{"benchmark", "handoff"},
               {"software", std::string("mastsim ") + kVersion},

@@ -3,11 +3,13 @@
 // run over a handoff dataset, one prediction CSV per method; the experiment generates the
 // dataset, runs every method and scores them (harness/handoff_score.hpp) in one go.
 #include <filesystem>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
 
 #include <nlohmann/json.hpp>
+#include <opencv2/core/mat.hpp>
 
 #include "rover/rig.hpp"
 
@@ -39,6 +41,10 @@ struct HandoffRunRequest {
   // The error budget's hybrid rigs: the calibrated rig with the TRUE models of one pair (and,
   // for a masthead pair, the true mast) put back (docs/handoff.md, "Error budget").
   std::string true_part;  // "", "current" or "next"
+  // Called after each timed method call: the benchmark times its peer there, interleaved with the
+  // methods, so both see the machine in the same state (a shared machine's speed drifts by tens
+  // of per cent over seconds).
+  std::function<void()> after_call;
 };
 
 // Writes OUT/<method>.csv for every method and OUT/run.json (the rig used, stereo timings);
@@ -48,6 +54,16 @@ nlohmann::json run_handoff(const HandoffRunRequest& request);
 // The peer anchor of the benchmarks: OpenCV matchTemplate (TM_CCOEFF_NORMED) of a template_px
 // square in a window_px square, on one thread; µs per call over 400 calls (n, median, p95).
 nlohmann::json matchtemplate_peer_us(int template_px, int window_px);
+
+// The same peer one call at a time: time() runs one matchTemplate and returns its µs.
+class MatchTemplatePeer {
+ public:
+  MatchTemplatePeer(int template_px, int window_px);
+  double time();
+
+ private:
+  cv::Mat img_, tpl_, res_;
+};
 
 struct HandoffBenchRequest {
   std::optional<std::filesystem::path> dataset;  // default: a small generated one (removed after)

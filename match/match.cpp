@@ -65,6 +65,13 @@ void band_box(const std::vector<Vec2d>& band, Vec2d& lo, Vec2d& hi) {
 // The pixels of `im` covering image pixels [x_lo, x_hi] × [y_lo, y_hi] plus `margin` on each
 // side, clipped to the window, in window coordinates; none when the box is not finite or what is
 // left is under 2·margin + min_inner pixels wide.
+// A Gaussian blur's kernel size: ±3σ (OpenCV's default for floats is ±4σ, whose outer 0.27 % of
+// the weight reaches past the 3σ margins the crops keep; and a third more taps).
+cv::Size gaussian_size(double sigma) {
+  const int k = 2 * static_cast<int>(std::ceil(3 * sigma)) + 1;
+  return cv::Size(k, k);
+}
+
 bool crop_rect(const GreyWindow& im, double x_lo, double y_lo, double x_hi, double y_hi, int margin, int min_inner,
                cv::Rect& out) {
   if (!(std::isfinite(x_lo) && std::isfinite(y_lo) && std::isfinite(x_hi) && std::isfinite(y_hi)) || im.v.empty()) return false;
@@ -152,7 +159,7 @@ GreyWindow blurred_crop(const GreyWindow& im, double x_lo, double y_lo, double x
   const int gx0 = rect.x, gy0 = rect.y, gx1 = rect.x + rect.width - 1, gy1 = rect.y + rect.height - 1;
   const cv::Mat whole(im.height, im.width, CV_32F, const_cast<float*>(im.v.data()));
   cv::Mat blurred;
-  cv::GaussianBlur(whole(rect), blurred, cv::Size(0, 0), sigma, sigma, cv::BORDER_REPLICATE);
+  cv::GaussianBlur(whole(rect), blurred, gaussian_size(sigma), sigma, sigma, cv::BORDER_REPLICATE);
   // Keep only what lies at least m pixels inside the source window.
   const int kx0 = std::max(gx0, m), ky0 = std::max(gy0, m);
   const int kx1 = std::min(gx1, im.width - 1 - m), ky1 = std::min(gy1, im.height - 1 - m);
@@ -217,13 +224,13 @@ ScaledWindow blurred_crop_scaled(const GreyWindow& im, double x_lo, double y_lo,
   const double pre = std::sqrt(kAntiAlias * kAntiAlias - 1);
   for (int l = 0; l < levels; ++l) {
     cv::Mat smooth, down;
-    if (pre_blur[l]) cv::GaussianBlur(cur, smooth, cv::Size(0, 0), pre, pre, cv::BORDER_REPLICATE);
+    if (pre_blur[l]) cv::GaussianBlur(cur, smooth, gaussian_size(pre), pre, pre, cv::BORDER_REPLICATE);
     else smooth = cur;
     cv::pyrDown(smooth, down, cv::Size((smooth.cols + 1) / 2, (smooth.rows + 1) / 2), cv::BORDER_REPLICATE);
     cur = down;
   }
   cv::Mat blurred;
-  cv::GaussianBlur(cur, blurred, cv::Size(0, 0), rest, rest, cv::BORDER_REPLICATE);
+  cv::GaussianBlur(cur, blurred, gaussian_size(rest), rest, rest, cv::BORDER_REPLICATE);
   // Drop what the replicated borders reach: m full-resolution pixels from each side of the crop.
   const int k = static_cast<int>(std::ceil(m / f));
   const int kx0 = k, ky0 = k, kx1 = blurred.cols - 1 - k, ky1 = blurred.rows - 1 - k;
@@ -317,6 +324,16 @@ Peak ncc_search(const Template& t, const GreyWindow& dst, const std::vector<Vec2
   }
   res.pixel = Vec2d(cx0 + px, cy0 + py);
   res.score = best;
+  auto vertex = [&](int ax, int ay) {
+    const int lx = px - ax, ly = py - ay, rx = px + ax, ry = py + ay;
+    if (lx < 0 || ly < 0 || rx >= score.cols || ry >= score.rows || !admissible.at<uint8_t>(ly, lx) ||
+        !admissible.at<uint8_t>(ry, rx))
+      return 0.0;
+    const double l = score.at<float>(ly, lx), r = score.at<float>(ry, rx);
+    const double curvature = l - 2 * best + r;
+    return curvature < 0 ? std::clamp(0.5 * (l - r) / curvature, -0.5, 0.5) : 0.0;
+  };
+  res.subpixel = res.pixel + Vec2d(vertex(1, 0), vertex(0, 1));
   double second = -1, ring = 0;
   int ring_n = 0;
   bool border = false;
@@ -527,6 +544,26 @@ Refinement refine_translation(const Template& tp, const GreyWindow& dst, const V
   return res;
 }
 
+// Keys' bicubic value at window coordinates (lx, ly), which the caller has checked lie at least
+// 1 px (left/top) and 2 px (right/bottom) inside the window: sample_bicubic's values-only path
+// without its tests, for the refinement's inner loop, in single precision (the image's own; the
+// weights' and sums' rounding, ~1e-7 of the signal, moves a step by ~1e-6 px). The columns are
+// summed first, four at a time, so the compiler can keep them in one vector register.
+[[gnu::always_inline]] inline double bicubic_value_inside(const GreyWindow& im, double lx, double ly) {
+  const double fx = std::floor(lx), fy = std::floor(ly);
+  const int ix = static_cast<int>(fx), iy = static_cast<int>(fy);
+  const float tx = static_cast<float>(lx - fx), ty = static_cast<float>(ly - fy);
+  const float wx[4] = {((-0.5f * tx + 1) * tx - 0.5f) * tx, (1.5f * tx - 2.5f) * tx * tx + 1,
+                       ((-1.5f * tx + 2) * tx + 0.5f) * tx, (0.5f * tx - 0.5f) * tx * tx};
+  const float wy[4] = {((-0.5f * ty + 1) * ty - 0.5f) * ty, (1.5f * ty - 2.5f) * ty * ty + 1,
+                       ((-1.5f * ty + 2) * ty + 0.5f) * ty, (0.5f * ty - 0.5f) * ty * ty};
+  const float* row = &im.v[static_cast<size_t>(iy - 1) * im.width + (ix - 1)];
+  float col[4] = {0, 0, 0, 0};
+  for (int j = 0; j < 4; ++j, row += im.width)
+    for (int q = 0; q < 4; ++q) col[q] += wy[j] * row[q];
+  return static_cast<double>(wx[0] * col[0] + wx[1] * col[1] + wx[2] * col[2] + wx[3] * col[3]);
+}
+
 // The affine refinement, inverse compositional (Baker and Matthews, IJCV 2004): the Jacobian is
 // the template's, so the 6 × 6 normal matrix is built once and each iteration only samples dst's
 // values (no gradients, no outer products: a fifth of the forward-additive cost per iteration).
@@ -607,33 +644,55 @@ Refinement refine_inverse(const Template& tp, const GreyWindow& dst, const Vec2d
   Vec2d t = start;
   Eigen::Matrix2d A = warp;
   std::vector<double> vals(tp.v.size());
+  // The template's corners under the warp bound every sample (an affine map keeps the square
+  // convex): inside the window's bicubic margin (1 px left/top, 2 px right/bottom, less a hair for
+  // rounding), no sample needs its own test.
+  auto inside = [&] {
+    double x0 = std::numeric_limits<double>::infinity(), x1 = -x0, y0 = x0, y1 = -x0;
+    for (const int si : {-h, h})
+      for (const int sj : {-h, h}) {
+        const Vec2d q = t + A * Vec2d(si, sj) - Vec2d(dst.x0, dst.y0);
+        x0 = std::min(x0, q.x());
+        x1 = std::max(x1, q.x());
+        y0 = std::min(y0, q.y());
+        y1 = std::max(y1, q.y());
+      }
+    constexpr double kHair = 1e-6;
+    return x0 >= 1 + kHair && y0 >= 1 + kHair && x1 <= dst.width - 2 - kHair && y1 <= dst.height - 2 - kHair;
+  };
   // dst at the current warp: over the fit's pixels, or every valid one (for the final score).
   auto sample = [&](bool all) {
+    if (!inside()) return false;
+    const Vec2d o = t - Vec2d(dst.x0, dst.y0);
     if (all) {
       for (int j = -h; j <= h; ++j)
         for (int i = -h; i <= h; ++i) {
           const size_t k = static_cast<size_t>(j + h) * n + (i + h);
           if (!tp.valid[k]) continue;
-          const Vec2d q = t + A * Vec2d(i, j);
-          if (!sample_bicubic(dst, q.x(), q.y(), vals[k])) return false;
+          const Vec2d q = o + A * Vec2d(i, j);
+          vals[k] = bicubic_value_inside(dst, q.x(), q.y());
         }
       return true;
     }
     for (const Px& p : px) {
-      const Vec2d q = t + A * Vec2d(p.i, p.j);
-      if (!sample_bicubic(dst, q.x(), q.y(), vals[static_cast<size_t>(p.k)])) return false;
+      const Vec2d q = o + A * Vec2d(p.i, p.j);
+      vals[static_cast<size_t>(p.k)] = bicubic_value_inside(dst, q.x(), q.y());
     }
     return true;
   };
-  if (!sample(true)) {
+  if (!inside()) {
     res.reason = "the match is too close to the image edge";
     return res;
   }
+  // Converged when a step moves the template's centre by less than the tolerance and its corners
+  // by less than ten times that (the 2 × 2 part converges more slowly than the position, which it
+  // moves only to second order).
+  const double corner_tolerance = 10 * opt.tolerance_px / h;
   bool converged = false;
   int it = 0;
   double g = 1;
   for (; it < opt.max_iterations; ++it) {
-    if (it > 0 && !sample(false)) {
+    if (!sample(false)) {
       res.reason = "the refinement left the image";
       return res;
     }
@@ -675,7 +734,7 @@ Refinement refine_inverse(const Template& tp, const GreyWindow& dst, const Vec2d
       res.reason = "the refinement moved " + fmt("%.2f", (t - start).norm()) + " px from its start";
       return res;
     }
-    if (moved < opt.tolerance_px && da < 0.1 * opt.tolerance_px) {
+    if (moved < opt.tolerance_px && da < corner_tolerance) {
       converged = true;
       ++it;
       break;

@@ -71,6 +71,10 @@ struct Template {
 struct Peak {
   bool ok = false;
   Vec2d pixel{0, 0};      // integer image position of the template centre at the peak
+  // The peak's sub-pixel vertex by a parabola through it and its neighbours along each axis
+  // (within half a pixel of `pixel`; biased towards integers by ~0.1 px, so only a start for
+  // the refinement).
+  Vec2d subpixel{0, 0};
   double score = -2;      // NCC at the peak
   // The best local maximum of the NCC outside `exclusion_px` of the peak (-1 when there is none):
   // a repeated or ambiguous pattern shows as a ratio second / score near 1.
@@ -100,7 +104,8 @@ struct RefineOptions {
   bool photometric = false;
   int max_iterations = 50;
   double max_move_px = 4;  // the refined position may move at most this far from the start
-  // Converged when a step moves the position by less than this (and the warp by a tenth of it).
+  // Converged when a step moves the position by less than this (translation only; with the
+  // affine part, the template's corners by less than ten times this).
   double tolerance_px = 1e-4;
 };
 

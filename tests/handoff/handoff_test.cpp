@@ -135,6 +135,72 @@ TEST(Surface, RobustFitIsExactOnAQuadraticPatch) {
   EXPECT_FALSE(p->intersect(camera::Ray{p->centre + p->normal, p->e1}));
 }
 
+// An analytic handoff, Navcam to Hazcam (the default rig's models, the Hazcam a CAHVORE
+// fish-eye): a textured plane 1.8 m ahead of the Hazcam at 50° incidence, both images computed
+// pixel by pixel from the plane (no renderer), the plane itself as the point source. The
+// refinement, started 2.6 px off, lands on the target's true projection; the warp interpolated
+// between every other template pixel gives the same pixel as the warp computed at every pixel.
+// Tolerances: 0.05 px to truth (the matcher's floor with exact depth is ~0.02 px: the source's
+// resampling; measured 0.017 px); 1e-4 px between the two warps (the templates differ by the
+// cubic's error on c(v), and the refinement follows the same path from the same start; measured
+// 8e-8 px).
+TEST(WarpedTemplate, InterpolatedWarpMatchesTheExactOne) {
+  const rover::Rig rig = rover::default_rig();
+  const CameraModel nav = rig.model_in_rover(rig.camera("navcam_left"), 0.0, -0.75);
+  const CameraModel haz = rig.model_in_rover(rig.camera("hazcam_left"), 0.0, 0.0);
+  const auto hc = camera::unproject(haz, Vec2d((haz.width - 1) / 2.0, (haz.height - 1) / 2.0 + 40));
+  ASSERT_TRUE(hc);
+  const Vec3d x0 = hc->origin + 1.8 * hc->direction;
+  const Vec3d d = hc->direction, u = d.cross(Vec3d::UnitX()).normalized();
+  const Vec3d normal = (-d + std::tan(50 * M_PI / 180) * u).normalized();
+  const auto hit = [&](const camera::Ray& r) -> std::optional<Vec3d> {
+    const double dn = r.direction.dot(normal);
+    if (std::abs(dn) < 1e-9) return std::nullopt;
+    const double t = (x0 - r.origin).dot(normal) / dn;
+    if (!(t > 0)) return std::nullopt;
+    return r.origin + t * r.direction;
+  };
+  // Texture: three sinusoids in the plane, periods 2.5 to 4.5 cm (4 to 8 Hazcam pixels here).
+  const Vec3d e1 = normal.cross(u).normalized(), e2 = normal.cross(e1);
+  const auto texture = [&](const Vec3d& x) {
+    const double a = (x - x0).dot(e1), b = (x - x0).dot(e2);
+    return 0.5 + 0.2 * std::sin(2 * M_PI * (a / 0.031 + b / 0.083)) + 0.15 * std::sin(2 * M_PI * (b / 0.025 - a / 0.061)) +
+           0.1 * std::sin(2 * M_PI * (a + b) / 0.045 + 1);
+  };
+  const auto image = [&](const CameraModel& m, const Vec2d& at, int half) {
+    GreyWindow g;
+    g.x0 = static_cast<int>(std::lround(at.x())) - half;
+    g.y0 = static_cast<int>(std::lround(at.y())) - half;
+    g.width = g.height = 2 * half + 1;
+    g.v.assign(static_cast<size_t>(g.width) * g.height, 0.f);
+    for (int y = 0; y < g.height; ++y)
+      for (int x = 0; x < g.width; ++x) {
+        const auto r = camera::unproject(m, Vec2d(g.x0 + x, g.y0 + y));
+        const auto p = r ? hit(*r) : std::nullopt;
+        g.v[static_cast<size_t>(y) * g.width + x] = p ? static_cast<float>(texture(*p)) : 0.f;
+      }
+    return g;
+  };
+  const auto pn = camera::project(nav, x0), ph = camera::project(haz, x0);
+  ASSERT_TRUE(pn && ph);
+  ASSERT_TRUE(pn->x() > 150 && pn->y() > 150 && pn->x() < nav.width - 150 && pn->y() < nav.height - 150) << pn->transpose();
+  const GreyWindow cur = image(nav, *pn, 140), next = image(haz, *ph, 60);
+  const Source src{&cur, nav, *pn};
+  const PointSource plane = [&](const Vec2d&, const camera::Ray& r) { return hit(r); };
+  const Vec2d start = *ph + Vec2d(2.1, -1.5);
+  RefineOptions interpolated, exact;
+  exact.interpolate_warp = false;
+  const Refined a = refine_warped(src, haz, next, start, plane, interpolated);
+  const Refined b = refine_warped(src, haz, next, start, plane, exact);
+  ASSERT_TRUE(a.ok()) << a.status << " " << a.detail;
+  ASSERT_TRUE(b.ok()) << b.status << " " << b.detail;
+  std::printf("[ warped ] interpolated %.4f px, exact %.4f px from truth, %.2e px apart\n", (a.pixel - *ph).norm(),
+              (b.pixel - *ph).norm(), (a.pixel - b.pixel).norm());
+  EXPECT_LT((a.pixel - *ph).norm(), 0.05);
+  EXPECT_LT((b.pixel - *ph).norm(), 0.05);
+  EXPECT_LT((a.pixel - b.pixel).norm(), 1e-4);
+}
+
 class HandoffBench : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
