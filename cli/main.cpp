@@ -1,6 +1,7 @@
 // mastsim: one binary, one subcommand table; handlers stay thin and call the harness.
 #include <CLI/CLI.hpp>
 #include <glog/logging.h>
+#include <malloc.h>
 #include <filesystem>
 #include <functional>
 #include <iostream>
@@ -11,6 +12,13 @@
 #include "render/embree_device.hpp"
 
 int main(int argc, char** argv) {
+  // The solvers make many short-lived buffers of 0.1-1 MB (image crops, pyramids, stereo
+  // patches). glibc serves such sizes with mmap and returns them on free, so every use page-
+  // faults its memory anew (67 000 faults in a handoff benchmark run). Keeping them in the heap
+  // (mmap only from 32 MB, glibc's maximum; trim beyond 256 MB free) reuses the pages: 28 000
+  // faults, and the handoff refinement and OpenCV's matchTemplate alike about 7 % faster.
+  mallopt(M_MMAP_THRESHOLD, 32 << 20);
+  mallopt(M_TRIM_THRESHOLD, 256 << 20);
   // Ceres logs through glog: keep its warnings (a trial step that left a point without an image,
   // which the solver handles) off the user's terminal, and never write log files.
   FLAGS_logtostderr = true;

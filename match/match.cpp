@@ -204,8 +204,9 @@ ScaledWindow blurred_crop_scaled(const GreyWindow& im, double x_lo, double y_lo,
     pre_blur[levels++] = true;
   }
   const double f = std::pow(2.0, levels);
-  // Bicubic sampling reaches two (coarse) pixels beyond a point.
-  const double support = 2 * f + 1;
+  // Bicubic sampling reaches two (coarse) pixels beyond a point; one more coarse pixel for the
+  // rounding of the halvings' sizes and of the margin to whole coarse pixels.
+  const double support = 3 * f + 1;
   x_lo -= support;
   y_lo -= support;
   x_hi += support;
@@ -216,12 +217,17 @@ ScaledWindow blurred_crop_scaled(const GreyWindow& im, double x_lo, double y_lo,
     out.window.x0 = out.window.y0 = 0;
     return out;
   }
-  const int m = static_cast<int>(std::ceil((3 * rest + 4) * f)) + 8;  // full-resolution margin
+  // The full-resolution margin that the replicated borders cannot reach through: each halving
+  // reads 2 px of its input either side (cv::pyrDown's 5 taps) after its pre-blur's 3σ, and the
+  // last blur 3σ of the coarse level; one pixel more for rounding.
+  const double pre = std::sqrt(kAntiAlias * kAntiAlias - 1);
+  double reach_fine = 3 * rest * f + 1;
+  for (int l = 0; l < levels; ++l) reach_fine += ((pre_blur[l] ? std::ceil(3 * pre) : 0) + 2) * std::pow(2.0, l);
+  const int m = static_cast<int>(std::ceil(reach_fine));
   cv::Rect rect;
   if (!crop_rect(im, x_lo, y_lo, x_hi, y_hi, m, 8, rect)) return out;
   const cv::Mat whole(im.height, im.width, CV_32F, const_cast<float*>(im.v.data()));
   cv::Mat cur = whole(rect);
-  const double pre = std::sqrt(kAntiAlias * kAntiAlias - 1);
   for (int l = 0; l < levels; ++l) {
     cv::Mat smooth, down;
     if (pre_blur[l]) cv::GaussianBlur(cur, smooth, gaussian_size(pre), pre, pre, cv::BORDER_REPLICATE);
@@ -585,14 +591,12 @@ Refinement refine_inverse(const Template& tp, const GreyWindow& dst, const Vec2d
   // (the template is a sample of a blurred image, so its differences are close to the blurred
   // signal's derivative), one-sided at its edges and holes. The gradient only steers the steps:
   // the fixed point is where dst matches the template, however the gradient is approximated.
-  struct Px {
-    int k, i, j;
-    double t;
-    Eigen::Matrix<double, 6, 1> sd;
-  };
-  std::vector<Px> px;
-  px.reserve(tp.v.size());
-  auto ok = [&](int i, int j) { return i >= -h && i <= h && j >= -h && j <= h && tp.valid[static_cast<size_t>(j + h) * n + (i + h)]; };
+  // The validity is read through a border of two invalid pixels, so no lookup needs a test.
+  const int np = n + 4;
+  std::vector<uint8_t> pv(static_cast<size_t>(np) * np, 0);
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < n; ++i) pv[static_cast<size_t>(j + 2) * np + (i + 2)] = tp.valid[static_cast<size_t>(j) * n + i] != 0;
+  auto ok = [&](int i, int j) { return pv[static_cast<size_t>(j + h + 2) * np + (i + h + 2)] != 0; };
   auto at = [&](int i, int j) { return static_cast<double>(tp.v[static_cast<size_t>(j + h) * n + (i + h)]); };
   auto diff = [&](int i, int j, int di, int dj) {
     const bool fwd = ok(i + di, j + dj), back = ok(i - di, j - dj);
@@ -601,41 +605,46 @@ Refinement refine_inverse(const Template& tp, const GreyWindow& dst, const Vec2d
     if (fwd && back) return (at(i + di, j + dj) - at(i - di, j - dj)) / 2;
     return fwd ? at(i + di, j + dj) - at(i, j) : at(i, j) - at(i - di, j - dj);
   };
+  // The fit's pixels: their offsets, template values and steepest-descent images (6 × N, so the
+  // normal matrix and each iteration's right-hand side are matrix products).
+  std::vector<int> pi, pj;
+  std::vector<double> tv, sd_rows;
+  pi.reserve(tp.v.size());
+  pj.reserve(tp.v.size());
+  tv.reserve(tp.v.size());
+  sd_rows.reserve(6 * tp.v.size());
   for (int j = -h; j <= h; ++j)
     for (int i = -h; i <= h; ++i) {
       // A gradient needs a neighbour on at least one side along each axis.
       if (!ok(i, j) || !(ok(i - 1, j) || ok(i + 1, j)) || !(ok(i, j - 1) || ok(i, j + 1))) continue;
-      Px p{(j + h) * n + (i + h), i, j, at(i, j), {}};
       const double gx = diff(i, j, 1, 0), gy = diff(i, j, 0, 1);
-      p.sd << gx, gy, gx * i, gx * j, gy * i, gy * j;
-      px.push_back(p);
+      pi.push_back(i);
+      pj.push_back(j);
+      tv.push_back(at(i, j));
+      for (const double e : {gx, gy, gx * i, gx * j, gy * i, gy * j}) sd_rows.push_back(e);
     }
-  if (px.size() < 16) {
+  const Eigen::Index N = static_cast<Eigen::Index>(tv.size());
+  if (N < 16) {
     res.reason = "the template has too few valid pixels";
     return res;
   }
-  const double count = static_cast<double>(px.size());
-  double tmean = 0;
-  for (const Px& p : px) tmean += p.t;
-  tmean /= count;
-  double tnorm2 = 0;
-  for (const Px& p : px) tnorm2 += (p.t - tmean) * (p.t - tmean);
+  Eigen::Map<const Eigen::Matrix<double, 6, Eigen::Dynamic>> sd0(sd_rows.data(), 6, N);
+  Eigen::Matrix<double, 6, Eigen::Dynamic> SD = sd0;
+  const Eigen::Map<const Eigen::VectorXd> T(tv.data(), N);
+  const double count = static_cast<double>(N);
+  const double tmean = T.mean();
+  const Eigen::VectorXd Tc = T.array() - tmean;
+  const double tnorm2 = Tc.squaredNorm();
   if (Photometric) {
     if (!(tnorm2 > 1e-12 * count)) {
       res.reason = "the refinement is singular (no texture?)";
       return res;
     }
     // Orthogonal to 1 and to T - mean(T) (which spans the same space as 1 and T).
-    Eigen::Matrix<double, 6, 1> s1 = Eigen::Matrix<double, 6, 1>::Zero(), st = s1;
-    for (const Px& p : px) {
-      s1 += p.sd;
-      st += p.sd * (p.t - tmean);
-    }
-    for (Px& p : px) p.sd -= s1 / count + st * ((p.t - tmean) / tnorm2);
+    const Eigen::Matrix<double, 6, 1> s1 = SD.rowwise().sum(), st = SD * Tc;
+    SD -= (s1 / count) * Eigen::RowVectorXd::Ones(N) + (st / tnorm2) * Tc.transpose();
   }
-  Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
-  for (const Px& p : px) H.selfadjointView<Eigen::Lower>().rankUpdate(p.sd);
-  H = H.selfadjointView<Eigen::Lower>();
+  const Eigen::Matrix<double, 6, 6> H = SD * SD.transpose();
   const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(H);
   if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().minCoeff() > 1e-9 * std::max(1.0, ldlt.vectorD().maxCoeff()))) {
     res.reason = "the refinement is singular (no texture?)";
@@ -643,7 +652,8 @@ Refinement refine_inverse(const Template& tp, const GreyWindow& dst, const Vec2d
   }
   Vec2d t = start;
   Eigen::Matrix2d A = warp;
-  std::vector<double> vals(tp.v.size());
+  Eigen::VectorXd vals(N);                // dst at the fit's pixels
+  std::vector<double> all_vals(tp.v.size());  // and at every valid pixel (the final score)
   // The template's corners under the warp bound every sample (an affine map keeps the square
   // convex): inside the window's bicubic margin (1 px left/top, 2 px right/bottom, less a hair for
   // rounding), no sample needs its own test.
@@ -670,13 +680,13 @@ Refinement refine_inverse(const Template& tp, const GreyWindow& dst, const Vec2d
           const size_t k = static_cast<size_t>(j + h) * n + (i + h);
           if (!tp.valid[k]) continue;
           const Vec2d q = o + A * Vec2d(i, j);
-          vals[k] = bicubic_value_inside(dst, q.x(), q.y());
+          all_vals[k] = bicubic_value_inside(dst, q.x(), q.y());
         }
       return true;
     }
-    for (const Px& p : px) {
-      const Vec2d q = o + A * Vec2d(p.i, p.j);
-      vals[static_cast<size_t>(p.k)] = bicubic_value_inside(dst, q.x(), q.y());
+    for (Eigen::Index k = 0; k < N; ++k) {
+      const Vec2d q = o + A * Vec2d(pi[static_cast<size_t>(k)], pj[static_cast<size_t>(k)]);
+      vals[k] = bicubic_value_inside(dst, q.x(), q.y());
     }
     return true;
   };
@@ -696,22 +706,17 @@ Refinement refine_inverse(const Template& tp, const GreyWindow& dst, const Vec2d
       res.reason = "the refinement left the image";
       return res;
     }
-    Eigen::Matrix<double, 6, 1> r = Eigen::Matrix<double, 6, 1>::Zero();
+    Eigen::Matrix<double, 6, 1> r;
     if constexpr (Photometric) {
       // SD ⊥ 1 and T: SDᵀ(dst - g T - b) = SDᵀ dst.
-      double num = 0;
-      for (const Px& p : px) {
-        const double v = vals[static_cast<size_t>(p.k)];
-        r.noalias() += p.sd * v;
-        num += (p.t - tmean) * v;
-      }
-      g = num / tnorm2;
+      r.noalias() = SD * vals;
+      g = Tc.dot(vals) / tnorm2;
       if (!(g > 1e-3)) {
         res.reason = "the refinement lost the template's contrast";
         return res;
       }
     } else {
-      for (const Px& p : px) r.noalias() += p.sd * (vals[static_cast<size_t>(p.k)] - p.t);
+      r.noalias() = SD * (vals - T);
     }
     const Eigen::Matrix<double, 6, 1> dp = ldlt.solve(r) / g;
     if (!dp.allFinite()) {
@@ -750,7 +755,9 @@ Refinement refine_inverse(const Template& tp, const GreyWindow& dst, const Vec2d
     return res;
   }
   std::vector<double> a, bv;
-  res.ncc = valid_correlation(tp, vals, a, bv);
+  a.reserve(tp.v.size());
+  bv.reserve(tp.v.size());
+  res.ncc = valid_correlation(tp, all_vals, a, bv);
   // The gain and bias of dst against the template over the valid pixels (least squares).
   if (Photometric) {
     double ma = 0, mb = 0, sab = 0, saa = 0;

@@ -238,15 +238,12 @@ TEST(Refine, RecoversAnAffineWarp) {
   EXPECT_FALSE(rf.ok);
 }
 
-// The pyramid blur equals the direct Gaussian blur: on white noise (the hardest case: all of its
-// power is at the frequencies a halving could alias) blurred by σ = 4 (one anti-aliased halving,
-// then σ 1.83 at half resolution) the two agree to 5 % of the blurred image's standard deviation
-// at every sampled point (measured 1.4 %: the 1.6-σ anti-aliasing leaves 4 % at the new Nyquist
-// frequency, where the σ-4 blur has already removed almost everything).
 // The pyramid's blur against the direct one on white noise (the worst case for aliasing: all
-// frequencies at full strength). Within 5 % of the blurred signal's spread: what the halvings fold
-// back, through a 5-tap kernel that passes almost nothing near the old Nyquist frequency.
-// σ 4: one plain halving; σ 10 (about a Hazcam pixel's blur seen from the Navcam): two.
+// frequencies at full strength), over the whole requested box, its edges included (where the
+// crop's margins must keep the replicated borders out). Within 5 % of the blurred signal's spread:
+// what the halvings fold back, through a 5-tap kernel that passes almost nothing near the old
+// Nyquist frequency (measured 2.2 % at σ 4 and 10, the same with 20 px more margin). σ 4: one plain halving; σ 10 (about a Hazcam
+// pixel's blur seen from the Navcam): two.
 TEST(BlurredCropScaled, MatchesTheDirectBlur) {
   GreyWindow g;
   g.x0 = 10;
@@ -268,8 +265,8 @@ TEST(BlurredCropScaled, MatchesTheDirectBlur) {
       sum2 += static_cast<double>(v) * v;
     }
     const double sd = std::sqrt(sum2 / d.v.size() - (sum / d.v.size()) * (sum / d.v.size()));
-    for (double yy = 180; yy <= 250; yy += 7.3)
-      for (double xx = 170; xx <= 240; xx += 6.1) {
+    for (double yy = 170; yy <= 260; yy += 4.5)
+      for (double xx = 160; xx <= 250; xx += 4.5) {
         double a, b;
         const Vec2d w = s.to_window({xx, yy});
         ASSERT_TRUE(sample_bicubic(s.window, w.x(), w.y(), a));
