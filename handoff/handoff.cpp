@@ -442,7 +442,11 @@ namespace {
 // Cubic Lagrange interpolation of a function known at nodes 0, 1, ..., m - 1 (every other
 // template pixel) at the midpoint between nodes a and a + 1: the four nearest nodes, the stencil
 // shifted inwards at the ends. The midpoint's weights: (-1, 9, 9, -1) / 16 centred, (5, 15, -5,
-// 1) / 16 on the first interval (mirrored on the last).
+// 1) / 16 on the first interval (mirrored on the last). False when a node is missing, or when the
+// cubic departs from the chord of nodes a and a + 1 by more than kSmoothPx: the function is not
+// smooth there (a surface that folds over at the template's edge, seen along a grazing ray), and
+// the caller computes the point exactly.
+constexpr double kSmoothPx = 0.1;
 template <class Get>
 bool midpoint_cubic(int a, int m, Get&& get, Vec2d& out) {
   if (m < 4) return false;
@@ -464,7 +468,8 @@ bool midpoint_cubic(int a, int m, Get&& get, Vec2d& out) {
     if (!v) return false;
     out += w[q] * *v;
   }
-  return true;
+  const Vec2d chord = 0.5 * (*get(a) + *get(a + 1));
+  return (out - chord).norm() <= kSmoothPx;
 }
 
 }  // namespace
@@ -747,7 +752,7 @@ Refined refine_warped(const Source& src, const CameraModel& next, const GreyWind
     if (!has_c[k]) continue;
     const Vec2d s = sb.to_window(src.pixel + (c[k] - c0));
     double v;
-    if (sb.window.empty() || !match::sample_bicubic(sb.window, s.x(), s.y(), v)) continue;
+    if (sb.window.empty() || !match::sample_bicubic_value(sb.window, s.x(), s.y(), v)) continue;
     t.v[k] = v;
     t.valid[k] = 1;
   }

@@ -550,26 +550,6 @@ Refinement refine_translation(const Template& tp, const GreyWindow& dst, const V
   return res;
 }
 
-// Keys' bicubic value at window coordinates (lx, ly), which the caller has checked lie at least
-// 1 px (left/top) and 2 px (right/bottom) inside the window: sample_bicubic's values-only path
-// without its tests, for the refinement's inner loop, in single precision (the image's own; the
-// weights' and sums' rounding, ~1e-7 of the signal, moves a step by ~1e-6 px). The columns are
-// summed first, four at a time, so the compiler can keep them in one vector register.
-[[gnu::always_inline]] inline double bicubic_value_inside(const GreyWindow& im, double lx, double ly) {
-  const double fx = std::floor(lx), fy = std::floor(ly);
-  const int ix = static_cast<int>(fx), iy = static_cast<int>(fy);
-  const float tx = static_cast<float>(lx - fx), ty = static_cast<float>(ly - fy);
-  const float wx[4] = {((-0.5f * tx + 1) * tx - 0.5f) * tx, (1.5f * tx - 2.5f) * tx * tx + 1,
-                       ((-1.5f * tx + 2) * tx + 0.5f) * tx, (0.5f * tx - 0.5f) * tx * tx};
-  const float wy[4] = {((-0.5f * ty + 1) * ty - 0.5f) * ty, (1.5f * ty - 2.5f) * ty * ty + 1,
-                       ((-1.5f * ty + 2) * ty + 0.5f) * ty, (0.5f * ty - 0.5f) * ty * ty};
-  const float* row = &im.v[static_cast<size_t>(iy - 1) * im.width + (ix - 1)];
-  float col[4] = {0, 0, 0, 0};
-  for (int j = 0; j < 4; ++j, row += im.width)
-    for (int q = 0; q < 4; ++q) col[q] += wy[j] * row[q];
-  return static_cast<double>(wx[0] * col[0] + wx[1] * col[1] + wx[2] * col[2] + wx[3] * col[3]);
-}
-
 // The affine refinement, inverse compositional (Baker and Matthews, IJCV 2004): the Jacobian is
 // the template's, so the 6 × 6 normal matrix is built once and each iteration only samples dst's
 // values (no gradients, no outer products: a fifth of the forward-additive cost per iteration).
@@ -652,8 +632,7 @@ Refinement refine_inverse(const Template& tp, const GreyWindow& dst, const Vec2d
   }
   Vec2d t = start;
   Eigen::Matrix2d A = warp;
-  Eigen::VectorXd vals(N);                // dst at the fit's pixels
-  std::vector<double> all_vals(tp.v.size());  // and at every valid pixel (the final score)
+  Eigen::VectorXd vals(N);  // dst at the fit's pixels
   // The template's corners under the warp bound every sample (an affine map keeps the square
   // convex): inside the window's bicubic margin (1 px left/top, 2 px right/bottom, less a hair for
   // rounding), no sample needs its own test.
@@ -670,23 +649,13 @@ Refinement refine_inverse(const Template& tp, const GreyWindow& dst, const Vec2d
     constexpr double kHair = 1e-6;
     return x0 >= 1 + kHair && y0 >= 1 + kHair && x1 <= dst.width - 2 - kHair && y1 <= dst.height - 2 - kHair;
   };
-  // dst at the current warp: over the fit's pixels, or every valid one (for the final score).
-  auto sample = [&](bool all) {
+  // dst at the current warp over the fit's pixels.
+  auto sample = [&] {
     if (!inside()) return false;
     const Vec2d o = t - Vec2d(dst.x0, dst.y0);
-    if (all) {
-      for (int j = -h; j <= h; ++j)
-        for (int i = -h; i <= h; ++i) {
-          const size_t k = static_cast<size_t>(j + h) * n + (i + h);
-          if (!tp.valid[k]) continue;
-          const Vec2d q = o + A * Vec2d(i, j);
-          all_vals[k] = bicubic_value_inside(dst, q.x(), q.y());
-        }
-      return true;
-    }
     for (Eigen::Index k = 0; k < N; ++k) {
       const Vec2d q = o + A * Vec2d(pi[static_cast<size_t>(k)], pj[static_cast<size_t>(k)]);
-      vals[k] = bicubic_value_inside(dst, q.x(), q.y());
+      vals[k] = detail::bicubic_value_inside(dst, q.x(), q.y());
     }
     return true;
   };
@@ -702,7 +671,7 @@ Refinement refine_inverse(const Template& tp, const GreyWindow& dst, const Vec2d
   int it = 0;
   double g = 1;
   for (; it < opt.max_iterations; ++it) {
-    if (!sample(false)) {
+    if (!sample()) {
       res.reason = "the refinement left the image";
       return res;
     }
@@ -750,14 +719,15 @@ Refinement refine_inverse(const Template& tp, const GreyWindow& dst, const Vec2d
     res.reason = "the refinement did not converge";
     return res;
   }
-  if (!sample(true) || !(A.determinant() > 0.25 * std::abs(warp.determinant()))) {
+  if (!inside() || !(A.determinant() > 0.25 * std::abs(warp.determinant()))) {
     res.reason = "the refined warp is implausible";
     return res;
   }
-  std::vector<double> a, bv;
-  a.reserve(tp.v.size());
-  bv.reserve(tp.v.size());
-  res.ncc = valid_correlation(tp, all_vals, a, bv);
+  // The score, gain and bias from the last iteration's samples, over the fit's pixels: its warp
+  // is within the tolerance of the result's.
+  const std::vector<double>& a = tv;
+  const std::vector<double> bv(vals.data(), vals.data() + N);
+  res.ncc = correlation(a, bv);
   // The gain and bias of dst against the template over the valid pixels (least squares).
   if (Photometric) {
     double ma = 0, mb = 0, sab = 0, saa = 0;

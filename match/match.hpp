@@ -15,6 +15,7 @@
 // iterative refinement, not a parabola on the NCC peak (which locks towards integer pixels by
 // ~0.1 px).
 #include <Eigen/Core>
+#include <cmath>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -35,6 +36,37 @@ struct GreyWindow {
 // (left/top) or 2 px (right/bottom) of the window's edge.
 bool sample_bicubic(const GreyWindow& im, double x, double y, double& value, double* gx = nullptr,
                     double* gy = nullptr);
+
+namespace detail {
+// Keys' bicubic value at window coordinates (lx, ly), which the caller has checked lie at least
+// 1 px (left/top) and 2 px (right/bottom) inside the window: sample_bicubic's values-only path
+// without its tests, in single precision (the image's own; the weights' and sums' rounding is
+// ~1e-7 of the signal). The columns are summed first, four at a time, so the compiler can keep
+// them in one vector register.
+[[gnu::always_inline]] inline double bicubic_value_inside(const GreyWindow& im, double lx, double ly) {
+  const double fx = std::floor(lx), fy = std::floor(ly);
+  const int ix = static_cast<int>(fx), iy = static_cast<int>(fy);
+  const float tx = static_cast<float>(lx - fx), ty = static_cast<float>(ly - fy);
+  const float wx[4] = {((-0.5f * tx + 1) * tx - 0.5f) * tx, (1.5f * tx - 2.5f) * tx * tx + 1,
+                       ((-1.5f * tx + 2) * tx + 0.5f) * tx, (0.5f * tx - 0.5f) * tx * tx};
+  const float wy[4] = {((-0.5f * ty + 1) * ty - 0.5f) * ty, (1.5f * ty - 2.5f) * ty * ty + 1,
+                       ((-1.5f * ty + 2) * ty + 0.5f) * ty, (0.5f * ty - 0.5f) * ty * ty};
+  const float* row = &im.v[static_cast<size_t>(iy - 1) * im.width + (ix - 1)];
+  float col[4] = {0, 0, 0, 0};
+  for (int j = 0; j < 4; ++j, row += im.width)
+    for (int q = 0; q < 4; ++q) col[q] += wy[j] * row[q];
+  return static_cast<double>(wx[0] * col[0] + wx[1] * col[1] + wx[2] * col[2] + wx[3] * col[3]);
+}
+}  // namespace detail
+
+// sample_bicubic's value (no gradient) in single precision, inline, for the inner loops that
+// build templates; false exactly where sample_bicubic is false.
+[[gnu::always_inline]] inline bool sample_bicubic_value(const GreyWindow& im, double x, double y, double& value) {
+  const double lx = x - im.x0, ly = y - im.y0;
+  if (!(lx >= 1 && ly >= 1 && lx < im.width - 2 && ly < im.height - 2)) return false;  // NaN: false
+  value = detail::bicubic_value_inside(im, lx, ly);
+  return true;
+}
 
 // The part of `im` covering image pixels [x_lo, x_hi] × [y_lo, y_hi] (clipped), blurred by a
 // Gaussian of `sigma` px (OpenCV GaussianBlur); pixels within 3σ of the source window's edge
@@ -114,7 +146,8 @@ struct Refinement {
   Vec2d pixel{0, 0};  // where the template's centre lands
   Eigen::Matrix2d warp = Eigen::Matrix2d::Identity();  // template offsets to dst offsets
   double gain = 1, bias = 0;
-  double ncc = 0;  // of the template and the refined, warped destination samples
+  double ncc = 0;  // of the template and the warped destination samples at the result (the affine
+                   // refinement: at its last iteration's warp, within the tolerance of the result)
   int iterations = 0;
   std::string reason;  // when !ok
 };
