@@ -115,6 +115,13 @@ StereoPatch::StereoPatch(const CameraModel& left, const CameraModel& right, cons
     reason_ = std::string("rectification: ") + e.what();
     return;
   }
+  {
+    const Vec3d b = rect_right_.c() - rect_left_.c();
+    const double tol = 1e-9 * b.norm();
+    if (std::abs(b.dot(rect_left_.a())) <= tol * rect_left_.a().norm() && std::abs(b.dot(rect_left_.v())) <= tol * rect_left_.v().norm() &&
+        rect_left_.a() == rect_right_.a() && rect_left_.h() == rect_right_.h() && rect_left_.v() == rect_right_.v())
+      baseline_h_ = b.dot(rect_left_.h());
+  }
   const auto cl = proj(rect_left_, centre), cr = proj(rect_right_, centre), cn = proj(left, centre);
   const auto ray = camera::unproject(left, cn ? *cn : Vec2d(0, 0));
   if (!cl || !cr || !cn || !ray) {
@@ -267,6 +274,15 @@ std::optional<Vec3d> StereoPatch::point(int side, const camera::Ray& ray) const 
   if (x < 0 || y < 0 || x >= w_ || y >= h_) return std::nullopt;
   const float d = disp_[side][static_cast<size_t>(y) * w_ + x];
   if (!std::isfinite(d)) return std::nullopt;
+  if (baseline_h_ > 0) {
+    // The rays of (x, y) and (x ∓ d, y) meet at depth (B·H) / d along A (rectify's geometry).
+    if (!(d > 0)) return std::nullopt;
+    const auto u = camera::unproject(rect, *r);
+    if (!u) return std::nullopt;
+    const double along = u->direction.dot(rect.a());
+    if (!(along > 0)) return std::nullopt;
+    return u->origin + (baseline_h_ / d / along) * u->direction;
+  }
   const Vec2d rl = side == 0 ? *r : Vec2d(r->x() + d, r->y());
   const Vec2d rr = side == 0 ? Vec2d(r->x() - d, r->y()) : *r;
   const auto a = camera::unproject(rect_left_, rl), b = camera::unproject(rect_right_, rr);

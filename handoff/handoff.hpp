@@ -127,6 +127,9 @@ class StereoPatch {
   std::vector<float> disp_[2];           // per side, referenced to that side's rectified pixels
   int dx_[2] = {0, 0};                   // column offset of side's map in rectified coordinates
   double range_ = 1;
+  // The rectified pair shares A, H and V, its baseline B is normal to A and V: a pixel's point is
+  // then on its ray at depth (B·H) / disparity along A, in closed form.
+  double baseline_h_ = 0;
   double valid_fraction_ = 0;
   bool ok_ = false;
   std::string reason_;
