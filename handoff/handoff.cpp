@@ -118,8 +118,9 @@ StereoPatch::StereoPatch(const CameraModel& left, const CameraModel& right, cons
   {
     const Vec3d b = rect_right_.c() - rect_left_.c();
     const double tol = 1e-9 * b.norm();
-    if (std::abs(b.dot(rect_left_.a())) <= tol * rect_left_.a().norm() && std::abs(b.dot(rect_left_.v())) <= tol * rect_left_.v().norm() &&
-        rect_left_.a() == rect_right_.a() && rect_left_.h() == rect_right_.h() && rect_left_.v() == rect_right_.v())
+    const bool shared = rect_left_.a() == rect_right_.a() && rect_left_.h() == rect_right_.h() && rect_left_.v() == rect_right_.v();
+    if (shared && std::abs(b.dot(rect_left_.a())) <= tol * rect_left_.a().norm() &&
+        std::abs(b.dot(rect_left_.v())) <= tol * rect_left_.v().norm())
       baseline_h_ = b.dot(rect_left_.h());
   }
   const auto cl = proj(rect_left_, centre), cr = proj(rect_right_, centre), cn = proj(left, centre);

@@ -62,9 +62,6 @@ void band_box(const std::vector<Vec2d>& band, Vec2d& lo, Vec2d& hi) {
   }
 }
 
-// The pixels of `im` covering image pixels [x_lo, x_hi] × [y_lo, y_hi] plus `margin` on each
-// side, clipped to the window, in window coordinates; none when the box is not finite or what is
-// left is under 2·margin + min_inner pixels wide.
 // A Gaussian blur's kernel size: ±3σ (OpenCV's default for floats is ±4σ, whose outer 0.27 % of
 // the weight reaches past the 3σ margins the crops keep; and a third more taps).
 cv::Size gaussian_size(double sigma) {
@@ -72,6 +69,9 @@ cv::Size gaussian_size(double sigma) {
   return cv::Size(k, k);
 }
 
+// The pixels of `im` covering image pixels [x_lo, x_hi] × [y_lo, y_hi] plus `margin` on each
+// side, clipped to the window, in window coordinates; none when the box is not finite or what is
+// left is under 2·margin + min_inner pixels wide.
 bool crop_rect(const GreyWindow& im, double x_lo, double y_lo, double x_hi, double y_hi, int margin, int min_inner,
                cv::Rect& out) {
   if (!(std::isfinite(x_lo) && std::isfinite(y_lo) && std::isfinite(x_hi) && std::isfinite(y_hi)) || im.v.empty()) return false;
