@@ -94,21 +94,8 @@ bool sample_bicubic(const GreyWindow& im, double x, double y, double& value, dou
   const int ix = static_cast<int>(fx), iy = static_cast<int>(fy);
   if (ix < 1 || iy < 1 || ix + 2 > im.width - 1 || iy + 2 > im.height - 1) return false;
   if (!gx && !gy) {
-    // Values only (the refinement's inner loop): Keys' weights for a = -0.5 in Horner form.
-    auto weights = [](double t, double w[4]) {
-      w[0] = ((-0.5 * t + 1) * t - 0.5) * t;
-      w[1] = (1.5 * t - 2.5) * t * t + 1;
-      w[2] = ((-1.5 * t + 2) * t + 0.5) * t;
-      w[3] = (0.5 * t - 0.5) * t * t;
-    };
-    double wx[4], wy[4];
-    weights(lx - fx, wx);
-    weights(ly - fy, wy);
-    const float* row = &im.v[static_cast<size_t>(iy - 1) * im.width + (ix - 1)];
-    double v = 0;
-    for (int j = 0; j < 4; ++j, row += im.width)
-      v += wy[j] * (wx[0] * row[0] + wx[1] * row[1] + wx[2] * row[2] + wx[3] * row[3]);
-    value = v;
+    // Values only: the inline single-precision path (match.hpp).
+    value = detail::bicubic_value_inside(im, lx, ly);
     return true;
   }
   double wx[4], dwx[4], wy[4], dwy[4];

@@ -33,7 +33,8 @@ struct GreyWindow {
 };
 
 // Bicubic (Keys, a = -0.5) value and gradient at image coordinates (x, y); false within 1 px
-// (left/top) or 2 px (right/bottom) of the window's edge.
+// (left/top) or 2 px (right/bottom) of the window's edge. Without a gradient asked for, the value
+// is computed in single precision (detail::bicubic_value_inside).
 bool sample_bicubic(const GreyWindow& im, double x, double y, double& value, double* gx = nullptr,
                     double* gy = nullptr);
 
@@ -59,8 +60,8 @@ namespace detail {
 }
 }  // namespace detail
 
-// sample_bicubic's value (no gradient) in single precision, inline, for the inner loops that
-// build templates; false exactly where sample_bicubic is false.
+// sample_bicubic's value (no gradient; the same single-precision path), inline, for the inner
+// loops that build templates; false exactly where sample_bicubic is false.
 [[gnu::always_inline]] inline bool sample_bicubic_value(const GreyWindow& im, double x, double y, double& value) {
   const double lx = x - im.x0, ly = y - im.y0;
   if (!(lx >= 1 && ly >= 1 && lx < im.width - 2 && ly < im.height - 2)) return false;  // NaN: false
