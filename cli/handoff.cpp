@@ -16,6 +16,7 @@ struct HandoffArgs {
   std::string from, to, noise = "default", clicks = "integer";
   int trials = 0, spp = 0, threads = 0;
   uint64_t seed = 1;
+  bool repoint = false;
 };
 
 }  // namespace
@@ -111,10 +112,14 @@ void register_handoff(CLI::App& app, std::function<int()>& run) {
       "Dataset, every method and the score in one go; prints the paper's figures beside ours.\n"
       "Example:\n  mastsim handoff experiment --from pancam --to navcam --out out/handoff-pn\n"
       "  mastsim handoff experiment --from navcam --to hazcam --cal out/cal --perturb paper --out out/handoff-nh\n"
+      "  mastsim handoff experiment --from pancam --to navcam --repoint --cal out/cal --out out/handoff-pn-repointed\n"
       "Writes R/dataset/, R/predictions/<method>.csv, R/report.json, R/summary.md and PNGs.");
   e->add_option("SCENE", a.scene, "scene file; default: the embedded default scene");
   e->add_option("--from", a.from, "current pair: pancam or navcam")->required();
   e->add_option("--to", a.to, "next pair: navcam or hazcam")->required();
+  e->add_flag("--repoint", a.repoint,
+              "Pancam to Navcam only: the Navcam re-pointed by the exact pointing solver at what the Pancam sees "
+              "(plan handoff-pancam-navcam-repointed), not left at the Pancam's joints");
   e->add_option("--cal", a.cal, "calibration folder (default: the true rig, an oracle)");
   e->add_option("--trials", a.trials, "rock and terrain points per item (default: the plan's)");
   e->add_option("--seed", a.seed, "master seed");
@@ -131,6 +136,7 @@ void register_handoff(CLI::App& app, std::function<int()>& run) {
       q.scene = optional_path(args->scene);
       q.from = args->from;
       q.to = args->to;
+      q.repoint = args->repoint;
       q.cal = optional_path(args->cal);
       q.trials = args->trials;
       q.seed = args->seed;

@@ -119,12 +119,23 @@ std::string fmt(double x, int digits = 3) {
   return buf;
 }
 
+// Calibration takes one mast pose per item (the item is the mast fit's joint state): a dataset
+// whose items re-point the mast between cameras is refused.
+io::Dataset read_calibration_dataset(const fs::path& dir) {
+  io::Dataset ds = io::read_dataset(dir);
+  for (const io::DatasetItem& it : ds.items)
+    if (!it.repointed.empty())
+      throw InputError((dir / "items" / (it.id + ".json")).string(), 0, "repoint",
+                       "the item re-points the mast between its cameras: calibration takes one mast pose per item");
+  return ds;
+}
+
 }  // namespace
 
 json calibrate_cameras(const CalibrateCamerasRequest& req) {
   const auto t0 = Clock::now();
   prepare_out(req.out);
-  const io::Dataset ds = io::read_dataset(req.dataset);
+  const io::Dataset ds = read_calibration_dataset(req.dataset);
   const calib::DatasetObservations obs = calib::observe_dataset(ds, req.threads, detection_progress(req.progress));
   const double t_detect = seconds_since(t0);
 
@@ -463,7 +474,7 @@ json calibrate_mast(const CalibrateMastRequest& req) {
   const auto t0 = Clock::now();
   prepare_out(req.out);
   if (req.params != 4 && req.params != 6) throw InputError("--params", 0, std::to_string(req.params), "must be 6 or 4");
-  const io::Dataset ds = io::read_dataset(req.dataset);
+  const io::Dataset ds = read_calibration_dataset(req.dataset);
   const std::vector<calib::CalibratedCamera> cal = calib::read_camera_calibration(req.cameras);
   calib::DatasetObservations obs = calib::observe_dataset(ds, req.threads, detection_progress(req.progress));
   const double t_detect = seconds_since(t0);

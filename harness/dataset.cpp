@@ -184,11 +184,18 @@ scenes::Scene session_scene(const scenes::Scene& scene, const std::string& sessi
   return s;
 }
 
-int pan_approach(const scenes::Plan& plan, size_t index) {
+int pan_approach(const scenes::Plan& plan, size_t index, const std::string& camera) {
   int approach = 1;
+  double last = 0;
+  const auto move_to = [&](double pan) {
+    if (const int d = rover::move_direction(last, pan); d != 0) approach = d;
+    last = pan;
+  };
   for (size_t i = 0; i <= index && i < plan.items.size(); ++i) {
-    const int d = rover::move_direction(i == 0 ? 0.0 : plan.items[i - 1].pan, plan.items[i].pan);
-    if (d != 0) approach = d;
+    const scenes::PlanItem& it = plan.items[i];
+    move_to(it.pan);
+    if (i == index && !it.repointed(camera)) break;
+    if (it.repoint) move_to(it.repoint->pan);
   }
   return approach;
 }
@@ -204,7 +211,13 @@ int write_item(const fs::path& dir, const scenes::Scene& scene, const scenes::Pl
   const scenes::Scene s = scenes::scene_for_item(scene, item);
   const int approach = pan_approach(plan, index);
   const rover::MastMechanics::Angles physical = s.rover.rig.mechanics.physical(item.pan, item.tilt, approach);
-  const camera::CameraModel first = s.camera_in_site(item.cameras.front(), item.pan, item.tilt, approach);
+  // The true model of `cam` as exposed: at the item's joints, or at its repoint's.
+  const auto true_model = [&](const std::string& cam, bool site) {
+    const auto [pan, tilt] = item.joints(cam);
+    const int a = item.repointed(cam) ? pan_approach(plan, index, cam) : approach;
+    return site ? s.camera_in_site(cam, pan, tilt, a) : s.rover.rig.model_in_rover(s.rover.rig.camera(cam), pan, tilt, a);
+  };
+  const camera::CameraModel first = true_model(item.cameras.front(), true);
   const render::World world(s, first.c());
   json files = json::object();
   std::vector<scenes::Feature> features = scenes::scene_features(s);
@@ -217,7 +230,7 @@ int write_item(const fs::path& dir, const scenes::Scene& scene, const scenes::Pl
   std::map<std::string, HandoffView> views;
   for (size_t c = 0; c < item.cameras.size(); ++c) {
     const std::string& cam = item.cameras[c];
-    const camera::CameraModel model = s.camera_in_site(cam, item.pan, item.tilt, approach);
+    const camera::CameraModel model = true_model(cam, true);
     render::RenderOptions o;
     o.spp = plan.spp;
     o.seed = seed;
@@ -231,9 +244,8 @@ int write_item(const fs::path& dir, const scenes::Scene& scene, const scenes::Pl
     files[img] = hash_hex(hash_bytes(read_file(dir / img)));
     const std::string ext = camera::model_extension(model);
     put(dir, "truth/" + item.id + "/" + cam + ext, site_model_text(model), files);
-    const rover::RigCamera& rc = s.rover.rig.camera(cam);
-    put(dir, "truth/" + item.id + "/" + cam + "_rover" + ext,
-        camera::format_model(s.rover.rig.model_in_rover(rc, item.pan, item.tilt, approach), {"mastsim true model, rover frame"}), files);
+    put(dir, "truth/" + item.id + "/" + cam + "_rover" + ext, camera::format_model(true_model(cam, false), {"mastsim true model, rover frame"}),
+        files);
     json feats = json::array();
     for (const auto& t : render::feature_truth(world, model, features)) {
       json fj = {{"id", t.feature.id}, {"kind", t.feature.kind}, {"xyz", vec_json(t.feature.xyz)},
@@ -263,6 +275,13 @@ int write_item(const fs::path& dir, const scenes::Scene& scene, const scenes::Pl
   const auto& jm = s.rover.joints;
   const double pan = noise ? jm.pan.read(item.pan, enc.normal(0)) : jm.pan.read(item.pan, 0);
   const double tilt = noise ? jm.tilt.read(item.tilt, enc.normal(1)) : jm.tilt.read(item.tilt, 0);
+  json repoint_record;
+  if (item.repoint) {
+    // The second pose's readings: draws 2 and 3 of the item's encoder stream.
+    const double rp = noise ? jm.pan.read(item.repoint->pan, enc.normal(2)) : jm.pan.read(item.repoint->pan, 0);
+    const double rt = noise ? jm.tilt.read(item.repoint->tilt, enc.normal(3)) : jm.tilt.read(item.repoint->tilt, 0);
+    repoint_record = {{"cameras", item.repoint->cameras}, {"pan_rad", rp}, {"tilt_rad", rt}};
+  }
   rover::TotalStation station = s.station;
   if (!noise) station.noise_m = 0;
   const CounterRng ts(stream_key(seed, index, "total-station"));
@@ -294,6 +313,17 @@ int write_item(const fs::path& dir, const scenes::Scene& scene, const scenes::Pl
     item_truth["physical_pan_rad"] = physical.pan;
     item_truth["physical_tilt_rad"] = physical.tilt;
   }
+  if (item.repoint) {
+    json rt = {{"cameras", item.repoint->cameras}, {"pan_rad", item.repoint->pan}, {"tilt_rad", item.repoint->tilt}};
+    if (s.rover.rig.mechanics.active()) {
+      const int a = pan_approach(plan, index, item.repoint->cameras.front());
+      const rover::MastMechanics::Angles ph = s.rover.rig.mechanics.physical(item.repoint->pan, item.repoint->tilt, a);
+      rt["pan_approach"] = a;
+      rt["physical_pan_rad"] = ph.pan;
+      rt["physical_tilt_rad"] = ph.tilt;
+    }
+    item_truth["repoint"] = std::move(rt);
+  }
   put(dir, "truth/" + item.id + "/item.json", dump(item_truth), files);
   // The boards' drawings, as a lab knows them (not their poses): dot grid, tag and tape positions.
   json boards = json::array();
@@ -308,6 +338,7 @@ int write_item(const fs::path& dir, const scenes::Scene& scene, const scenes::Pl
                  {"pan_rad", pan},      {"tilt_rad", tilt}, {"total_station", shots},
                  {"boards", boards},    {"files", files}};
   if (plan.handoff) record["targets"] = handoff_targets;
+  if (item.repoint) record["repoint"] = std::move(repoint_record);
   fs::create_directories(dir / "items");
   write_file_atomic(dir / "items" / (item.id + ".json"), dump(record));
   return static_cast<int>(item.cameras.size());
@@ -340,7 +371,12 @@ void finish(const fs::path& dir, const json& ident) {
       continue;
     }
     for (const auto& cam : rec["cameras"]) {
-      joints += id + "," + cam.get<std::string>() + "," + csv_number(rec["pan_rad"]) + "," + csv_number(rec["tilt_rad"]) + "\n";
+      // A re-pointed camera's line has its pose's readings.
+      const json* pose = &rec;
+      if (rec.contains("repoint"))
+        for (const auto& c : rec["repoint"]["cameras"])
+          if (c == cam) pose = &rec["repoint"];
+      joints += id + "," + cam.get<std::string>() + "," + csv_number((*pose)["pan_rad"]) + "," + csv_number((*pose)["tilt_rad"]) + "\n";
     }
     for (const auto& s : rec["total_station"]) {
       ts += id + "," + s["target"].get<std::string>() + "," + s["kind"].get<std::string>() + "," + csv_number(s["xyz_m"][0]) +

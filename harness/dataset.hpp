@@ -54,10 +54,12 @@ struct DatasetSummary {
 scenes::Scene session_scene(const scenes::Scene& scene, const std::string& session, const rover::ErrorProfile& profile,
                             uint64_t seed);
 
-// The sign of the pan move that brings the mast to item `index` of `plan` (+1 or -1): the items
-// are taken in order from pan 0, and a move that leaves the pan unchanged keeps the sign before
-// it. What the error profile's backlash sees (rover/mechanics.hpp).
-int pan_approach(const scenes::Plan& plan, size_t index);
+// The sign of the pan move that brings the mast to item `index` of `plan` (+1 or -1), at the pose
+// that exposes `camera` (the item's first pose when empty or not re-pointed): the items' poses,
+// each item's repoint after its first, are taken in order from pan 0, and a move that leaves the
+// pan unchanged keeps the sign before it. What the error profile's backlash sees
+// (rover/mechanics.hpp).
+int pan_approach(const scenes::Plan& plan, size_t index, const std::string& camera = "");
 
 // Validates the scene, plan, shard and folder before writing anything; a folder that holds
 // another dataset (other scene, plan, seed, noise or software version) is refused. An unsharded

@@ -222,7 +222,10 @@ RunResult run_methods(const HandoffRunRequest& req) {
     if (mine.empty()) continue;
     std::map<std::string, match::GreyWindow> img;
     for (const std::string& c : {cl, cr, nl, nr}) img[c] = d::load_grey(ds.image_path(item, c));
-    auto model = [&](const std::string& c) { return belief.model_in_rover(belief.camera(c), item.pan, item.tilt); };
+    auto model = [&](const std::string& c) {
+      const auto [pan, tilt] = item.joints(c);  // a re-pointed pair's own readings
+      return belief.model_in_rover(belief.camera(c), pan, tilt);
+    };
     const CameraModel mcl = model(cl), mcr = model(cr), mnl = model(nl), mnr = model(nr);
     // The next cameras' ray tables, once per item (every target's warped template uses them).
     std::optional<camera::RayTable> rays[2], current_rays;
@@ -236,19 +239,20 @@ RunResult run_methods(const HandoffRunRequest& req) {
     std::unique_ptr<render::World> world;
     std::optional<scenes::PlanItem> truth_item;
     scenes::Scene item_scene;
-    int truth_approach = 1;
+    std::map<std::string, int> truth_approach;  // per next camera
     if (oracle) {
       for (size_t i = 0; i < plan->items.size(); ++i)
         if (plan->items[i].id == item.id) {
           truth_item = plan->items[i];
-          truth_approach = pan_approach(*plan, i);
+          for (const std::string& c : {nl, nr}) truth_approach[c] = pan_approach(*plan, i, c);
         }
       if (!truth_item) throw InputError(ident_path.string(), 0, "plan", "item '" + item.id + "' is not in the plan");
       // The true rover of the dataset's session and error profile (the oracle renders what the
       // cameras saw).
       item_scene = session_scene(scenes::scene_for_item(scene, *truth_item), plan->session,
                                  rover::make_error_profile(ds.profile, ds.seed), ds.seed);
-      world = std::make_unique<render::World>(item_scene, item_scene.camera_in_site(nl, truth_item->pan, truth_item->tilt, truth_approach).c());
+      const auto [pan, tilt] = truth_item->joints(nl);
+      world = std::make_unique<render::World>(item_scene, item_scene.camera_in_site(nl, pan, tilt, truth_approach.at(nl)).c());
     }
     for (const d::Target* t : mine) {
       if (tty) std::fprintf(stderr, "\rhandoff run: %s", t->id.c_str());
@@ -344,7 +348,8 @@ RunResult run_methods(const HandoffRunRequest& req) {
             // points are taken into the rover frame the belief uses.
             const int n = 2 * opt.half + 1;
             const Vec2d corner = *pred[s] - Vec2d(opt.half, opt.half);
-            const CameraModel truth_site = item_scene.camera_in_site(names[s], truth_item->pan, truth_item->tilt, truth_approach);
+            const auto [pan, tilt] = truth_item->joints(names[s]);
+            const CameraModel truth_site = item_scene.camera_in_site(names[s], pan, tilt, truth_approach.at(names[s]));
             const render::Frame f =
                 render::render_frame(*world, camera::subframe(truth_site, corner.x(), corner.y(), n, n), depth_probe_options());
             const geometry::Rigid3 rover_from_site = item_scene.rover.site_from_rover.inverse();
@@ -539,9 +544,13 @@ json bench_handoff(const HandoffBenchRequest& req) {
 json run_handoff_experiment(const HandoffExperimentRequest& req) {
   if (req.out.empty()) throw InputError("--out", 0, "", "no output folder");
   if (req.trials < 0 || req.trials > 1000) throw InputError("--trials", 0, "", "must be 0 (the plan's) to 1000");
-  const std::string plan_name = "handoff-" + req.from + "-" + req.to;
+  std::string plan_name = "handoff-" + req.from + "-" + req.to;
   if (plan_name != "handoff-pancam-navcam" && plan_name != "handoff-navcam-hazcam")
     throw InputError("--from", 0, "", "the handoffs are --from pancam --to navcam and --from navcam --to hazcam");
+  if (req.repoint) {
+    if (req.to != "navcam") throw InputError("--repoint", 0, "", "re-points the Navcam (--from pancam --to navcam); the Hazcams are body-mounted");
+    plan_name += "-repointed";
+  }
   parse_clicks(req.clicks);
   check_perturb(req.perturb);
   if (fs::exists(req.out) && !fs::is_directory(req.out)) throw InputError("--out", 0, "", req.out.string() + " is not a folder");

@@ -78,6 +78,9 @@ nlohmann::json bench_handoff(const HandoffBenchRequest& request);
 struct HandoffExperimentRequest {
   std::optional<std::filesystem::path> scene;
   std::string from = "pancam", to = "navcam";
+  // Pancam→Navcam only: the Navcam re-pointed by the exact pointing solver (plan
+  // handoff-pancam-navcam-repointed) rather than at the Pancam's joints.
+  bool repoint = false;
   std::optional<std::filesystem::path> cal;
   int trials = 0;  // rock and terrain points per item (0: the plan's)
   uint64_t seed = 1;

@@ -1,6 +1,7 @@
 #include "io/dataset_reader.hpp"
 #include "io/csv.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <set>
 #include <sstream>
@@ -33,6 +34,10 @@ BoardDrawing parse_board(const JsonNode& o) {
 }
 
 }  // namespace
+
+bool DatasetItem::is_repointed(const std::string& camera) const {
+  return std::find(repointed.begin(), repointed.end(), camera) != repointed.end();
+}
 
 const BoardDrawing& DatasetItem::board(const std::string& name) const {
   for (const auto& b : boards) {
@@ -157,28 +162,49 @@ Dataset read_dataset(const fs::path& dir) {
       b.require_array();
       for (size_t k = 0; k < b.size(); ++k) it.boards.push_back(parse_board(b.at(k)));
     }
-    it.pan = it.tilt = std::nan("");
+    if (o.has("repoint")) {
+      const JsonNode rp = o.at("repoint").at("cameras");
+      rp.require_array();
+      for (size_t k = 0; k < rp.size(); ++k) {
+        const std::string cam = rp.at(k).string();
+        if (std::find(it.cameras.begin(), it.cameras.end(), cam) == it.cameras.end()) rp.at(k).fail("'" + cam + "' is not one of the item's cameras");
+        it.repointed.push_back(cam);
+      }
+    }
+    it.pan = it.tilt = it.repoint_pan = it.repoint_tilt = std::nan("");
     if (index.count(it.id)) items.at(n).fail("duplicate item '" + it.id + "'");
     index[it.id] = ds.items.size();
     ds.items.push_back(std::move(it));
   }
 
-  // The joint log: one line per (item, camera), the item's encoder readings.
+  // The joint log: one line per (item, camera), the encoder readings of the mast pose the camera
+  // was exposed at. The cameras of one pose share their readings.
   const fs::path joints_path = dir / "joints.csv";
+  std::set<std::pair<std::string, std::string>> seen;
   read_csv(joints_path, {"item", "camera", "pan_rad", "tilt_rad"}, [&](int line, const std::vector<std::string>& f) {
     const auto k = index.find(f[0]);
     if (k == index.end()) throw InputError(joints_path.string(), line, "item", "unknown item '" + f[0] + "'");
     DatasetItem& it = ds.items[k->second];
+    if (std::find(it.cameras.begin(), it.cameras.end(), f[1]) == it.cameras.end())
+      throw InputError(joints_path.string(), line, "camera", "'" + f[1] + "' is not a camera of item '" + it.id + "'");
+    if (!seen.emplace(f[0], f[1]).second)
+      throw InputError(joints_path.string(), line, "camera", "a second line for camera '" + f[1] + "' of item '" + it.id + "'");
     const double pan = csv_double(joints_path, line, "pan_rad", f[2]);
     const double tilt = csv_double(joints_path, line, "tilt_rad", f[3]);
-    if (std::isfinite(it.pan) && (pan != it.pan || tilt != it.tilt)) {
-      throw InputError(joints_path.string(), line, "pan_rad", "item '" + it.id + "' has two different joint readings");
+    const bool second = it.is_repointed(f[1]);
+    double& p = second ? it.repoint_pan : it.pan;
+    double& t = second ? it.repoint_tilt : it.tilt;
+    if (std::isfinite(p) && (pan != p || tilt != t)) {
+      throw InputError(joints_path.string(), line, "pan_rad",
+                       "item '" + it.id + "' has two different joint readings" + (second ? " at its repoint" : ""));
     }
-    it.pan = pan;
-    it.tilt = tilt;
+    p = pan;
+    t = tilt;
   });
   for (const auto& it : ds.items) {
-    if (!std::isfinite(it.pan)) throw InputError(joints_path.string(), 0, "item", "no joint reading for item '" + it.id + "'");
+      for (const std::string& cam : it.cameras)
+      if (!seen.count({it.id, cam}))
+        throw InputError(joints_path.string(), 0, "item", "no joint reading for camera '" + cam + "' of item '" + it.id + "'");
   }
 
   // Total-station shots.

@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <map>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "camera/camera_model.hpp"
@@ -46,9 +47,19 @@ struct BoardDrawing {
 struct DatasetItem {
   std::string id;
   std::vector<std::string> cameras;
-  double pan = 0, tilt = 0;  // encoder readings (joints.csv)
+  double pan = 0, tilt = 0;  // encoder readings (joints.csv) of the item's first mast pose
+  // An item that re-points the mast (its record's "repoint"): these cameras were exposed at a
+  // second pose, read as repoint_pan, repoint_tilt.
+  std::vector<std::string> repointed;
+  double repoint_pan = 0, repoint_tilt = 0;
   std::vector<StationShot> shots;
   std::vector<BoardDrawing> boards;
+
+  bool is_repointed(const std::string& camera) const;
+  // The joint readings `camera` was exposed at.
+  std::pair<double, double> joints(const std::string& camera) const {
+    return is_repointed(camera) ? std::pair{repoint_pan, repoint_tilt} : std::pair{pan, tilt};
+  }
 
   // The board drawing named `name`; std::out_of_range when the item has none (callers look up
   // boards they found in the item).

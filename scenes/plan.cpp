@@ -73,7 +73,7 @@ Plan parse_plan(const std::string& text, const std::string& source, const Scene&
   std::set<std::string> ids;
   for (size_t i = 0; i < items.size(); ++i) {
     const Node n = items.at(i);
-    n.allow_only({"id", "cameras", "pan_rad", "tilt_rad", "rover", "boards", "targets_m"});
+    n.allow_only({"id", "cameras", "pan_rad", "tilt_rad", "rover", "boards", "targets_m", "repoint"});
     PlanItem it;
     it.id = n.string("id", "");
     if (it.id.empty() || it.id.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-") != std::string::npos) {
@@ -98,6 +98,29 @@ Plan parse_plan(const std::string& text, const std::string& source, const Scene&
     it.tilt = n.number("tilt_rad", 0);
     if (!scene.rover.joints.pan.within_limits(it.pan)) n.at("pan_rad").fail("outside the pan limits of the rig");
     if (!scene.rover.joints.tilt.within_limits(it.tilt)) n.at("tilt_rad").fail("outside the tilt limits of the rig");
+    if (n.has("repoint")) {
+      const Node r = n.at("repoint");
+      r.allow_only({"cameras", "pan_rad", "tilt_rad"});
+      PlanItem::Repoint rp;
+      const Node rc = r.at("cameras");
+      rc.require_array();
+      if (rc.size() == 0) rc.fail("must list at least one of the item's cameras");
+      for (size_t c = 0; c < rc.size(); ++c) {
+        const Node cn = rc.at(c);
+        if (!cn.raw().is_string()) cn.fail("must be a camera name");
+        const std::string name = cn.raw().get<std::string>();
+        if (std::find(it.cameras.begin(), it.cameras.end(), name) == it.cameras.end()) cn.fail("'" + name + "' is not one of the item's cameras");
+        if (std::find(rp.cameras.begin(), rp.cameras.end(), name) != rp.cameras.end()) cn.fail("'" + name + "' appears twice");
+        if (scene.rover.rig.camera(name).mount != rover::Mount::masthead) cn.fail("'" + name + "' is body-mounted: the mast's joints do not move it");
+        rp.cameras.push_back(name);
+      }
+      if (rp.cameras.size() == it.cameras.size()) rc.fail("re-points every camera of the item: give the item's pan_rad and tilt_rad instead");
+      rp.pan = r.at("pan_rad").number();
+      rp.tilt = r.at("tilt_rad").number();
+      if (!scene.rover.joints.pan.within_limits(rp.pan)) r.at("pan_rad").fail("outside the pan limits of the rig");
+      if (!scene.rover.joints.tilt.within_limits(rp.tilt)) r.at("tilt_rad").fail("outside the tilt limits of the rig");
+      it.repoint = std::move(rp);
+    }
     it.site_from_rover = scene.rover.site_from_rover;
     if (n.has("rover")) {
       const Node r = n.at("rover");
@@ -149,6 +172,14 @@ Plan load_plan(const std::string& name_or_path, const Scene& scene) {
   std::ostringstream ss;
   ss << in.rdbuf();
   return parse_plan(ss.str(), path.string(), scene);
+}
+
+bool PlanItem::repointed(const std::string& camera) const {
+  return repoint && std::find(repoint->cameras.begin(), repoint->cameras.end(), camera) != repoint->cameras.end();
+}
+
+std::pair<double, double> PlanItem::joints(const std::string& camera) const {
+  return repointed(camera) ? std::pair{repoint->pan, repoint->tilt} : std::pair{pan, tilt};
 }
 
 Scene scene_for_item(const Scene& scene, const PlanItem& item) {

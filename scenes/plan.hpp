@@ -2,6 +2,7 @@
 // Plans: what a dataset records, item by item (docs/dataset.md). The built-in plans are the data
 // files in scenes/plans/ (embedded at build time); users copy and edit them.
 #include <optional>
+#include <utility>
 #include <string>
 #include <vector>
 
@@ -15,9 +16,21 @@ struct PlanItem {
   std::string id;
   std::vector<std::string> cameras;
   double pan = 0, tilt = 0;               // true joint angles
+  // A second mast pose within the item (`"repoint"`, docs/dataset.md): after the other cameras'
+  // exposures the mast moves to these joints, and `cameras` (mast cameras of the item) are
+  // exposed there. A handoff into a pair re-pointed by the exact pointing solver uses it.
+  struct Repoint {
+    std::vector<std::string> cameras;
+    double pan = 0, tilt = 0;
+  };
+  std::optional<Repoint> repoint;
   Rigid3 site_from_rover;                 // the rover's pose for this item
   std::optional<std::vector<Board>> boards;  // replaces the scene's boards when given
   std::vector<Vec3d> targets;             // pointing targets, site frame (on the ground)
+
+  bool repointed(const std::string& camera) const;
+  // The true joints `camera` is exposed at: the repoint's for its cameras, the item's otherwise.
+  std::pair<double, double> joints(const std::string& camera) const;
 };
 
 // A handoff benchmark plan (docs/handoff.md): every item shows targets to the current stereo

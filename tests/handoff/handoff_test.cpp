@@ -13,11 +13,14 @@
 
 #include "core/error.hpp"
 #include "handoff/handoff.hpp"
+#include "harness/calibration.hpp"
 #include "harness/dataset.hpp"
 #include "harness/handoff_run.hpp"
 #include "harness/handoff_score.hpp"
+#include "io/dataset_reader.hpp"
 #include "io/json.hpp"
 #include "rover/rig.hpp"
+#include "scenes/plan.hpp"
 
 namespace mastsim::handoff {
 namespace {
@@ -305,6 +308,117 @@ TEST_F(HandoffBench, RunsAndShardsAreByteIdentical) {
   }
   harness::merge_dataset(dir_ / "S");
   for (const char* f : {"targets.csv", "truth/targets.csv"}) EXPECT_EQ(slurp(dir_ / "D" / f), slurp(dir_ / "S" / f)) << f;
+}
+
+// The handoff into a Navcam re-pointed between the exposures (plan field "repoint"). Noise-free,
+// true rig, exact current points: the geometric handoff through the Navcam at its own joint
+// readings lands on the truth within 1e-6 px (the issue's bound). The same prediction at the
+// Pancam's joints would be tens of pixels off, so the bound also shows the run uses the
+// re-pointed joints.
+TEST(HandoffRepointed, GeometricIntoTheRepointedNavcamIsExact) {
+  std::string tmpl = (fs::temp_directory_path() / "mastsim_repoint_XXXXXX").string();
+  ASSERT_NE(::mkdtemp(tmpl.data()), nullptr);
+  const fs::path dir = tmpl;
+  harness::DatasetRequest r;
+  r.plan = MASTSIM_SOURCE_DIR "/tests/data/plans/handoff-small-repointed.json";
+  r.out = dir / "D";
+  r.noise = false;
+  r.clicks = "exact";
+  harness::generate_dataset(r);
+  const io::Dataset ds = io::read_dataset(dir / "D");
+  ASSERT_EQ(ds.items.size(), 1u);
+  const io::DatasetItem& it = ds.items[0];
+  // The readings: the Pancam at the item's joints, the Navcam at the repoint's, each within one
+  // encoder step (noise off: the readings are the quantised true joints).
+  EXPECT_NEAR(it.joints("pancam_right").first, -0.047, ds.pan_resolution);
+  EXPECT_NEAR(it.joints("navcam_left").first, -0.0357, ds.pan_resolution);
+  EXPECT_NEAR(it.joints("navcam_right").second, -0.2138, ds.tilt_resolution);
+  EXPECT_TRUE(it.is_repointed("navcam_right"));
+  EXPECT_FALSE(it.is_repointed("pancam_left"));
+
+  harness::HandoffRunRequest q;
+  q.dataset = dir / "D";
+  q.methods = {"geometric"};
+  q.timing = false;
+  q.out = dir / "P";
+  harness::run_handoff(q);
+  const nlohmann::json rep = harness::score_handoff(dir / "D", {dir / "P" / "geometric.csv"}, dir / "R");
+  for (const char* cam : {"navcam_left", "navcam_right"}) {
+    const auto& c = rep["methods"]["geometric"][cam];
+    ASSERT_GT(c["n"].get<int>(), 5) << cam;
+    EXPECT_EQ(c["failure_rate"].get<double>(), 0.0) << cam;
+    EXPECT_LT(c["max_px"].get<double>(), 1e-6) << cam;
+  }
+  // How far the mast moved, in Navcam pixels at a target: the control for the bound above.
+  const rover::Rig rig = rover::default_rig();
+  const CameraModel at_pancam = rig.model_in_rover(rig.camera("navcam_left"), it.pan, it.tilt);
+  const CameraModel repointed = rig.model_in_rover(rig.camera("navcam_left"), it.repoint_pan, it.repoint_tilt);
+  const Vec3d x = at_pancam.c() + 6.0 * at_pancam.a();
+  EXPECT_GT((*camera::project(at_pancam, x) - *camera::project(repointed, x)).norm(), 20.0);
+
+  // The repoint's two cameras must agree on their readings; calibration takes one pose per item.
+  const fs::path bad = dir / "Dbad";
+  fs::copy(dir / "D", bad, fs::copy_options::recursive);
+  std::string j = slurp(bad / "joints.csv");
+  const size_t at = j.find("brick6_left,navcam_right,");
+  ASSERT_NE(at, std::string::npos) << j;
+  const size_t pan_at = at + std::string("brick6_left,navcam_right,").size();
+  j.replace(pan_at, j.find(',', pan_at) - pan_at, "0.5");
+  { std::ofstream(bad / "joints.csv", std::ios::binary) << j; }
+  try {
+    io::read_dataset(bad);
+    FAIL() << "accepted a repoint whose cameras disagree";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("at its repoint"), std::string::npos) << e.what();
+    EXPECT_EQ(e.field(), "pan_rad");
+    EXPECT_EQ(e.line(), 5);
+  }
+  harness::CalibrateCamerasRequest cq;
+  cq.dataset = dir / "D";
+  cq.out = dir / "C";
+  try {
+    harness::calibrate_cameras(cq);
+    FAIL() << "calibrated from a re-pointing dataset";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.field(), "repoint") << e.what();
+  }
+  std::error_code ec;
+  fs::remove_all(dir, ec);
+}
+
+// The backlash's approach sign follows every move of the mast, the repoint's included: an item
+// at pan 0.1 re-pointed to 0.05, then an item at 0.08, is reached from below (+1), where without
+// the repoint it would be reached from above (-1).
+TEST(HandoffRepointed, PanApproachFollowsTheRepoint) {
+  const scenes::Scene scene = scenes::default_scene();
+  auto plan = [&](const std::string& repoint) {
+    return scenes::parse_plan(R"({"mastsim_plan": 1, "items": [
+      {"id": "a", "cameras": ["pancam_left", "navcam_left"], "pan_rad": 0.1, "tilt_rad": -0.2)" + repoint + R"(},
+      {"id": "b", "cameras": ["pancam_left"], "pan_rad": 0.08, "tilt_rad": -0.2}]})",
+                              "<test>", scene);
+  };
+  const scenes::Plan with = plan(R"(, "repoint": {"cameras": ["navcam_left"], "pan_rad": 0.05, "tilt_rad": -0.25})");
+  const scenes::Plan without = plan("");
+  EXPECT_EQ(harness::pan_approach(with, 0), 1);
+  EXPECT_EQ(harness::pan_approach(with, 0, "pancam_left"), 1);
+  EXPECT_EQ(harness::pan_approach(with, 0, "navcam_left"), -1);
+  EXPECT_EQ(harness::pan_approach(with, 1), 1);
+  EXPECT_EQ(harness::pan_approach(without, 1), -1);
+  EXPECT_EQ(with.items[0].joints("navcam_left"), std::make_pair(0.05, -0.25));
+  EXPECT_EQ(with.items[0].joints("pancam_left"), std::make_pair(0.1, -0.2));
+  // A repoint of a body camera, of a camera the item lacks, or of every camera is refused, naming
+  // the field.
+  for (const auto& [bad, field] : {std::pair<std::string, std::string>{R"(, "repoint": {"cameras": ["hazcam_left"], "pan_rad": 0, "tilt_rad": 0})", "items[0].repoint.cameras[0]"},
+                                   {R"(, "repoint": {"cameras": ["navcam_right"], "pan_rad": 0, "tilt_rad": 0})", "items[0].repoint.cameras[0]"},
+                                   {R"(, "repoint": {"cameras": ["pancam_left", "navcam_left"], "pan_rad": 0, "tilt_rad": 0})", "items[0].repoint.cameras"},
+                                   {R"(, "repoint": {"cameras": ["navcam_left"], "pan_rad": 0})", "items[0].repoint.tilt_rad"}}) {
+    try {
+      plan(bad);
+      ADD_FAILURE() << "accepted " << bad;
+    } catch (const InputError& e) {
+      EXPECT_EQ(e.field(), field) << e.what();
+    }
+  }
 }
 
 // Bad input: a malformed targets.csv names its file, line and field; an unknown item, a dataset
