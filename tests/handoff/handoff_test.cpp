@@ -348,6 +348,7 @@ TEST(HandoffRepointed, GeometricIntoTheRepointedNavcamIsExact) {
     ASSERT_GT(c["n"].get<int>(), 5) << cam;
     EXPECT_EQ(c["failure_rate"].get<double>(), 0.0) << cam;
     EXPECT_LT(c["max_px"].get<double>(), 1e-6) << cam;
+    std::printf("[ repointed ] %s: %d targets, max %.2e px\n", cam, c["n"].get<int>(), c["max_px"].get<double>());
   }
   // How far the mast moved, in Navcam pixels at a target: the control for the bound above.
   const rover::Rig rig = rover::default_rig();
