@@ -10,7 +10,7 @@ target_compile_options(bench_camera PRIVATE ${MASTSIM_WARNINGS})
 add_dependencies(benchmarks bench_camera)
 
 # One benchmark program per file bench/bench_<name>.cpp beyond the camera one.
-foreach(name pointing calib)
+foreach(name pointing calib match)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench_${name}.cpp)
     add_executable(bench_${name} EXCLUDE_FROM_ALL bench_${name}.cpp)
     target_link_libraries(bench_${name} PRIVATE mastsim_harness benchmark::benchmark)

@@ -17,6 +17,7 @@
 #include <Eigen/Core>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <string>
 #include <vector>
 
@@ -39,24 +40,33 @@ bool sample_bicubic(const GreyWindow& im, double x, double y, double& value, dou
                     double* gy = nullptr);
 
 namespace detail {
+// Four floats in one SSE register (GCC's vector extension, which Clang shares): the arithmetic is
+// lane by lane and in the order written, so the results are those of the scalar code.
+typedef float Float4 __attribute__((vector_size(16)));
+
+// Keys' cubic weights (a = -0.5) of the four taps at fraction t, all four at once by Horner's
+// rule: w0 = ((-t/2 + 1) t - 1/2) t, w1 = (3t/2 - 5/2) t² + 1, w2 = ((-3t/2 + 2) t + 1/2) t,
+// w3 = (t/2 - 1/2) t².
+[[gnu::always_inline]] inline Float4 keys_weights(float t) {
+  const Float4 a = {-0.5f, 1.5f, -1.5f, 0.5f}, b = {1.f, -2.5f, 2.f, -0.5f}, c = {-0.5f, 0.f, 0.5f, 0.f}, d = {0.f, 1.f, 0.f, 0.f};
+  return ((a * t + b) * t + c) * t + d;
+}
+
 // Keys' bicubic value at window coordinates (lx, ly), which the caller has checked lie at least
 // 1 px (left/top) and 2 px (right/bottom) inside the window: sample_bicubic's values-only path
 // without its tests, in single precision (the image's own; the weights' and sums' rounding is
-// ~1e-7 of the signal). The columns are summed first, four at a time, so the compiler can keep
-// them in one vector register.
+// ~1e-7 of the signal). The four rows are summed with the vertical weights a row of four at a
+// time, then weighted horizontally. The coordinates are positive, so truncation is the floor
+// (without SSE4.1's roundsd, std::floor is a dozen instructions).
 [[gnu::always_inline]] inline double bicubic_value_inside(const GreyWindow& im, double lx, double ly) {
-  const double fx = std::floor(lx), fy = std::floor(ly);
-  const int ix = static_cast<int>(fx), iy = static_cast<int>(fy);
-  const float tx = static_cast<float>(lx - fx), ty = static_cast<float>(ly - fy);
-  const float wx[4] = {((-0.5f * tx + 1) * tx - 0.5f) * tx, (1.5f * tx - 2.5f) * tx * tx + 1,
-                       ((-1.5f * tx + 2) * tx + 0.5f) * tx, (0.5f * tx - 0.5f) * tx * tx};
-  const float wy[4] = {((-0.5f * ty + 1) * ty - 0.5f) * ty, (1.5f * ty - 2.5f) * ty * ty + 1,
-                       ((-1.5f * ty + 2) * ty + 0.5f) * ty, (0.5f * ty - 0.5f) * ty * ty};
+  const int ix = static_cast<int>(lx), iy = static_cast<int>(ly);
+  const Float4 wx = keys_weights(static_cast<float>(lx - ix)), wy = keys_weights(static_cast<float>(ly - iy));
   const float* row = &im.v[static_cast<size_t>(iy - 1) * im.width + (ix - 1)];
-  float col[4] = {0, 0, 0, 0};
-  for (int j = 0; j < 4; ++j, row += im.width)
-    for (int q = 0; q < 4; ++q) col[q] += wy[j] * row[q];
-  return static_cast<double>(wx[0] * col[0] + wx[1] * col[1] + wx[2] * col[2] + wx[3] * col[3]);
+  Float4 r[4];
+  for (int j = 0; j < 4; ++j, row += im.width) std::memcpy(&r[j], row, sizeof(Float4));
+  const Float4 col = ((wy[0] * r[0] + wy[1] * r[1]) + wy[2] * r[2]) + wy[3] * r[3];
+  const Float4 p = wx * col;
+  return static_cast<double>(((p[0] + p[1]) + p[2]) + p[3]);
 }
 }  // namespace detail
 
