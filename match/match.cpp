@@ -574,12 +574,13 @@ Refinement refine_inverse(const Template& tp, const GreyWindow& dst, const Vec2d
   };
   // The fit's pixels: their offsets, template values and steepest-descent images (6 × N, so the
   // normal matrix and each iteration's right-hand side are matrix products).
-  std::vector<int> pi, pj;
-  std::vector<double> tv, sd_rows;
+  // The pixels' offsets are kept as doubles, as the warp uses them.
+  std::vector<double> pi, pj, tv;
   pi.reserve(tp.v.size());
   pj.reserve(tp.v.size());
   tv.reserve(tp.v.size());
-  sd_rows.reserve(6 * tp.v.size());
+  Eigen::Matrix<double, 6, Eigen::Dynamic> SD(6, static_cast<Eigen::Index>(tp.v.size()));
+  Eigen::Index N = 0;
   for (int j = -h; j <= h; ++j)
     for (int i = -h; i <= h; ++i) {
       // A gradient needs a neighbour on at least one side along each axis.
@@ -588,15 +589,13 @@ Refinement refine_inverse(const Template& tp, const GreyWindow& dst, const Vec2d
       pi.push_back(i);
       pj.push_back(j);
       tv.push_back(at(i, j));
-      for (const double e : {gx, gy, gx * i, gx * j, gy * i, gy * j}) sd_rows.push_back(e);
+      SD.col(N++) << gx, gy, gx * i, gx * j, gy * i, gy * j;
     }
-  const Eigen::Index N = static_cast<Eigen::Index>(tv.size());
   if (N < 16) {
     res.reason = "the template has too few valid pixels";
     return res;
   }
-  Eigen::Map<const Eigen::Matrix<double, 6, Eigen::Dynamic>> sd0(sd_rows.data(), 6, N);
-  Eigen::Matrix<double, 6, Eigen::Dynamic> SD = sd0;
+  SD.conservativeResize(Eigen::NoChange, N);
   const Eigen::Map<const Eigen::VectorXd> T(tv.data(), N);
   const double count = static_cast<double>(N);
   const double tmean = T.mean();
@@ -636,14 +635,28 @@ Refinement refine_inverse(const Template& tp, const GreyWindow& dst, const Vec2d
     constexpr double kHair = 1e-6;
     return x0 >= 1 + kHair && y0 >= 1 + kHair && x1 <= dst.width - 2 - kHair && y1 <= dst.height - 2 - kHair;
   };
-  // dst at the current warp over the fit's pixels.
+  // dst at the current warp over the fit's pixels, and the step's right-hand side with it:
+  // r = SD (vals - T), or SD vals when SD ⊥ T (photometric), summed pixel by pixel in order.
+  Eigen::Matrix<double, 6, 1> r;
   auto sample = [&] {
     if (!inside()) return false;
-    const Vec2d o = t - Vec2d(dst.x0, dst.y0);
-    for (Eigen::Index k = 0; k < N; ++k) {
-      const Vec2d q = o + A * Vec2d(pi[static_cast<size_t>(k)], pj[static_cast<size_t>(k)]);
-      vals[k] = detail::bicubic_value_inside(dst, q.x(), q.y());
+    const double ox = t.x() - dst.x0, oy = t.y() - dst.y0;
+    const double a00 = A(0, 0), a01 = A(0, 1), a10 = A(1, 0), a11 = A(1, 1);
+    double r0 = 0, r1 = 0, r2 = 0, r3 = 0, r4 = 0, r5 = 0;
+    const double* sd = SD.data();
+    for (Eigen::Index k = 0; k < N; ++k, sd += 6) {
+      const double i = pi[static_cast<size_t>(k)], j = pj[static_cast<size_t>(k)];
+      const double v = detail::bicubic_value_inside(dst, ox + (a00 * i + a01 * j), oy + (a10 * i + a11 * j));
+      vals[k] = v;
+      const double e = Photometric ? v : v - tv[static_cast<size_t>(k)];
+      r0 += sd[0] * e;
+      r1 += sd[1] * e;
+      r2 += sd[2] * e;
+      r3 += sd[3] * e;
+      r4 += sd[4] * e;
+      r5 += sd[5] * e;
     }
+    r << r0, r1, r2, r3, r4, r5;
     return true;
   };
   if (!inside()) {
@@ -662,17 +675,13 @@ Refinement refine_inverse(const Template& tp, const GreyWindow& dst, const Vec2d
       res.reason = "the refinement left the image";
       return res;
     }
-    Eigen::Matrix<double, 6, 1> r;
     if constexpr (Photometric) {
-      // SD ⊥ 1 and T: SDᵀ(dst - g T - b) = SDᵀ dst.
-      r.noalias() = SD * vals;
+      // SD ⊥ 1 and T: SDᵀ(dst - g T - b) = SDᵀ dst (r, from the samples).
       g = Tc.dot(vals) / tnorm2;
       if (!(g > 1e-3)) {
         res.reason = "the refinement lost the template's contrast";
         return res;
       }
-    } else {
-      r.noalias() = SD * (vals - T);
     }
     const Eigen::Matrix<double, 6, 1> dp = ldlt.solve(r) / g;
     if (!dp.allFinite()) {
