@@ -158,22 +158,6 @@ void source_scaled_blur(benchmark::State& state) {
 }
 BENCHMARK(source_scaled_blur)->Arg(27)->Arg(40)->UseManualTime()->Unit(benchmark::kMicrosecond);
 
-// A foreshortened footprint, as Navcam → Hazcam's (110 × 250 source px, J's axes 3.7 and 8):
-// blurred by the geometric mean of the scales in both axes (arg 0, the isotropic blur) or by each
-// axis's own (arg 1).
-void source_foreshortened_blur(benchmark::State& state) {
-  const Vec2d sigma = state.range(0) ? Vec2d(3.7, 8) : Vec2d::Constant(std::sqrt(3.7 * 8));
-  Peer peer;
-  for (auto _ : state) {
-    peer.time(state, [&] {
-      const auto w = mastsim::match::blurred_crop_scaled(image(), 256 - 55, 250 - 125, 256 + 55, 250 + 125, sigma);
-      benchmark::DoNotOptimize(w.window.v.data());
-    });
-  }
-  peer.report(state);
-}
-BENCHMARK(source_foreshortened_blur)->Arg(0)->Arg(1)->UseManualTime()->Unit(benchmark::kMicrosecond);
-
 }  // namespace
 
 BENCHMARK_MAIN();

@@ -761,11 +761,7 @@ Refined refine_warped(const Source& src, const CameraModel& next, const GreyWind
     out.evidence = ev;
     return out;
   }
-  // The source's blur per axis: the destination's blur seen through J (the variance J Jᵀ, its
-  // diagonal: a foreshortened footprint is blurred more along its long axis). The rotation
-  // between the cameras' axes is small here, so the covariance's off-diagonal part is left out.
-  const Eigen::Matrix2d JJ = J * J.transpose();
-  const Vec2d source_blur(o.blur_sigma * std::max(1.0, std::sqrt(JJ(0, 0))), o.blur_sigma * std::max(1.0, std::sqrt(JJ(1, 1))));
+  const double scale = std::sqrt(std::abs(J.determinant()));
   // The template samples src.pixel + c(v) - c0, within the box of c(v) - c0 (the blurred crop
   // itself keeps the bicubic support beyond it).
   Vec2d lo = Vec2d::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
@@ -779,7 +775,7 @@ Refined refine_warped(const Source& src, const CameraModel& next, const GreyWind
   // The source at the next camera's scale: blurred by the scale (through a pyramid when large).
   const match::ScaledWindow sb =
       match::blurred_crop_scaled(*src.image, src.pixel.x() + lo.x(), src.pixel.y() + lo.y(), src.pixel.x() + hi.x(),
-                                 src.pixel.y() + hi.y(), source_blur);
+                                 src.pixel.y() + hi.y(), o.blur_sigma * std::max(1.0, scale));
   match::Template t;
   t.half = h;
   t.v.assign(nn, 0);

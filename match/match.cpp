@@ -72,15 +72,15 @@ cv::Size gaussian_size(double sigma) {
 // The pixels of `im` covering image pixels [x_lo, x_hi] × [y_lo, y_hi] plus `margin` on each
 // side, clipped to the window, in window coordinates; none when the box is not finite or what is
 // left is under 2·margin + min_inner pixels wide.
-bool crop_rect(const GreyWindow& im, double x_lo, double y_lo, double x_hi, double y_hi, int mx, int my, int min_inner,
+bool crop_rect(const GreyWindow& im, double x_lo, double y_lo, double x_hi, double y_hi, int margin, int min_inner,
                cv::Rect& out) {
   if (!(std::isfinite(x_lo) && std::isfinite(y_lo) && std::isfinite(x_hi) && std::isfinite(y_hi)) || im.v.empty()) return false;
   const auto clampi = [](double v) { return static_cast<int>(std::clamp(v, -1e8, 1e8)); };
-  const int gx0 = std::max(0, clampi(std::floor(x_lo)) - im.x0 - mx);
-  const int gy0 = std::max(0, clampi(std::floor(y_lo)) - im.y0 - my);
-  const int gx1 = std::min(im.width - 1, clampi(std::ceil(x_hi)) - im.x0 + mx);
-  const int gy1 = std::min(im.height - 1, clampi(std::ceil(y_hi)) - im.y0 + my);
-  if (gx1 - gx0 < 2 * mx + min_inner || gy1 - gy0 < 2 * my + min_inner) return false;
+  const int gx0 = std::max(0, clampi(std::floor(x_lo)) - im.x0 - margin);
+  const int gy0 = std::max(0, clampi(std::floor(y_lo)) - im.y0 - margin);
+  const int gx1 = std::min(im.width - 1, clampi(std::ceil(x_hi)) - im.x0 + margin);
+  const int gy1 = std::min(im.height - 1, clampi(std::ceil(y_hi)) - im.y0 + margin);
+  if (gx1 - gx0 < 2 * margin + min_inner || gy1 - gy0 < 2 * margin + min_inner) return false;
   out = cv::Rect(gx0, gy0, gx1 - gx0 + 1, gy1 - gy0 + 1);
   return true;
 }
@@ -142,7 +142,7 @@ GreyWindow blurred_crop(const GreyWindow& im, double x_lo, double y_lo, double x
   const int m = static_cast<int>(std::ceil(3 * sigma)) + 1;
   GreyWindow out;
   cv::Rect rect;
-  if (!crop_rect(im, x_lo, y_lo, x_hi, y_hi, m, m, 4, rect)) return out;
+  if (!crop_rect(im, x_lo, y_lo, x_hi, y_hi, m, 4, rect)) return out;
   const int gx0 = rect.x, gy0 = rect.y, gx1 = rect.x + rect.width - 1, gy1 = rect.y + rect.height - 1;
   const cv::Mat whole(im.height, im.width, CV_32F, const_cast<float*>(im.v.data()));
   cv::Mat blurred;
@@ -162,154 +162,80 @@ GreyWindow blurred_crop(const GreyWindow& im, double x_lo, double y_lo, double x
   return out;
 }
 
-namespace scaled_detail {
-
-// How one axis reaches a blur of `sigma` px: anti-aliased halvings, then the rest at the coarse
-// level. Each halving is anti-aliased. The binomial 5-tap kernel of cv::pyrDown is σ = 1 and
-// passes 29 % at the new Nyquist frequency; what it folds lands at low frequencies only from near
-// the old Nyquist frequency, where the kernel passes almost nothing, and the rest folds into the
-// band that the blur still to come removes. So a plain halving is enough while at least 1.6 of
-// the next level's pixels of blur remain after it; otherwise the level is first blurred to
-// σ = 1.6 (4 % at the new Nyquist frequency). Halvings continue while at least 1.2 coarse pixels
-// of blur remain to be applied at the end (a sampled Gaussian narrower than that departs from the
-// continuous one: at 0.85 px the result was 6 % of the signal off the direct blur on white noise,
-// at 2.4 px 0.5 %).
-constexpr double kAntiAlias = 1.6;
-struct Halvings {
+ScaledWindow blurred_crop_scaled(const GreyWindow& im, double x_lo, double y_lo, double x_hi, double y_hi, double sigma) {
+  ScaledWindow out;
+  // Each halving is anti-aliased. cv::pyrDown's own 5-tap kernel is σ = 1 and passes 29 % at the
+  // new Nyquist frequency; what it folds lands at low frequencies only from near the old Nyquist
+  // frequency, where the kernel passes almost nothing, and the rest folds into the band that the
+  // blur still to come removes. So a plain halving is enough while at least 1.6 of the next
+  // level's pixels of blur remain after it; otherwise the level is first blurred to σ = 1.6 (4 %
+  // at the new Nyquist frequency). Halvings continue while at least 1.2 coarse pixels of blur
+  // remain to be applied at the end (a sampled Gaussian narrower than that departs from the
+  // continuous one: at 0.85 px the result was 6 % of the signal off the direct blur on white
+  // noise, at 2.4 px 0.5 %). (A full-resolution pre-blur is most of the cost: 240 µs on
+  // a 400 × 400 crop, against 46 µs for the halving.)
+  constexpr double kAntiAlias = 1.6;
   int levels = 0;
   bool pre_blur[4] = {false, false, false, false};
-  double rest = 0;  // blur still to apply at the coarse level, in its pixels
-  double factor() const { return std::pow(2.0, levels); }
-};
-Halvings halvings(double sigma) {
-  Halvings h;
-  h.rest = sigma;
-  while (h.levels < 4) {
-    const double plain = h.rest > 1 ? std::sqrt(h.rest * h.rest - 1) / 2 : 0;
+  double rest = sigma;  // blur still to apply, in the current level's pixels
+  while (levels < 4) {
+    const double plain = rest > 1 ? std::sqrt(rest * rest - 1) / 2 : 0;
     if (plain >= kAntiAlias) {
-      h.rest = plain;
-      ++h.levels;
+      rest = plain;
+      ++levels;
       continue;
     }
-    const double next = h.rest > kAntiAlias ? std::sqrt(h.rest * h.rest - kAntiAlias * kAntiAlias) / 2 : 0;
+    const double next = rest > kAntiAlias ? std::sqrt(rest * rest - kAntiAlias * kAntiAlias) / 2 : 0;
     if (next < 1.2) break;
-    h.rest = next;
-    h.pre_blur[h.levels++] = true;
+    rest = next;
+    pre_blur[levels++] = true;
   }
-  return h;
-}
-
-// cv::pyrDown along one axis: the binomial (1, 4, 6, 4, 1) / 16, every other sample kept (the
-// even ones), borders replicated; a row of the output is one pass over five input rows.
-cv::Mat halve(const cv::Mat& in, bool along_x) {
-  const int w = in.cols, h = in.rows;
-  if (along_x) {
-    cv::Mat out(h, (w + 1) / 2, CV_32F);
-    for (int y = 0; y < h; ++y) {
-      const float* r = in.ptr<float>(y);
-      float* o = out.ptr<float>(y);
-      for (int x = 0; x < out.cols; ++x) {
-        const int c = 2 * x;
-        const auto at = [&](int k) { return r[std::clamp(c + k, 0, w - 1)]; };
-        o[x] = (at(-2) + 4 * at(-1) + 6 * at(0) + 4 * at(1) + at(2)) * (1.f / 16);
-      }
-    }
-    return out;
-  }
-  cv::Mat out((h + 1) / 2, w, CV_32F);
-  for (int y = 0; y < out.rows; ++y) {
-    const float* r[5];
-    for (int k = 0; k < 5; ++k) r[k] = in.ptr<float>(std::clamp(2 * y + k - 2, 0, h - 1));
-    float* o = out.ptr<float>(y);
-    for (int x = 0; x < w; ++x) o[x] = (r[0][x] + 4 * r[1][x] + 6 * r[2][x] + 4 * r[3][x] + r[4][x]) * (1.f / 16);
-  }
-  return out;
-}
-
-}  // namespace scaled_detail
-
-ScaledWindow blurred_crop_scaled(const GreyWindow& im, double x_lo, double y_lo, double x_hi, double y_hi, double sigma) {
-  return blurred_crop_scaled(im, x_lo, y_lo, x_hi, y_hi, Vec2d(sigma, sigma));
-}
-
-ScaledWindow blurred_crop_scaled(const GreyWindow& im, double x_lo, double y_lo, double x_hi, double y_hi, const Vec2d& sigma) {
-  namespace d = scaled_detail;
-  ScaledWindow out;
-  const d::Halvings hv[2] = {d::halvings(sigma.x()), d::halvings(sigma.y())};
-  const Vec2d f(hv[0].factor(), hv[1].factor());
+  const double f = std::pow(2.0, levels);
   // Bicubic sampling reaches two (coarse) pixels beyond a point; one more coarse pixel for the
   // rounding of the halvings' sizes and of the margin to whole coarse pixels.
-  x_lo -= 3 * f.x() + 1;
-  x_hi += 3 * f.x() + 1;
-  y_lo -= 3 * f.y() + 1;
-  y_hi += 3 * f.y() + 1;
-  if (hv[0].levels == 0 && hv[1].levels == 0 && sigma.x() == sigma.y()) {
-    out.window = blurred_crop(im, x_lo, y_lo, x_hi, y_hi, sigma.x());
+  const double support = 3 * f + 1;
+  x_lo -= support;
+  y_lo -= support;
+  x_hi += support;
+  y_hi += support;
+  if (levels == 0) {
+    out.window = blurred_crop(im, x_lo, y_lo, x_hi, y_hi, sigma);
     out.origin = Vec2d(out.window.x0, out.window.y0);
     out.window.x0 = out.window.y0 = 0;
     return out;
   }
-  // The full-resolution margin, per axis, that the replicated borders cannot reach through: each
-  // halving reads 2 px of its input either side (the binomial's 5 taps) after its pre-blur's 3σ,
-  // and the last blur 3σ of the coarse level; one pixel more for rounding.
-  const double pre = std::sqrt(d::kAntiAlias * d::kAntiAlias - 1);
-  int m[2];
-  for (int a = 0; a < 2; ++a) {
-    const double fa = hv[a].factor();
-    double reach = 3 * hv[a].rest * fa + 1;
-    for (int l = 0; l < hv[a].levels; ++l) reach += ((hv[a].pre_blur[l] ? std::ceil(3 * pre) : 0) + 2) * std::pow(2.0, l);
-    m[a] = static_cast<int>(std::ceil(reach));
-  }
+  // The full-resolution margin that the replicated borders cannot reach through: each halving
+  // reads 2 px of its input either side (cv::pyrDown's 5 taps) after its pre-blur's 3σ, and the
+  // last blur 3σ of the coarse level; one pixel more for rounding.
+  const double pre = std::sqrt(kAntiAlias * kAntiAlias - 1);
+  double reach_fine = 3 * rest * f + 1;
+  for (int l = 0; l < levels; ++l) reach_fine += ((pre_blur[l] ? std::ceil(3 * pre) : 0) + 2) * std::pow(2.0, l);
+  const int m = static_cast<int>(std::ceil(reach_fine));
   cv::Rect rect;
-  if (!crop_rect(im, x_lo, y_lo, x_hi, y_hi, m[0], m[1], 8, rect)) return out;
+  if (!crop_rect(im, x_lo, y_lo, x_hi, y_hi, m, 8, rect)) return out;
   const cv::Mat whole(im.height, im.width, CV_32F, const_cast<float*>(im.v.data()));
   cv::Mat cur = whole(rect);
-  const cv::Size pre_size = gaussian_size(pre);
-  for (int l = 0; l < std::max(hv[0].levels, hv[1].levels); ++l) {
-    const bool hx = l < hv[0].levels, hy = l < hv[1].levels;
-    const bool px = hx && hv[0].pre_blur[l], py = hy && hv[1].pre_blur[l];
+  for (int l = 0; l < levels; ++l) {
     cv::Mat smooth, down;
-    if (hx && hy && px == py) {
-      // Both axes alike: the pre-blur and cv::pyrDown.
-      if (px) cv::GaussianBlur(cur, smooth, pre_size, pre, pre, cv::BORDER_REPLICATE);
-      else smooth = cur;
-      cv::pyrDown(smooth, down, cv::Size((smooth.cols + 1) / 2, (smooth.rows + 1) / 2), cv::BORDER_REPLICATE);
-    } else {
-      // One axis at a time: its pre-blur, then its halving.
-      down = cur;
-      for (int a = 0; a < 2; ++a) {
-        if (!(a == 0 ? hx : hy)) continue;
-        if (a == 0 ? px : py) {
-          cv::Mat b;
-          cv::GaussianBlur(down, b, a == 0 ? cv::Size(pre_size.width, 1) : cv::Size(1, pre_size.height), a == 0 ? pre : 0,
-                           a == 0 ? 0 : pre, cv::BORDER_REPLICATE);
-          down = b;
-        }
-        down = d::halve(down, a == 0);
-      }
-    }
+    if (pre_blur[l]) cv::GaussianBlur(cur, smooth, gaussian_size(pre), pre, pre, cv::BORDER_REPLICATE);
+    else smooth = cur;
+    cv::pyrDown(smooth, down, cv::Size((smooth.cols + 1) / 2, (smooth.rows + 1) / 2), cv::BORDER_REPLICATE);
     cur = down;
   }
-  // The rest of the blur, per axis (an axis with none left is not blurred).
   cv::Mat blurred;
-  const double rx = hv[0].rest, ry = hv[1].rest;
-  if (rx > 0 || ry > 0)
-    cv::GaussianBlur(cur, blurred, cv::Size(rx > 0 ? gaussian_size(rx).width : 1, ry > 0 ? gaussian_size(ry).height : 1),
-                     rx > 0 ? rx : 0, ry > 0 ? ry : 0, cv::BORDER_REPLICATE);
-  else blurred = cur;
+  cv::GaussianBlur(cur, blurred, gaussian_size(rest), rest, rest, cv::BORDER_REPLICATE);
   // Drop what the replicated borders reach: m full-resolution pixels from each side of the crop.
-  const int kx = static_cast<int>(std::ceil(m[0] / f.x())), ky = static_cast<int>(std::ceil(m[1] / f.y()));
-  const int kx1 = blurred.cols - 1 - kx, ky1 = blurred.rows - 1 - ky;
-  if (kx1 - kx < 8 || ky1 - ky < 8) return out;
-  out.window.width = kx1 - kx + 1;
-  out.window.height = ky1 - ky + 1;
+  const int k = static_cast<int>(std::ceil(m / f));
+  const int kx0 = k, ky0 = k, kx1 = blurred.cols - 1 - k, ky1 = blurred.rows - 1 - k;
+  if (kx1 - kx0 < 8 || ky1 - ky0 < 8) return out;
+  out.window.width = kx1 - kx0 + 1;
+  out.window.height = ky1 - ky0 + 1;
   out.window.v.resize(static_cast<size_t>(out.window.width) * out.window.height);
-  for (int y = 0; y < out.window.height; ++y) {
-    const float* r = blurred.ptr<float>(ky + y) + kx;
-    std::copy(r, r + out.window.width, out.window.v.begin() + static_cast<long>(y) * out.window.width);
-  }
+  for (int y = 0; y < out.window.height; ++y)
+    for (int x = 0; x < out.window.width; ++x)
+      out.window.v[static_cast<size_t>(y) * out.window.width + x] = blurred.at<float>(ky0 + y, kx0 + x);
   out.factor = f;
-  out.origin = Vec2d(im.x0 + rect.x + kx * f.x(), im.y0 + rect.y + ky * f.y());
+  out.origin = Vec2d(im.x0 + rect.x + kx0 * f, im.y0 + rect.y + ky0 * f);
   return out;
 }
 

@@ -87,19 +87,15 @@ GreyWindow blurred_crop(const GreyWindow& im, double x_lo, double y_lo, double x
 // The same blur for large sigmas at a coarser resolution: anti-aliased halvings (cv::pyrDown,
 // after a Gaussian of 1.6 of the level's pixels where too little blur is left to hide what a
 // plain halving folds back) and the rest of the blur at the coarse level, so the cost does not
-// grow with sigma². Image point X is at window pixel (X - origin) / factor (per axis); the window
-// can be sampled bicubically anywhere in the requested box.
+// grow with sigma². Image point X is at window pixel (X - origin) / factor; the window can be
+// sampled bicubically anywhere in the requested box.
 struct ScaledWindow {
   GreyWindow window;  // x0 = y0 = 0: window pixel coordinates
   Vec2d origin{0, 0};
-  Vec2d factor{1, 1};  // 2^levels, per axis
-  Vec2d to_window(const Vec2d& x) const { return (x - origin).cwiseQuotient(factor); }
+  double factor = 1;  // 2^levels
+  Vec2d to_window(const Vec2d& x) const { return (x - origin) / factor; }
 };
 ScaledWindow blurred_crop_scaled(const GreyWindow& im, double x_lo, double y_lo, double x_hi, double y_hi, double sigma);
-// An axis-aligned anisotropic blur, σ = sigma.x() along x and sigma.y() along y: each axis is
-// halved as its own blur allows (both at once with cv::pyrDown while they agree, then one
-// axis at a time with the same binomial kernel).
-ScaledWindow blurred_crop_scaled(const GreyWindow& im, double x_lo, double y_lo, double x_hi, double y_hi, const Vec2d& sigma);
 
 // Pearson correlation of two equally long sample vectors (0 when either is constant).
 double correlation(const std::vector<double>& a, const std::vector<double>& b);

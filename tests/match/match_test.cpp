@@ -7,8 +7,6 @@
 #include <cmath>
 #include <cstdio>
 
-#include <opencv2/imgproc.hpp>
-
 #include "camera/move.hpp"
 #include "harness/render_job.hpp"
 #include "match/match.hpp"
@@ -244,8 +242,8 @@ TEST(Refine, RecoversAnAffineWarp) {
 // frequencies at full strength), over the whole requested box, its edges included (where the
 // crop's margins must keep the replicated borders out). Within 5 % of the blurred signal's spread:
 // what the halvings fold back, through a 5-tap kernel that passes almost nothing near the old
-// Nyquist frequency (measured 2.2 % at σ 4 and 10, the same with 20 px more margin). σ 10 is
-// about a Hazcam pixel's blur seen from the Navcam.
+// Nyquist frequency (measured 2.2 % at σ 4 and 10, the same with 20 px more margin). σ 4: one plain halving; σ 10 (about a Hazcam
+// pixel's blur seen from the Navcam): two.
 TEST(BlurredCropScaled, MatchesTheDirectBlur) {
   GreyWindow g;
   g.x0 = 10;
@@ -256,24 +254,13 @@ TEST(BlurredCropScaled, MatchesTheDirectBlur) {
     x = x * 6364136223846793005ULL + 1442695040888963407ULL;
     g.v.push_back(static_cast<float>((x >> 40) % 256));
   }
-  // The direct anisotropic blur: OpenCV's GaussianBlur over the whole window, ±4σ per axis.
-  const cv::Mat whole(g.height, g.width, CV_32F, g.v.data());
-  auto direct = [&](const Vec2d& sigma) {
-    cv::Mat b;
-    cv::GaussianBlur(whole, b, cv::Size(0, 0), sigma.x(), sigma.y(), cv::BORDER_REPLICATE);
-    GreyWindow d = g;
-    d.v.assign(b.ptr<float>(), b.ptr<float>() + b.total());
-    return d;
-  };
-  // Isotropic (σ 4: one plain halving; σ 10: two), then anisotropic: a foreshortened footprint
-  // (σ 3.7 × 8, as Navcam → Hazcam: the axes halve once and twice) and one axis barely blurred
-  // (σ 1 × 6: only y halves, the second time after a pre-blur).
-  for (const auto& [sigma, factor] : {std::pair{Vec2d(4, 4), Vec2d(2, 2)}, std::pair{Vec2d(10, 10), Vec2d(4, 4)},
-                                      std::pair{Vec2d(3.7, 8), Vec2d(2, 4)}, std::pair{Vec2d(1, 6), Vec2d(1, 4)}}) {
+  // σ 3: one halving after a pre-blur. The source is read, never written.
+  const std::vector<float> source = g.v;
+  for (const auto& [sigma, factor] : {std::pair{3.0, 2.0}, std::pair{4.0, 2.0}, std::pair{10.0, 4.0}}) {
     const ScaledWindow s = blurred_crop_scaled(g, 160, 170, 250, 260, sigma);
     ASSERT_FALSE(s.window.empty());
-    EXPECT_EQ(s.factor, factor) << sigma.transpose();
-    const GreyWindow d = direct(sigma);
+    EXPECT_EQ(s.factor, factor);
+    const GreyWindow d = blurred_crop(g, 160, 170, 250, 260, sigma);
     double worst = 0, sum = 0, sum2 = 0;
     for (const float v : d.v) {
       sum += v;
@@ -288,10 +275,11 @@ TEST(BlurredCropScaled, MatchesTheDirectBlur) {
         ASSERT_TRUE(sample_bicubic(d, xx, yy, b));
         worst = std::max(worst, std::abs(a - b));
       }
-    std::printf("[ match ] pyramid vs direct blur, sigma %.1f x %.1f: max difference %.3f DN, %.1f %% of the blurred std\n",
-                sigma.x(), sigma.y(), worst, 100 * worst / sd);
+    std::printf("[ match ] pyramid vs direct blur, sigma %.0f: max difference %.3f DN, %.1f %% of the blurred std\n",
+                sigma, worst, 100 * worst / sd);
     EXPECT_LT(worst, 0.05 * sd);
   }
+  EXPECT_TRUE(g.v == source);
 }
 
 }  // namespace
