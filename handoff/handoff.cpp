@@ -420,11 +420,7 @@ Refined search_and_refine(const match::Template& t, const GreyWindow& dst, const
   ro.affine = o.refine_affine;
   ro.photometric = true;
   ro.max_move_px = 3;
-  // A seventh of the refinement's floor (~0.02 px with exact depth). From 1e-3 px, it saves one
-  // of four iterations in median and moves the results by 0.0003-0.0005 px in median, 0.009 px
-  // at most (the handoff experiments' targets); two tapes on brick edges that did not converge
-  // within the iteration limit now do.
-  ro.tolerance_px = 3e-3;
+  ro.tolerance_px = o.tolerance_px;
   // From the peak's parabola vertex (a step closer than the integer peak).
   const match::Refinement r = match::refine(t, dst, peak.subpixel, Eigen::Matrix2d::Identity(), ro);
   out.pixel = r.ok ? r.pixel : peak.pixel;

@@ -92,6 +92,12 @@ struct RefineOptions {
   // (cubic; a quarter of the geometry's cost). False: every pixel exactly (for tests).
   bool interpolate_warp = true;
   bool refine_affine = true;  // also refine the 2×2 part of an affine warp of the template
+  // The refinement stops when a step moves the template's centre by less than this (and its
+  // corners by less than ten times this). 3e-3 px is a seventh of the refinement's floor (~0.02
+  // px with exact depth): against 1e-3 px it saves one iteration of four in median and moves a
+  // handoff's result by 0.0003-0.0005 px in median, 0.009 px at most. A tracker that seeds each
+  // step's template with the last result passes 1e-3 (its steps compound).
+  double tolerance_px = 3e-3;
 };
 
 // The current view: the current-left image, its model and the target's point in it.

@@ -178,6 +178,9 @@ PairTrack track_pair_warped(const PairView& prev, const Vec3d& target_prev, cons
   ro.half = options.warped_half;
   ro.search_px = kWarpedSearchPx;
   ro.blur_sigma = options.match.blur_sigma;
+  // Each step's result is the next step's template centre: the tighter tolerance (the 30-trial
+  // approach with 3e-3 px: 85 % of steps within 1 px instead of 89 %).
+  ro.tolerance_px = 1e-3;
   const auto t0 = std::chrono::steady_clock::now();
   const handoff::StereoPatch stereo(next.left_model, next.right_model, *next.left, *next.right, r.point.point,
                                     ro.half + static_cast<int>(std::ceil(ro.search_px)) + 4);
