@@ -54,6 +54,10 @@ function(mastsim_optimise target folder)
   endif()
 endfunction()
 
+# Installed layout (cmake/package.cmake): headers under include/mastsim/<folder>/, so a user's
+# #include "camera/camera_model.hpp" reads as in this tree.
+set(MASTSIM_INSTALL_INCLUDEDIR include/mastsim)
+
 # One library target per top-level folder: mastsim_<folder>, built from <folder>/*.cpp.
 # A folder depends only on the folders listed in DEPS (see docs/architecture.md for the layers).
 function(mastsim_library folder)
@@ -62,7 +66,8 @@ function(mastsim_library folder)
   set(target mastsim_${folder})
   if(sources)
     add_library(${target} STATIC ${sources})
-    target_include_directories(${target} PUBLIC ${PROJECT_SOURCE_DIR})
+    target_include_directories(${target} PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>
+                                                $<INSTALL_INTERFACE:${MASTSIM_INSTALL_INCLUDEDIR}>)
     target_link_libraries(${target} PUBLIC ${ARG_DEPS})
     target_compile_options(${target} PRIVATE ${MASTSIM_WARNINGS})
     # The hot folders stay one file per unit: in a unity unit GCC's inlining budget is shared, and
@@ -73,7 +78,8 @@ function(mastsim_library folder)
     mastsim_optimise(${target} ${folder})
   else()
     add_library(${target} INTERFACE)
-    target_include_directories(${target} INTERFACE ${PROJECT_SOURCE_DIR})
+    target_include_directories(${target} INTERFACE $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>
+                                                   $<INSTALL_INTERFACE:${MASTSIM_INSTALL_INCLUDEDIR}>)
     target_link_libraries(${target} INTERFACE ${ARG_DEPS})
   endif()
 endfunction()
@@ -81,7 +87,7 @@ endfunction()
 configure_file(core/version.hpp.in ${PROJECT_BINARY_DIR}/generated/core/version.hpp @ONLY)
 
 mastsim_library(core DEPS)
-target_include_directories(mastsim_core PUBLIC ${PROJECT_BINARY_DIR}/generated)
+target_include_directories(mastsim_core PUBLIC $<BUILD_INTERFACE:${PROJECT_BINARY_DIR}/generated>)
 mastsim_library(geometry DEPS mastsim_core Eigen3::Eigen)
 mastsim_library(camera DEPS mastsim_geometry)
 mastsim_library(rover DEPS mastsim_camera)
@@ -92,7 +98,12 @@ target_link_libraries(mastsim_oiio PRIVATE mastsim_core OpenImageIO::OpenImageIO
 target_include_directories(mastsim_oiio PRIVATE ${PROJECT_SOURCE_DIR})
 target_compile_options(mastsim_oiio PRIVATE ${MASTSIM_WARNINGS})
 set_target_properties(mastsim_oiio PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
-target_compile_definitions(mastsim_io PRIVATE MASTSIM_OIIO_MODULE="${PROJECT_BINARY_DIR}/libmastsim_oiio.so")
+# Where io/image_io.cpp looks for it: beside the executable or in ../lib/mastsim/ (the installed
+# mastsim binary), on the program's run path (a user's program: mastsimConfig.cmake adds
+# <prefix>/lib/mastsim to it), then in this build tree.
+set(MASTSIM_INSTALL_MODULEDIR lib/mastsim)
+target_compile_definitions(mastsim_io PRIVATE MASTSIM_OIIO_MODULE="${PROJECT_BINARY_DIR}/libmastsim_oiio.so"
+  MASTSIM_OIIO_MODULE_DIR="${MASTSIM_INSTALL_MODULEDIR}")
 add_dependencies(mastsim_io mastsim_oiio)
 # The built-in plans (scenes/plans/*.json) are compiled into mastsim_scenes.
 file(GLOB plan_files CONFIGURE_DEPENDS "${PROJECT_SOURCE_DIR}/scenes/plans/*.json")
@@ -128,11 +139,11 @@ mastsim_library(calib DEPS mastsim_camera mastsim_io Ceres::ceres)
 # calib/detect.cpp: OpenCV (homographies) and the real AprilTag detector.
 find_package(OpenCV REQUIRED COMPONENTS core imgproc calib3d)
 target_link_libraries(mastsim_calib PUBLIC ${OpenCV_LIBS} apriltag::apriltag)
-target_include_directories(mastsim_calib SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
+target_include_directories(mastsim_calib SYSTEM PUBLIC $<BUILD_INTERFACE:${OpenCV_INCLUDE_DIRS}>)
 mastsim_library(pointing DEPS mastsim_rover)
 # The image matcher that pointing, handoff and tracking share (NCC search, Lucas-Kanade).
 mastsim_library(match DEPS mastsim_camera ${OpenCV_LIBS})
-target_include_directories(mastsim_match SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
+target_include_directories(mastsim_match SYSTEM PUBLIC $<BUILD_INTERFACE:${OpenCV_INCLUDE_DIRS}>)
 # Camera handoff: a solver (images, models, joints; never the renderer). OpenCV's StereoSGBM
 # (calib3d) and findTransformECC (video).
 find_package(OpenCV REQUIRED COMPONENTS core imgproc calib3d video)
@@ -141,6 +152,10 @@ mastsim_library(handoff DEPS mastsim_match mastsim_pointing mastsim_io opencv_ca
 mastsim_library(tracking DEPS mastsim_match mastsim_pointing mastsim_handoff)
 mastsim_library(harness DEPS mastsim_render mastsim_calib mastsim_pointing mastsim_match mastsim_handoff mastsim_tracking mastsim_camera
   nlohmann_json::nlohmann_json)
+# GoogleTest helpers for image-in-the-loop tests (docs/testing.md): above the renderer, beside
+# the harness; a user's tests link mastsim::testing.
+find_package(GTest REQUIRED)
+mastsim_library(testing DEPS mastsim_render mastsim_scenes mastsim_io GTest::gtest)
 
 file(GLOB cli_sources CONFIGURE_DEPENDS "${PROJECT_SOURCE_DIR}/cli/*.cpp")
 add_executable(mastsim ${cli_sources})
@@ -149,6 +164,8 @@ target_compile_options(mastsim PRIVATE ${MASTSIM_WARNINGS})
 mastsim_unity(mastsim)
 mastsim_optimise(mastsim cli)
 set_target_properties(mastsim PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
+
+include(cmake/package.cmake)
 
 if(MASTSIM_BUILD_TESTS)
   enable_testing()

@@ -7,7 +7,7 @@ ifneq ($(CI),)
   CMAKE_ARGS += -DMASTSIM_WERROR=ON
 endif
 
-.PHONY: all deps configure build demo test bench clean
+.PHONY: all deps configure build demo test bench package clean
 
 all: build
 
@@ -27,6 +27,10 @@ demo: build
 
 test: build
 	@ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS)
+
+# The Debian package (cmake/package.cmake): $(BUILD)/mastsim_<version>_<arch>.deb.
+package: build
+	@cmake --build $(BUILD) --target package
 
 bench: build
 	@cmake --build $(BUILD) -j $(JOBS) --target benchmarks

@@ -13,7 +13,10 @@
 namespace mastsim::io {
 namespace {
 
-// Beside the executable first (an installed or copied build), then where the build put it.
+// Beside the executable first (a copied build), in its ../lib/mastsim/ (the installed `mastsim`
+// binary, any prefix), then by bare name: dlopen searches the program's run path, to which
+// mastsimConfig.cmake adds <prefix>/lib/mastsim for a user's program linking the installed
+// package; last, where this build tree put it.
 std::vector<std::string> candidates() {
   std::vector<std::string> out;
   char exe[4096];
@@ -23,7 +26,9 @@ std::vector<std::string> candidates() {
     const std::filesystem::path dir = std::filesystem::path(exe).parent_path();
     out.push_back((dir / "libmastsim_oiio.so").string());
     out.push_back((dir.parent_path() / "libmastsim_oiio.so").string());
+    out.push_back((dir.parent_path() / MASTSIM_OIIO_MODULE_DIR / "libmastsim_oiio.so").string());
   }
+  out.push_back("libmastsim_oiio.so");
   out.push_back(MASTSIM_OIIO_MODULE);
   return out;
 }

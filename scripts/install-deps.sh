@@ -3,18 +3,28 @@
 # Installs only what is missing (apt-get update first, only when something must be installed).
 set -euo pipefail
 
-PACKAGES=(
-  build-essential cmake ninja-build pkg-config
+# What the installed package needs (the Debian package's Depends, read by cmake/package.cmake):
+# the libraries mastsim links and the CMake packages mastsimConfig.cmake finds. The -dev packages,
+# because a user's build links the static libraries against them (they pull in the shared ones).
+RUNTIME_PACKAGES=(
   libeigen3-dev libceres-dev
   libembree-dev libtbb-dev
-  libopenimageio-dev openimageio-tools
+  libopenimageio-dev
   libopencv-dev libapriltag-dev
+  nlohmann-json3-dev
+  libgtest-dev
+)
+# What building, testing, benchmarking and the demo need beyond that.
+BUILD_PACKAGES=(
+  build-essential cmake ninja-build pkg-config
+  openimageio-tools
   libtinygltf-dev libstb-dev
-  nlohmann-json3-dev libcli11-dev
-  libgtest-dev libgmock-dev libbenchmark-dev
+  libcli11-dev
+  libgmock-dev libbenchmark-dev
   python3 python3-numpy python3-mrcal mrcal
   chromium
 )
+PACKAGES=("${RUNTIME_PACKAGES[@]}" "${BUILD_PACKAGES[@]}")
 
 missing=()
 for p in "${PACKAGES[@]}"; do

@@ -40,6 +40,9 @@ mastsim_test(pointing DEPS mastsim_pointing mastsim_harness Ceres::ceres)
 mastsim_test(match DEPS mastsim_match mastsim_render mastsim_harness)
 mastsim_test(handoff DEPS mastsim_handoff mastsim_harness)
 mastsim_test(tracking DEPS mastsim_tracking mastsim_harness)
+# The GoogleTest helpers (testing/): each assertion passing on truth and failing, with its
+# message, on a perturbed input (gtest-spi.h).
+mastsim_test(testing DEPS mastsim_testing)
 foreach(t test_cli test_e2e)
   if(TARGET ${t})
     add_dependencies(${t} mastsim)
