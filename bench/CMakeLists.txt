@@ -18,3 +18,9 @@ foreach(name pointing calib)
     add_dependencies(benchmarks bench_${name})
   endif()
 endforeach()
+
+# One view for a unit test (testing/): the 320 x 240, 4-spp window the issue budgets at 100 ms.
+add_executable(bench_testing EXCLUDE_FROM_ALL bench_testing.cpp)
+target_link_libraries(bench_testing PRIVATE mastsim_testing benchmark::benchmark)
+target_compile_options(bench_testing PRIVATE ${MASTSIM_WARNINGS})
+add_dependencies(benchmarks bench_testing)

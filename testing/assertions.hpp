@@ -75,23 +75,14 @@ void write_golden(const View& view, const std::filesystem::path& golden);
 
 }  // namespace mastsim::testing
 
-#define EXPECT_PIXEL_NEAR_FEATURE(view, feature_id, uv, tolerance_px) \
-  EXPECT_TRUE(::mastsim::testing::PixelNearFeature(view, feature_id, uv, tolerance_px))
-#define ASSERT_PIXEL_NEAR_FEATURE(view, feature_id, uv, tolerance_px) \
-  ASSERT_TRUE(::mastsim::testing::PixelNearFeature(view, feature_id, uv, tolerance_px))
-#define EXPECT_DETECTIONS_MATCH_TRUTH(detections, truth, tolerance) \
-  EXPECT_TRUE(::mastsim::testing::DetectionsMatchTruth(detections, truth, tolerance))
-#define ASSERT_DETECTIONS_MATCH_TRUTH(detections, truth, tolerance) \
-  ASSERT_TRUE(::mastsim::testing::DetectionsMatchTruth(detections, truth, tolerance))
-#define EXPECT_POSE_NEAR(estimate, truth, max_translation_m, max_rotation_rad) \
-  EXPECT_TRUE(::mastsim::testing::PoseNear(estimate, truth, max_translation_m, max_rotation_rad))
-#define ASSERT_POSE_NEAR(estimate, truth, max_translation_m, max_rotation_rad) \
-  ASSERT_TRUE(::mastsim::testing::PoseNear(estimate, truth, max_translation_m, max_rotation_rad))
-#define EXPECT_POINT_NEAR(estimate, truth, tolerance_m) \
-  EXPECT_TRUE(::mastsim::testing::PointNear(estimate, truth, tolerance_m))
-#define ASSERT_POINT_NEAR(estimate, truth, tolerance_m) \
-  ASSERT_TRUE(::mastsim::testing::PointNear(estimate, truth, tolerance_m))
-#define EXPECT_IMAGE_MATCHES_GOLDEN(view, golden, tolerance) \
-  EXPECT_TRUE(::mastsim::testing::ImageMatchesGolden(view, golden, tolerance))
-#define ASSERT_IMAGE_MATCHES_GOLDEN(view, golden, tolerance) \
-  ASSERT_TRUE(::mastsim::testing::ImageMatchesGolden(view, golden, tolerance))
+// EXPECT_/ASSERT_ forms, arguments as the functions above take them.
+#define EXPECT_PIXEL_NEAR_FEATURE(...) EXPECT_TRUE(::mastsim::testing::PixelNearFeature(__VA_ARGS__))
+#define ASSERT_PIXEL_NEAR_FEATURE(...) ASSERT_TRUE(::mastsim::testing::PixelNearFeature(__VA_ARGS__))
+#define EXPECT_DETECTIONS_MATCH_TRUTH(...) EXPECT_TRUE(::mastsim::testing::DetectionsMatchTruth(__VA_ARGS__))
+#define ASSERT_DETECTIONS_MATCH_TRUTH(...) ASSERT_TRUE(::mastsim::testing::DetectionsMatchTruth(__VA_ARGS__))
+#define EXPECT_POSE_NEAR(...) EXPECT_TRUE(::mastsim::testing::PoseNear(__VA_ARGS__))
+#define ASSERT_POSE_NEAR(...) ASSERT_TRUE(::mastsim::testing::PoseNear(__VA_ARGS__))
+#define EXPECT_POINT_NEAR(...) EXPECT_TRUE(::mastsim::testing::PointNear(__VA_ARGS__))
+#define ASSERT_POINT_NEAR(...) ASSERT_TRUE(::mastsim::testing::PointNear(__VA_ARGS__))
+#define EXPECT_IMAGE_MATCHES_GOLDEN(...) EXPECT_TRUE(::mastsim::testing::ImageMatchesGolden(__VA_ARGS__))
+#define ASSERT_IMAGE_MATCHES_GOLDEN(...) ASSERT_TRUE(::mastsim::testing::ImageMatchesGolden(__VA_ARGS__))

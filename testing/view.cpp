@@ -2,12 +2,14 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstdio>
+#include <map>
+#include <mutex>
 #include <stdexcept>
 
 #include "camera/model_file.hpp"
 #include "camera/move.hpp"
 #include "core/atomic_file.hpp"
+#include "io/csv.hpp"
 #include "io/image_io.hpp"
 
 namespace mastsim::testing {
@@ -28,16 +30,6 @@ void check_window(const Window& w, const camera::CameraModel& full) {
                                 std::to_string(w.x0) + ", " + std::to_string(w.y0) + ") does not fit the " +
                                 std::to_string(full.width) + " x " + std::to_string(full.height) + " frame");
   }
-}
-
-// Shortest text that reads back to the same double (truth.csv is exact, like the model file).
-std::string exact(double v) {
-  char buf[32];
-  for (int digits = 1; digits <= 17; ++digits) {
-    std::snprintf(buf, sizeof buf, "%.*g", digits, v);
-    if (std::strtod(buf, nullptr) == v) break;
-  }
-  return buf;
 }
 
 }  // namespace view_detail
@@ -80,22 +72,29 @@ void View::write(const std::filesystem::path& dir) const {
   io::write_exr_float(dir / "depth.exr", width(), height(), frame.depth.data(), meta);
   io::write_ids_png(dir / "ids.png", width(), height(), frame.ids.data(), meta);
   write_file_atomic(dir / ("camera" + camera::model_extension(model)), camera::format_model(model));
+  // Exact numbers (shortest text that reads back to the same double), as the model file is.
   std::string csv = "id,kind,x,y,z,projects,u,v,in_frame,visible\n";
   for (const render::FeatureTruth& t : truth) {
     const auto& p = t.feature.xyz;
-    csv += t.feature.id + "," + t.feature.kind + "," + view_detail::exact(p.x()) + "," + view_detail::exact(p.y()) +
-           "," + view_detail::exact(p.z()) + "," + (t.projects ? "1," : "0,") +
-           (t.projects ? view_detail::exact(t.uv.x()) + "," + view_detail::exact(t.uv.y()) : std::string(",")) + "," +
+    csv += t.feature.id + "," + t.feature.kind + "," + io::csv_number(p.x()) + "," + io::csv_number(p.y()) +
+           "," + io::csv_number(p.z()) + "," + (t.projects ? "1," : "0,") +
+           (t.projects ? io::csv_number(t.uv.x()) + "," + io::csv_number(t.uv.y()) : std::string(",")) + "," +
            (t.in_frame ? "1," : "0,") + (t.visible ? "1" : "0") + "\n";
   }
   write_file_atomic(dir / "truth.csv", csv);
 }
 
+struct Renderer::Cache {
+  std::mutex mutex;
+  std::map<std::string, std::shared_ptr<const render::World>> worlds;  // by camera name
+};
+
 Renderer::Renderer() : Renderer(scenes::default_scene()) {}
 Renderer::Renderer(const std::filesystem::path& scene_file) : Renderer(scenes::load_scene(scene_file)) {}
 Renderer::Renderer(scenes::Scene scene)
     : scene_(std::make_shared<const scenes::Scene>(std::move(scene))),
-      features_(std::make_shared<const std::vector<scenes::Feature>>(scenes::scene_features(*scene_))) {}
+      features_(std::make_shared<const std::vector<scenes::Feature>>(scenes::scene_features(*scene_))),
+      cache_(std::make_shared<Cache>()) {}
 
 camera::CameraModel Renderer::full_model(const ViewSpec& spec) const {
   return scene_->camera_in_site(spec.camera, spec.pan, spec.tilt);
@@ -123,7 +122,14 @@ View Renderer::render(const ViewSpec& spec, const render::RenderOptions& options
   render::RenderOptions o = options;
   // An auto-exposed window is metered on the frame it is cut from, as the flight camera would be.
   if (o.auto_exposure.enabled && !o.auto_exposure.frame) o.auto_exposure.frame = v.full_model;
-  const render::World world(*scene_, v.model.c());
+  std::shared_ptr<const render::World> world_ptr;
+  {
+    const std::lock_guard lock(cache_->mutex);
+    auto& w = cache_->worlds[spec.camera];
+    if (!w) w = std::make_shared<const render::World>(*scene_, scene_->camera_in_site(spec.camera, 0, 0).c());
+    world_ptr = w;
+  }
+  const render::World& world = *world_ptr;
   v.frame = render::render_frame(world, v.model, o);
   v.truth = render::feature_truth(world, v.model, *features_);
   return v;

@@ -63,7 +63,14 @@ struct View {
   void write(const std::filesystem::path& dir) const;
 };
 
-// A scene to render views of. Copies share the scene; render() may be called from several threads.
+// A scene to render views of. Copies share the scene and its worlds; render() may be called from
+// several threads.
+//
+// Speed: building the Embree world (the scene's geometry and its BVH) takes longer than
+// rendering a small window, so it is built once per camera and kept. A world is built in a frame
+// centred on an origin near the camera, for float accuracy (render/world.hpp): here the camera's
+// centre at pan 0, tilt 0, which a view at other joints is within the mast head's size of. The
+// origin depends on the camera only, so a view's bytes do not depend on which views came before.
 class Renderer {
  public:
   Renderer();                                              // the embedded default scene
@@ -77,8 +84,10 @@ class Renderer {
   View render(const ViewSpec& spec, const render::RenderOptions& options) const;
 
  private:
+  struct Cache;
   std::shared_ptr<const scenes::Scene> scene_;
   std::shared_ptr<const std::vector<scenes::Feature>> features_;
+  std::shared_ptr<Cache> cache_;  // the Embree world per camera, built on first use
 };
 
 // The embedded default scene, parsed once per process.

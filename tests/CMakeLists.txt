@@ -49,6 +49,12 @@ foreach(t test_cli test_e2e)
   endif()
 endforeach()
 
+# The installed package (cmake/package.cmake) used as another project would: install into a
+# temporary prefix, build examples/downstream/ against it (CMAKE_PREFIX_PATH only), run its tests.
+add_test(NAME downstream_package
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/package/downstream_test.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
+set_tests_properties(downstream_package PROPERTIES TIMEOUT 600)
+
 # Independent cross-check against mrcal (Debian's python3-mrcal, run by the system python).
 add_test(NAME mrcal_crosscheck
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/camera/mrcal_crosscheck.py
