@@ -13,10 +13,10 @@
 namespace mastsim::io {
 namespace {
 
-// Beside the executable first (a copied build), in its ../lib/mastsim/ (the installed `mastsim`
-// binary, any prefix), then by bare name: dlopen searches the program's run path, to which
-// mastsimConfig.cmake adds <prefix>/lib/mastsim for a user's program linking the installed
-// package; last, where this build tree put it.
+// Beside the executable first (a copied build), in <prefix>/lib/mastsim for <prefix>/bin/mastsim
+// (the installed `mastsim` binary, any prefix), then by bare name: dlopen searches the program's
+// run path, to which mastsimConfig.cmake adds <prefix>/lib/mastsim for a user's program linking
+// the installed package; last, where this build tree put it.
 std::vector<std::string> candidates() {
   std::vector<std::string> out;
   char exe[4096];
