@@ -99,8 +99,8 @@ target_include_directories(mastsim_oiio PRIVATE ${PROJECT_SOURCE_DIR})
 target_compile_options(mastsim_oiio PRIVATE ${MASTSIM_WARNINGS})
 set_target_properties(mastsim_oiio PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
 # Where io/image_io.cpp looks for it: beside the executable, in <prefix>/lib/mastsim for
-# <prefix>/bin/mastsim (the installed binary), on the program's run path (a user's program: mastsimConfig.cmake adds
-# <prefix>/lib/mastsim to it), then in this build tree.
+# <prefix>/bin/mastsim (the installed binary), on the program's run path (a user's program:
+# mastsimConfig.cmake adds <prefix>/lib/mastsim to it), then in this build tree.
 set(MASTSIM_INSTALL_MODULEDIR lib/mastsim)
 target_compile_definitions(mastsim_io PRIVATE MASTSIM_OIIO_MODULE="${PROJECT_BINARY_DIR}/libmastsim_oiio.so"
   MASTSIM_OIIO_MODULE_DIR="${MASTSIM_INSTALL_MODULEDIR}")
