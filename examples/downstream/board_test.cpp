@@ -15,7 +15,9 @@ using namespace mastsim::testing;
 // dots are off by edge quantisation and blur, about 0.1-0.2 px; half a pixel would be a detector
 // that is wrong, not one that is rough.
 TEST(MyDetector, FindsTheBoardDots) {
-  ViewSpec spec{.camera = "navcam_left", .pan = -0.4, .tilt = -0.2, .spp = 4};
+  ViewSpec spec;  // a camera of the default scene's rig at pan and tilt (rad), 4 spp
+  spec.pan = -0.4;
+  spec.tilt = -0.2;
   spec.window = window_around(default_renderer().full_model(spec), {745, 387}, 320, 240);
   const View view = render_view(spec);  // image, depth, ids, exact model, truth
   std::vector<uint8_t> dn(view.dn().begin(), view.dn().end());  // 8-bit DN
@@ -24,14 +26,18 @@ TEST(MyDetector, FindsTheBoardDots) {
   ASSERT_TRUE(cv::findCirclesGrid(image, {10, 10}, found));
   std::vector<mastsim::camera::Vec2d> uv;
   for (const auto& p : found) uv.emplace_back(p.x, p.y);
-  EXPECT_DETECTIONS_MATCH_TRUTH(uv, view.visible("inner_centre/", "dot"), DetectionTolerance{.max_rms_px = 0.5});
+  DetectionTolerance tolerance;  // matched within 2 px, none missed or spurious
+  tolerance.max_rms_px = 0.5;
+  EXPECT_DETECTIONS_MATCH_TRUTH(uv, view.visible("inner_centre/", "dot"), tolerance);
 }
 
 // The depth image against the truth: the dot's nearest pixel, along its ray at the rendered
 // range, lies within half a pixel of the dot's centre on the board: 0.5 px at 3.9 m through a
 // 1280 px focal length is 1.5 mm (2.1 mm on the diagonal), bounded at 3 mm.
 TEST(MyDepth, DotDepthIsOnTheBoard) {
-  ViewSpec spec{.camera = "navcam_left", .pan = -0.4, .tilt = -0.2, .spp = 4};
+  ViewSpec spec;  // a camera of the default scene's rig at pan and tilt (rad), 4 spp
+  spec.pan = -0.4;
+  spec.tilt = -0.2;
   spec.window = window_around(default_renderer().full_model(spec), {745, 387}, 320, 240);
   const View view = render_view(spec);
   const auto& dot = *view.feature("inner_centre/dot/5/5");
@@ -45,7 +51,9 @@ TEST(MyDepth, DotDepthIsOnTheBoard) {
 // OpenImageIO module (found on the run path mastsimConfig.cmake sets), not a build tree's.
 TEST(InstalledPackage, ImageModuleComesFromThePrefix) {
   const auto dir = std::filesystem::path(::testing::TempDir()) / "downstream_view";
-  render_view({.camera = "navcam_left", .window = Window{0, 0, 32, 24}}).write(dir);  // loads the module
+  ViewSpec tiny;
+  tiny.window = Window{0, 0, 32, 24};
+  render_view(tiny).write(dir);  // loads the module
   std::ifstream maps("/proc/self/maps");
   std::string line, loaded;
   while (std::getline(maps, line)) {

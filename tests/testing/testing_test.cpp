@@ -256,3 +256,36 @@ TEST_F(ViewTest, FixtureRendersTheDefaultScene) {
 
 }  // namespace
 }  // namespace mastsim::testing
+
+namespace mastsim::testing {
+namespace {
+
+// A scene file, and the repository's golden render of it (golden/cahv, made by `mastsim render`
+// with auto-exposure, 9 spp, seed 3: scripts/regenerate-golden.sh). Not byte for byte: the
+// Renderer builds its Embree world around the camera's centre at pan 0, tilt 0, the CLI around
+// the view's own, and float geometry rounds differently in the two frames, moving a few edge
+// samples (measured: 1 pixel of 19200, by 1 DN). Allowed: 0.1 % of the pixels, 2 DN.
+constexpr double kWorldOriginChangedShare = 1e-3;
+constexpr int kWorldOriginMaxDn = 2;
+
+TEST(TestingGolden, SceneFileViewMatchesTheCliGoldenRender) {
+  const Renderer scene(std::filesystem::path(MASTSIM_SOURCE_DIR) / "golden" / "scene.json");
+  render::RenderOptions cli;
+  cli.spp = 9;
+  cli.seed = 3;
+  cli.auto_exposure.enabled = true;
+  ViewSpec spec;
+  spec.camera = "mast_cahv";
+  spec.tilt = -0.35;
+  const View v = scene.render(spec, cli);
+  GoldenTolerance tol;
+  tol.max_changed_share = kWorldOriginChangedShare;
+  tol.max_dn = kWorldOriginMaxDn;
+  EXPECT_IMAGE_MATCHES_GOLDEN(v, std::filesystem::path(MASTSIM_SOURCE_DIR) / "golden/cahv/image.png", tol);
+  // The truth is the CLI's: the same model, so the same projections.
+  EXPECT_EQ(camera::format_model(v.model),
+            camera::format_model(camera::read_model_file(std::filesystem::path(MASTSIM_SOURCE_DIR) / "golden/cahv/camera.cahvor")));
+}
+
+}  // namespace
+}  // namespace mastsim::testing
