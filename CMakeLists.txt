@@ -155,7 +155,7 @@ mastsim_library(harness DEPS mastsim_render mastsim_calib mastsim_pointing masts
 # GoogleTest helpers for image-in-the-loop tests (docs/testing.md): above the renderer, beside
 # the harness; a user's tests link mastsim::testing.
 find_package(GTest REQUIRED)
-mastsim_library(testing DEPS mastsim_render mastsim_scenes mastsim_io GTest::gtest)
+mastsim_library(testing DEPS mastsim_render mastsim_scenes mastsim_io GTest::gtest GTest::gmock)
 
 file(GLOB cli_sources CONFIGURE_DEPENDS "${PROJECT_SOURCE_DIR}/cli/*.cpp")
 add_executable(mastsim ${cli_sources})

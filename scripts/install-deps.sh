@@ -12,7 +12,7 @@ RUNTIME_PACKAGES=(
   libopenimageio-dev
   libopencv-dev libapriltag-dev
   nlohmann-json3-dev
-  libgtest-dev
+  libgtest-dev libgmock-dev
 )
 # What building, testing, benchmarking and the demo need beyond that.
 BUILD_PACKAGES=(
@@ -20,7 +20,7 @@ BUILD_PACKAGES=(
   openimageio-tools
   libtinygltf-dev libstb-dev
   libcli11-dev
-  libgmock-dev libbenchmark-dev
+  libbenchmark-dev
   python3 python3-numpy python3-mrcal mrcal
   chromium
 )

@@ -1,9 +1,11 @@
 #pragma once
 // mastsim::testing, all of it: views rendered with truth (testing/view.hpp), the assertions
-// (testing/assertions.hpp) and a GoogleTest fixture. docs/testing.md describes the API.
+// (testing/assertions.hpp), the same as GoogleMock matchers (testing/matchers.hpp) and a
+// GoogleTest fixture. docs/testing.md describes the API.
 #include <gtest/gtest.h>
 
 #include "testing/assertions.hpp"
+#include "testing/matchers.hpp"
 #include "testing/view.hpp"
 
 namespace mastsim::testing {

@@ -53,7 +53,8 @@ endforeach()
 # temporary prefix, build examples/downstream/ against it (CMAKE_PREFIX_PATH only), run its tests.
 add_test(NAME downstream_package
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/package/downstream_test.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
-set_tests_properties(downstream_package PROPERTIES TIMEOUT 600)
+# Started first (COST): two minutes on two cores, it overlaps the rest instead of ending last.
+set_tests_properties(downstream_package PROPERTIES TIMEOUT 600 COST 10000)
 
 # Independent cross-check against mrcal (Debian's python3-mrcal, run by the system python).
 add_test(NAME mrcal_crosscheck

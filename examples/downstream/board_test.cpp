@@ -44,7 +44,9 @@ TEST(MyDepth, DotDepthIsOnTheBoard) {
   const int x = static_cast<int>(std::lround(dot.uv.x())), y = static_cast<int>(std::lround(dot.uv.y()));
   const auto ray = mastsim::camera::unproject(view.model, {x, y});
   ASSERT_TRUE(ray);
-  EXPECT_POINT_NEAR(ray->origin + view.depth_at(x, y) * ray->direction, dot.feature.xyz, 0.003);
+  const mastsim::geometry::Vec3d point = ray->origin + view.depth_at(x, y) * ray->direction;
+  EXPECT_POINT_NEAR(point, dot.feature.xyz, 0.003);
+  EXPECT_THAT(point, PointWithin(dot.feature.xyz, 0.003));  // the same as a GoogleMock matcher
 }
 
 // Not a user's test: the package's own check that a program linking it loads the installed

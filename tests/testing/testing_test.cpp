@@ -289,3 +289,37 @@ TEST(TestingGolden, SceneFileViewMatchesTheCliGoldenRender) {
 
 }  // namespace
 }  // namespace mastsim::testing
+
+namespace mastsim::testing {
+namespace {
+
+// The matchers (testing/matchers.hpp) say the same as the assertions they wrap.
+TEST(TestingMatchers, PassOnTruthAndExplainFailures) {
+  const std::string id = std::string(kBoard) + "/dot/2/3";
+  const camera::Vec2d uv = board_view().feature(id)->uv;
+  EXPECT_THAT(uv, NearFeature(board_view(), id, 1e-9));
+  EXPECT_THAT(uv + camera::Vec2d(0.6, 0.8), ::testing::Not(NearFeature(board_view(), id, 0.5)));
+  EXPECT_NONFATAL_FAILURE(EXPECT_THAT(uv + camera::Vec2d(0.6, 0.8), NearFeature(board_view(), id, 0.5)),
+                          "is within 0.5 px of inner_centre/dot/2/3");
+  EXPECT_NONFATAL_FAILURE(EXPECT_THAT(uv + camera::Vec2d(0.6, 0.8), NearFeature(board_view(), id, 0.5)),
+                          "off by (0.6, 0.8) px");
+
+  const std::vector<render::FeatureTruth> dots = board_view().visible(std::string(kBoard) + "/", "dot");
+  std::vector<camera::Vec2d> exact;
+  for (const auto& t : dots) exact.push_back(t.uv);
+  EXPECT_THAT(exact, MatchTruth(dots, DetectionTolerance{}));
+  const std::vector<camera::Vec2d> fewer(exact.begin() + 1, exact.end());
+  EXPECT_NONFATAL_FAILURE(EXPECT_THAT(fewer, MatchTruth(dots, DetectionTolerance{})), "missed 1 (allowed 0)");
+
+  const geometry::Rigid3 truth = default_renderer().scene().boards.at(5).site_from_board;
+  geometry::Rigid3 off = truth;
+  off.translation.z() += 0.004;
+  EXPECT_THAT(off, PoseWithin(truth, 0.005, 0));
+  EXPECT_NONFATAL_FAILURE(EXPECT_THAT(off, PoseWithin(truth, 0.001, 0)), "translation off by 0.004 m (0, 0, 0.004)");
+  EXPECT_THAT(off.translation, PointWithin(truth.translation, 0.005));
+  EXPECT_NONFATAL_FAILURE(EXPECT_THAT(off.translation, PointWithin(truth.translation, 0.001)),
+                          "is 0.004 m from the truth");
+}
+
+}  // namespace
+}  // namespace mastsim::testing
