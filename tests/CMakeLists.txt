@@ -40,11 +40,21 @@ mastsim_test(pointing DEPS mastsim_pointing mastsim_harness Ceres::ceres)
 mastsim_test(match DEPS mastsim_match mastsim_render mastsim_harness)
 mastsim_test(handoff DEPS mastsim_handoff mastsim_harness)
 mastsim_test(tracking DEPS mastsim_tracking mastsim_harness)
+# The GoogleTest helpers (testing/): each assertion passing on truth and failing, with its
+# message, on a perturbed input (gtest-spi.h).
+mastsim_test(testing DEPS mastsim_testing)
 foreach(t test_cli test_e2e)
   if(TARGET ${t})
     add_dependencies(${t} mastsim)
   endif()
 endforeach()
+
+# The installed package (cmake/package.cmake) used as another project would: install into a
+# temporary prefix, build examples/downstream/ against it (CMAKE_PREFIX_PATH only), run its tests.
+add_test(NAME downstream_package
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/package/downstream_test.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
+# Started first (COST): two minutes on two cores, it overlaps the rest instead of ending last.
+set_tests_properties(downstream_package PROPERTIES TIMEOUT 600 COST 10000)
 
 # Independent cross-check against mrcal (Debian's python3-mrcal, run by the system python).
 add_test(NAME mrcal_crosscheck
