@@ -80,45 +80,51 @@ Plan parse_plan(const std::string& text, const std::string& source, const Scene&
       n.at("id").fail("must be a non-empty name of letters, digits, '_' and '-'");
     }
     if (!ids.insert(it.id).second) n.at("id").fail("item '" + it.id + "' appears twice");
-    const Node cams = n.at("cameras");
-    cams.require_array();
-    if (cams.size() == 0) cams.fail("must list at least one camera");
-    for (size_t c = 0; c < cams.size(); ++c) {
-      const Node cn = cams.at(c);
-      if (!cn.raw().is_string()) cn.fail("must be a camera name");
-      const std::string name = cn.raw().get<std::string>();
+    // A list of camera names, each passed to `check` with the names before it.
+    const auto camera_names = [](const Node& list, const char* if_empty, const auto& check) {
+      list.require_array();
+      if (list.size() == 0) list.fail(if_empty);
+      std::vector<std::string> names;
+      for (size_t c = 0; c < list.size(); ++c) {
+        const Node cn = list.at(c);
+        if (!cn.raw().is_string()) cn.fail("must be a camera name");
+        std::string name = cn.raw().get<std::string>();
+        check(cn, name, names);
+        names.push_back(std::move(name));
+      }
+      return names;
+    };
+    const auto check_limits = [&](const Node& at, double pan, double tilt) {
+      if (!scene.rover.joints.pan.within_limits(pan)) at.at("pan_rad").fail("outside the pan limits of the rig");
+      if (!scene.rover.joints.tilt.within_limits(tilt)) at.at("tilt_rad").fail("outside the tilt limits of the rig");
+    };
+    it.cameras = camera_names(n.at("cameras"), "must list at least one camera", [&](const Node& cn, const std::string& name, const auto&) {
       try {
         scene.rover.rig.camera(name);
       } catch (const std::invalid_argument& e) {
         cn.fail(e.what());
       }
-      it.cameras.push_back(name);
-    }
+    });
     it.pan = n.number("pan_rad", 0);
     it.tilt = n.number("tilt_rad", 0);
-    if (!scene.rover.joints.pan.within_limits(it.pan)) n.at("pan_rad").fail("outside the pan limits of the rig");
-    if (!scene.rover.joints.tilt.within_limits(it.tilt)) n.at("tilt_rad").fail("outside the tilt limits of the rig");
+    check_limits(n, it.pan, it.tilt);
     if (n.has("repoint")) {
       const Node r = n.at("repoint");
       r.allow_only({"cameras", "pan_rad", "tilt_rad"});
       PlanItem::Repoint rp;
-      const Node rc = r.at("cameras");
-      rc.require_array();
-      if (rc.size() == 0) rc.fail("must list at least one of the item's cameras");
-      for (size_t c = 0; c < rc.size(); ++c) {
-        const Node cn = rc.at(c);
-        if (!cn.raw().is_string()) cn.fail("must be a camera name");
-        const std::string name = cn.raw().get<std::string>();
-        if (std::find(it.cameras.begin(), it.cameras.end(), name) == it.cameras.end()) cn.fail("'" + name + "' is not one of the item's cameras");
-        if (std::find(rp.cameras.begin(), rp.cameras.end(), name) != rp.cameras.end()) cn.fail("'" + name + "' appears twice");
-        if (scene.rover.rig.camera(name).mount != rover::Mount::masthead) cn.fail("'" + name + "' is body-mounted: the mast's joints do not move it");
-        rp.cameras.push_back(name);
-      }
-      if (rp.cameras.size() == it.cameras.size()) rc.fail("re-points every camera of the item: give the item's pan_rad and tilt_rad instead");
+      const auto has = [](const std::vector<std::string>& v, const std::string& x) { return std::find(v.begin(), v.end(), x) != v.end(); };
+      rp.cameras = camera_names(r.at("cameras"), "must list at least one of the item's cameras",
+                                [&](const Node& cn, const std::string& name, const std::vector<std::string>& before) {
+                                  if (!has(it.cameras, name)) cn.fail("'" + name + "' is not one of the item's cameras");
+                                  if (has(before, name)) cn.fail("'" + name + "' appears twice");
+                                  if (scene.rover.rig.camera(name).mount != rover::Mount::masthead)
+                                    cn.fail("'" + name + "' is body-mounted: the mast's joints do not move it");
+                                });
+      if (rp.cameras.size() == it.cameras.size())
+        r.at("cameras").fail("re-points every camera of the item: give the item's pan_rad and tilt_rad instead");
       rp.pan = r.at("pan_rad").number();
       rp.tilt = r.at("tilt_rad").number();
-      if (!scene.rover.joints.pan.within_limits(rp.pan)) r.at("pan_rad").fail("outside the pan limits of the rig");
-      if (!scene.rover.joints.tilt.within_limits(rp.tilt)) r.at("tilt_rad").fail("outside the tilt limits of the rig");
+      check_limits(r, rp.pan, rp.tilt);
       it.repoint = std::move(rp);
     }
     it.site_from_rover = scene.rover.site_from_rover;

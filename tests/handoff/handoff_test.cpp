@@ -10,6 +10,7 @@
 #include <fstream>
 #include <random>
 #include <sstream>
+#include <stdexcept>
 
 #include "core/error.hpp"
 #include "handoff/handoff.hpp"
@@ -204,19 +205,23 @@ TEST(WarpedTemplate, InterpolatedWarpMatchesTheExactOne) {
   EXPECT_LT((a.pixel - b.pixel).norm(), 1e-4);
 }
 
+// A new temporary folder holding, as D/, the noise-free dataset of a test plan with exact current
+// points.
+fs::path exact_dataset(const std::string& plan, const std::string& stem) {
+  std::string tmpl = (fs::temp_directory_path() / (stem + "_XXXXXX")).string();
+  if (!::mkdtemp(tmpl.data())) throw std::runtime_error("mkdtemp " + tmpl + " failed");
+  harness::DatasetRequest r;
+  r.plan = MASTSIM_SOURCE_DIR "/tests/data/plans/" + plan;
+  r.out = fs::path(tmpl) / "D";
+  r.noise = false;
+  r.clicks = "exact";
+  harness::generate_dataset(r);
+  return tmpl;
+}
+
 class HandoffBench : public ::testing::Test {
  protected:
-  static void SetUpTestSuite() {
-    std::string tmpl = (fs::temp_directory_path() / "mastsim_handoff_XXXXXX").string();
-    ASSERT_NE(::mkdtemp(tmpl.data()), nullptr);
-    dir_ = tmpl;
-    harness::DatasetRequest r;
-    r.plan = MASTSIM_SOURCE_DIR "/tests/data/plans/handoff-small.json";
-    r.out = dir_ / "D";
-    r.noise = false;
-    r.clicks = "exact";
-    harness::generate_dataset(r);
-  }
+  static void SetUpTestSuite() { dir_ = exact_dataset("handoff-small.json", "mastsim_handoff"); }
   static void TearDownTestSuite() {
     std::error_code ec;
     fs::remove_all(dir_, ec);
@@ -316,15 +321,7 @@ TEST_F(HandoffBench, RunsAndShardsAreByteIdentical) {
 // Pancam's joints would be tens of pixels off, so the bound also shows the run uses the
 // re-pointed joints.
 TEST(HandoffRepointed, GeometricIntoTheRepointedNavcamIsExact) {
-  std::string tmpl = (fs::temp_directory_path() / "mastsim_repoint_XXXXXX").string();
-  ASSERT_NE(::mkdtemp(tmpl.data()), nullptr);
-  const fs::path dir = tmpl;
-  harness::DatasetRequest r;
-  r.plan = MASTSIM_SOURCE_DIR "/tests/data/plans/handoff-small-repointed.json";
-  r.out = dir / "D";
-  r.noise = false;
-  r.clicks = "exact";
-  harness::generate_dataset(r);
+  const fs::path dir = exact_dataset("handoff-small-repointed.json", "mastsim_repoint");
   const io::Dataset ds = io::read_dataset(dir / "D");
   ASSERT_EQ(ds.items.size(), 1u);
   const io::DatasetItem& it = ds.items[0];
