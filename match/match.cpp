@@ -572,9 +572,8 @@ Refinement refine_inverse(const Template& tp, const GreyWindow& dst, const Vec2d
     if (fwd && back) return (at(i + di, j + dj) - at(i - di, j - dj)) / 2;
     return fwd ? at(i + di, j + dj) - at(i, j) : at(i, j) - at(i - di, j - dj);
   };
-  // The fit's pixels: their offsets, template values and steepest-descent images (6 × N, so the
-  // normal matrix and each iteration's right-hand side are matrix products).
-  // The pixels' offsets are kept as doubles, as the warp uses them.
+  // The fit's pixels: their offsets (as doubles, as the warp uses them), template values and
+  // steepest-descent images (6 × N, so the normal matrix is one matrix product).
   std::vector<double> pi, pj, tv;
   pi.reserve(tp.v.size());
   pj.reserve(tp.v.size());
