@@ -107,15 +107,10 @@ Rigid3 pose_on_terrain(const scenes::Scene& scene, const Pose2& p) {
   return {geometry::rot_z(p.yaw) * geometry::rot_y(pitch) * geometry::rot_x(roll), Vec3d(p.x, p.y, k[0])};
 }
 
-std::string fmt_m(double x) {
-  char b[32];
-  std::snprintf(b, sizeof b, "%.2f m", x);
-  return b;
-}
-
-std::string fmt2(double x) {
-  char b[32];
-  std::snprintf(b, sizeof b, "%.2f", x);
+// x with two decimals, and a unit when given.
+std::string fmt2(double x, const char* unit = "") {
+  char b[48];
+  std::snprintf(b, sizeof b, "%.2f%s", x, unit);
   return b;
 }
 
@@ -540,7 +535,7 @@ class Simulation {
       }
     if (ok.empty())
       throw InputError("--target", 0, "target", "rock '" + name + "' shows no pixel " + std::to_string(kEdge) + " px inside its outline in " + cam +
-                                                    " from " + fmt_m(req_.start_range_m) + " (a target needs a template of the rock alone in every camera)");
+                                                    " from " + fmt2(req_.start_range_m, " m") + " (a target needs a template of the rock alone in every camera)");
     const CounterRng rng(stream_key(req_.seed, static_cast<uint64_t>(trial_), "approach/target"));
     const Vec2d px = ok[std::min(ok.size() - 1, static_cast<size_t>(rng.uniform(0) * static_cast<double>(ok.size())))];
     const auto ray = camera::unproject(m, px);
@@ -960,7 +955,7 @@ void write_plots(const fs::path& out, const json& trials, const json& report) {
     if (f.value("ok", false))
       nt.emplace_back(100 * f["final_error_xyz_m"][1].get<double>(), 100 * f["final_error_xyz_m"][0].get<double>());
   }
-  scatter("final_error.png", tracking ? "final error at " + fmt_m(report["ranges_m"]["final"].get<double>()) + " (tracking, ablation " +
+  scatter("final_error.png", tracking ? "final error at " + fmt2(report["ranges_m"]["final"].get<double>(), " m") + " (tracking, ablation " +
                                             report["ablation"].get<std::string>() + ")"
                                       : "final error at the end (no tracking: Pancam fix + dead reckoning)",
           fin);
