@@ -41,7 +41,7 @@ void register_dataset(CLI::App& app, std::function<int()>& run) {
   ds->add_option("--noise", a.noise,
                  "default, off (no total-station, sensor or encoder noise), or rocky8 (default plus the mast's "
                  "mechanics: docs/errors.md)")
-      ->check(CLI::IsMember({"default", "off", "rocky8"}));
+      ->check(noise_profile());
   ds->add_option("--shard", a.shard, "K/N: write only items i with i mod N = K-1 (merge the shards afterwards)");
   ds->add_option("--spp", a.spp, "samples per pixel (default: the plan's)")->check(CLI::Range(1, 1024));
   ds->add_option("--clicks", a.clicks,

@@ -124,7 +124,7 @@ void register_handoff(CLI::App& app, std::function<int()>& run) {
   e->add_option("--trials", a.trials, "rock and terrain points per item (default: the plan's)");
   e->add_option("--seed", a.seed, "master seed");
   e->add_option("--noise", a.noise, "default, off, or rocky8 (default plus the mast's mechanics: docs/errors.md)")
-      ->check(CLI::IsMember({"default", "off", "rocky8"}));
+      ->check(noise_profile());
   e->add_option("--clicks", a.clicks, "integer (default), detected or exact current points");
   e->add_option("--perturb", a.perturb, "none, or paper");
   e->add_option("--spp", a.spp, "samples per pixel (default: the plan's)")->check(CLI::Range(1, 1024));

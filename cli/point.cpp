@@ -86,7 +86,7 @@ void register_point(CLI::App& app, std::function<int()>& run) {
   exp->add_option("--seed", e.req.seed, "master seed of the targets and the renders; default 1");
   exp->add_option("--noise", e.req.noise,
                   "off (no sensor noise), default, or rocky8 (default plus the true mast's mechanics: docs/errors.md)")
-      ->check(CLI::IsMember({"off", "default", "rocky8"}));
+      ->check(noise_profile());
   exp->add_option("--out", e.out, "output folder")->required();
   exp->add_option("--spp", e.req.spp, "samples per pixel of every render, 1-1024; default 16");
   exp->add_option("--window", e.req.window, "side of the windows rendered around the expected target, pixels; default 128");

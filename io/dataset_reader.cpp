@@ -8,6 +8,7 @@
 
 #include "core/error.hpp"
 #include "io/json.hpp"
+#include "rover/error_profile.hpp"
 
 namespace mastsim::io {
 namespace fs = std::filesystem;
@@ -79,7 +80,7 @@ Dataset read_dataset(const fs::path& dir) {
   if (!id.has("seed")) id.at("seed").fail("missing");
   ds.seed = id.seed("seed", 0);
   const std::string noise = id.at("noise").string();
-  if (noise != "default" && noise != "off" && noise != "rocky8") id.at("noise").fail("must be 'default', 'off' or 'rocky8'");
+  if (!rover::is_error_profile(noise)) id.at("noise").fail("must be 'default', 'off', 'rocky8' or rocky8 with some of its sources");
   ds.noise = noise != "off";
   ds.profile = noise;
 

@@ -1,5 +1,6 @@
 #include "rover/error_profile.hpp"
 
+#include <algorithm>
 #include <stdexcept>
 
 #include "camera/camera_model.hpp"
@@ -13,6 +14,29 @@ const std::vector<std::string>& error_profile_names() {
   return names;
 }
 
+const std::vector<std::string>& rocky8_sources() {
+  static const std::vector<std::string> names = {"transmission", "backlash", "sag", "wobble", "centring", "mount-shift", "aim"};
+  return names;
+}
+
+namespace {
+
+ErrorProfile make_rocky8(uint64_t seed);
+
+// Zero source `s` of a rocky8 profile.
+void drop_source(ErrorProfile& p, const std::string& s) {
+  MastMechanics& m = p.mechanics;
+  if (s == "transmission") m.pan_te = m.tilt_te = Transmission{};
+  else if (s == "backlash") m.pan_backlash = m.tilt_preload = 0;
+  else if (s == "sag") m.sag = 0;
+  else if (s == "wobble") m.pan_wobble = m.tilt_wobble = 0;
+  else if (s == "centring") p.prism_centring_m = p.tape_aim_m = 0;
+  else if (s == "mount-shift") p.mount_shift_mast_rad = p.mount_shift_body_rad = 0;
+  else if (s == "aim") p.click_aim_px = 0;
+}
+
+}  // namespace
+
 ErrorProfile make_error_profile(const std::string& name, uint64_t seed) {
   ErrorProfile p;
   p.name = name;
@@ -21,7 +45,50 @@ ErrorProfile make_error_profile(const std::string& name, uint64_t seed) {
     return p;
   }
   if (name == "default") return p;
-  if (name != "rocky8") throw std::invalid_argument("'" + name + "' is not off, default or rocky8");
+  if (name == "rocky8") return make_rocky8(seed);
+  const std::string only = "rocky8:only=", without = "rocky8:without=";
+  const bool is_only = name.rfind(only, 0) == 0;
+  if (!is_only && name.rfind(without, 0) != 0)
+    throw std::invalid_argument("'" + name + "' is not off, default, rocky8, rocky8:only=SOURCES or rocky8:without=SOURCES");
+  const std::string list = name.substr(is_only ? only.size() : without.size());
+  std::vector<std::string> chosen;
+  size_t at = 0;
+  while (true) {
+    const size_t comma = list.find(',', at);
+    const std::string s = list.substr(at, comma == std::string::npos ? std::string::npos : comma - at);
+    const auto& all = rocky8_sources();
+    if (std::find(all.begin(), all.end(), s) == all.end()) {
+      std::string names;
+      for (const std::string& a : all) names += (names.empty() ? "" : ", ") + a;
+      throw std::invalid_argument("'" + name + "': '" + s + "' is not a rocky8 source (" + names + ")");
+    }
+    if (std::find(chosen.begin(), chosen.end(), s) != chosen.end())
+      throw std::invalid_argument("'" + name + "': '" + s + "' is named twice");
+    chosen.push_back(s);
+    if (comma == std::string::npos) break;
+    at = comma + 1;
+  }
+  p = make_rocky8(seed);
+  p.name = name;
+  for (const std::string& s : rocky8_sources())
+    if ((std::find(chosen.begin(), chosen.end(), s) != chosen.end()) != is_only) drop_source(p, s);
+  return p;
+}
+
+bool is_error_profile(const std::string& name) {
+  try {
+    make_error_profile(name, 0);
+    return true;
+  } catch (const std::invalid_argument&) {
+    return false;
+  }
+}
+
+namespace {
+
+ErrorProfile make_rocky8(uint64_t seed) {
+  ErrorProfile p;
+  p.name = "rocky8";
   // The magnitudes and their sources: docs/errors.md. Phases are uniform, from the seed.
   const CounterRng rng(stream_key(seed, 0, "rocky8/mechanics"));
   int k = 0;
@@ -60,6 +127,8 @@ ErrorProfile make_error_profile(const std::string& name, uint64_t seed) {
   p.mount_shift_body_rad = 0.5e-3;
   return p;
 }
+
+}  // namespace
 
 geometry::Mat3d mount_shift(const ErrorProfile& profile, uint64_t seed, const std::string& name, bool body) {
   const double s = body ? profile.mount_shift_body_rad : profile.mount_shift_mast_rad;

@@ -44,7 +44,18 @@ geometry::Mat3d mount_shift(const ErrorProfile& profile, uint64_t seed, const st
 // The profile names, in order.
 const std::vector<std::string>& error_profile_names();
 
+// rocky8's sources beyond the default noise, by name (docs/errors.md): transmission, backlash
+// (the pan's lost motion and the tilt's preload), sag, wobble, centring (prisms and tapes),
+// mount-shift and aim.
+const std::vector<std::string>& rocky8_sources();
+
 // The profile `name` for `seed`; std::invalid_argument naming the profiles for another name.
+// An error budget runs rocky8 with some of its sources: `rocky8:only=a,b` keeps only those
+// (on top of the default noise), `rocky8:without=a,b` drops them. Every source keeps the values
+// it has in rocky8 (its draws come from its own streams), so the runs share their random numbers.
 ErrorProfile make_error_profile(const std::string& name, uint64_t seed);
+
+// Whether `name` is a profile make_error_profile accepts.
+bool is_error_profile(const std::string& name);
 
 }  // namespace mastsim::rover

@@ -5,6 +5,8 @@
 // exact; the rocky8 profile's draws are deterministic and its magnitudes the documented ones.
 #include <gtest/gtest.h>
 
+#include <functional>
+
 #include <cmath>
 
 #include <Eigen/Geometry>
@@ -152,6 +154,57 @@ TEST(ErrorProfile, Rocky8IsDeterministicWithTheDocumentedMagnitudes) {
   } catch (const std::invalid_argument& e) {
     EXPECT_NE(std::string(e.what()).find("rocky8"), std::string::npos);
   }
+}
+
+// An error budget's profiles: each source of rocky8 kept alone or dropped, with rocky8's own
+// values (its own streams), the other sources zero or kept; bad selections refused by name.
+TEST(ErrorProfile, SourcesAloneAndWithoutKeepRocky8sValues) {
+  const ErrorProfile full = make_error_profile("rocky8", 4);
+  // What each source contributes, as a number that is zero without it.
+  const std::vector<std::pair<std::string, std::function<double(const ErrorProfile&)>>> probe = {
+      {"transmission", [](const ErrorProfile& p) { return p.mechanics.pan_te.once_amp + p.mechanics.tilt_te.mesh_amp; }},
+      {"backlash", [](const ErrorProfile& p) { return p.mechanics.pan_backlash + p.mechanics.tilt_preload; }},
+      {"sag", [](const ErrorProfile& p) { return p.mechanics.sag; }},
+      {"wobble", [](const ErrorProfile& p) { return p.mechanics.pan_wobble + p.mechanics.tilt_wobble; }},
+      {"centring", [](const ErrorProfile& p) { return p.prism_centring_m + p.tape_aim_m; }},
+      {"mount-shift", [](const ErrorProfile& p) { return p.mount_shift_mast_rad + p.mount_shift_body_rad; }},
+      {"aim", [](const ErrorProfile& p) { return p.click_aim_px; }},
+  };
+  ASSERT_EQ(probe.size(), rocky8_sources().size());
+  for (size_t i = 0; i < probe.size(); ++i) {
+    ASSERT_EQ(probe[i].first, rocky8_sources()[i]);
+    const ErrorProfile only = make_error_profile("rocky8:only=" + probe[i].first, 4);
+    const ErrorProfile without = make_error_profile("rocky8:without=" + probe[i].first, 4);
+    EXPECT_TRUE(only.noise && without.noise);
+    EXPECT_EQ(only.name, "rocky8:only=" + probe[i].first);
+    for (size_t j = 0; j < probe.size(); ++j) {
+      const double f = probe[j].second(full);
+      ASSERT_GT(f, 0);
+      EXPECT_EQ(probe[j].second(only), i == j ? f : 0.0) << probe[i].first << " alone, " << probe[j].first;
+      EXPECT_EQ(probe[j].second(without), i == j ? 0.0 : f) << "without " << probe[i].first << ", " << probe[j].first;
+    }
+  }
+  // The drawn phases are rocky8's, whatever is kept.
+  EXPECT_EQ(make_error_profile("rocky8:only=transmission", 4).mechanics.pan_te.once_phase, full.mechanics.pan_te.once_phase);
+  EXPECT_EQ(make_error_profile("rocky8:without=transmission,sag", 4).mechanics.tilt_wobble_phase, full.mechanics.tilt_wobble_phase);
+  // Two sources at once; every source dropped is the default profile's noise alone.
+  const ErrorProfile two = make_error_profile("rocky8:only=sag,aim", 4);
+  EXPECT_EQ(two.mechanics.sag, full.mechanics.sag);
+  EXPECT_EQ(two.click_aim_px, full.click_aim_px);
+  EXPECT_EQ(two.mechanics.pan_backlash, 0.0);
+  std::string all;
+  for (const std::string& s : rocky8_sources()) all += (all.empty() ? "" : ",") + s;
+  EXPECT_FALSE(make_error_profile("rocky8:without=" + all, 4).mechanics.active());
+  for (const std::string bad : {"rocky8:only=", "rocky8:only=gears", "rocky8:without=sag,,aim", "rocky8:only=sag,sag", "rocky8:some=sag", "rocky8:"}) {
+    EXPECT_FALSE(is_error_profile(bad)) << bad;
+    try {
+      make_error_profile(bad, 1);
+      ADD_FAILURE() << "accepted " << bad;
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(bad), std::string::npos) << e.what();
+    }
+  }
+  EXPECT_TRUE(is_error_profile("rocky8:without=mount-shift"));
 }
 
 }  // namespace
