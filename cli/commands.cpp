@@ -11,6 +11,7 @@ void register_commands(CLI::App& app, std::function<int()>& run) {
   register_handoff(app, run);
   register_calibrate(app, run);
   register_approach(app, run);
+  register_budget(app, run);
 }
 
 }  // namespace mastsim::cli
