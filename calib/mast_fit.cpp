@@ -1083,7 +1083,7 @@ std::optional<MastFitResult> fit_mast(const std::vector<MastCamera>& cameras,
         return std::nullopt;
       }
       const auto [it, fresh] = readings.try_emplace(o.joint_state, o.pan, o.tilt);
-      if (!fresh && (it->second.first != o.pan || it->second.second != o.tilt)) {
+      if (!fresh && !options.shared_joint_corrections && (it->second.first != o.pan || it->second.second != o.tilt)) {
         set_error(error, "observation " + std::to_string(i) + ": joint state " + std::to_string(o.joint_state) +
                              " has other readings in an earlier observation");
         return std::nullopt;

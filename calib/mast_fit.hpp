@@ -83,6 +83,11 @@ struct MastFitOptions {
   // off moves a Pancam image by a fifth of a pixel, far more than its dots' noise, and the
   // hundreds of dots of an image determine its joints better than the encoder does.
   double joint_sigma_pan = 0, joint_sigma_tilt = 0;
+  // A joint state's correction added to observations with different readings (a joint model
+  // whose correction depends on something other than the reading, e.g. the pan's backlash by the
+  // direction of the last move); by default a state is one image's readings, and observations
+  // of one state must agree on them.
+  bool shared_joint_corrections = false;
   // The cameras' models K_o as parameters too, each held to its calibration by its covariance
   // (CameraModel::covariance, as calib::fit_model writes it; required): a Gaussian prior that is
   // the camera fit's information on that model, linearised at its solution with the boards and

@@ -95,8 +95,9 @@ void register_calibrate(CLI::App& app, std::function<int()>& run) {
                    "refined: also fit each image's pan and tilt, held to the encoder readings by their noise and step\n"
                    "(rig.json); fixed: the readings as exact (the paper's way); auto (default): refined with --params 6 when\n"
                    "rig.json gives the encoders a reading noise (noise-free readings are exact on the built-in plans, whose\n"
-                   "joints sit on encoder steps), fixed otherwise and with --params 4")
-      ->check(CLI::IsMember({"auto", "refined", "fixed"}));
+                   "joints sit on encoder steps), fixed otherwise and with --params 4; backlash: the readings plus one pan\n"
+                   "correction per direction of the last pan move (the pan drive's lost motion), the tilt as read")
+      ->check(CLI::IsMember({"auto", "refined", "fixed", "backlash"}));
   mast->add_option("--models", a.models,
                    "refined: also fit the mast cameras' models, held to the camera calibration by its covariances (each\n"
                    "model file's S, and cameras_covariance.json between cameras fitted together), so that the mast images\n"
@@ -113,7 +114,8 @@ void register_calibrate(CLI::App& app, std::function<int()>& run) {
       r.params = args->params;
       r.refine_rig_pose = args->rig_pose == "refined";
       if (args->boards != "auto") r.refine_boards = args->boards == "refined";
-      if (args->joints != "auto") r.refine_joints = args->joints == "refined";
+      if (args->joints == "backlash") r.backlash = true;
+      else if (args->joints != "auto") r.refine_joints = args->joints == "refined";
       if (args->models != "auto") r.refine_models = args->models == "refined";
       r.threads = args->threads;
       r.progress = true;

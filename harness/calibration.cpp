@@ -23,6 +23,7 @@
 #include "harness/plot.hpp"
 #include "harness/progress.hpp"
 #include "io/json.hpp"
+#include "rover/mechanics.hpp"
 
 namespace mastsim::harness {
 namespace fs = std::filesystem;
@@ -577,7 +578,22 @@ json calibrate_mast(const CalibrateMastRequest& req) {
       }
     }
   }
+  if (req.backlash && req.refine_joints.value_or(false))
+    throw InputError("--joints", 0, "", "backlash and refined are two joint models: give one");
+  // The direction of the last pan move before each item (+1 from pan 0, as the mast starts from
+  // its stow), as joint state 0 (+1) or 1 (-1).
+  std::vector<int> approach_state(ds.items.size(), 0);
+  {
+    int approach = 1;
+    double last = 0;
+    for (size_t i = 0; i < ds.items.size(); ++i) {
+      if (const int d = rover::move_direction(last, ds.items[i].pan); d != 0) approach = d;
+      last = ds.items[i].pan;
+      approach_state[i] = approach > 0 ? 0 : 1;
+    }
+  }
   std::vector<calib::MastObservation> mobs;
+  std::vector<size_t> mob_item;  // each observation's item
   std::vector<std::vector<size_t>> per_cam(cams.size());
   std::set<int> boards_seen;
   for (const auto& im : obs.images) {
@@ -586,13 +602,16 @@ json calibrate_mast(const CalibrateMastRequest& req) {
       for (const auto& d : im.dots) {
         per_cam[c].push_back(mobs.size());
         calib::MastObservation o{static_cast<int>(c), ds.items[im.item].pan, ds.items[im.item].tilt, d.p_in_rover, d.uv, 1.0};
-        o.joint_state = static_cast<int>(im.item);  // the cameras of an item share its joints
+        // The cameras of an item share its joints; with the backlash model, the items of one
+        // approach direction share one pan correction.
+        o.joint_state = req.backlash ? approach_state[im.item] : static_cast<int>(im.item);
         if (refine_boards) {
           o.board = prior_of.at({im.item, d.board});
           o.p_in_board = ds.items[im.item].board(d.board).dot_in_board(d.row, d.col);
           boards_seen.insert(o.board);
         }
         mobs.push_back(o);
+        mob_item.push_back(im.item);
       }
     }
   }
@@ -607,12 +626,22 @@ json calibrate_mast(const CalibrateMastRequest& req) {
   // (neither) leave nothing to refine.
   const double joint_sigma_pan = std::hypot(ds.pan_noise, ds.pan_resolution / std::sqrt(12.0));
   const double joint_sigma_tilt = std::hypot(ds.tilt_noise, ds.tilt_resolution / std::sqrt(12.0));
-  const bool refine_joints = req.refine_joints.value_or(req.params == 6 && (ds.pan_noise > 0 || ds.tilt_noise > 0)) &&
+  const bool refine_joints = !req.backlash &&
+                             req.refine_joints.value_or(req.params == 6 && (ds.pan_noise > 0 || ds.tilt_noise > 0)) &&
                              joint_sigma_pan > 0 && joint_sigma_tilt > 0;
   if (refine_joints) {
     opt.joint_sigma_pan = joint_sigma_pan;
     opt.joint_sigma_tilt = joint_sigma_tilt;
   }
+  if (req.backlash) {
+    // The two pan corrections are free but for a loose prior (10 mrad, thirty times a harmonic
+    // drive's lost motion), which fixes only their common part, redundant with θ_zm; the tilt is
+    // held to its readings (1e-7 rad).
+    opt.joint_sigma_pan = 1e-2;
+    opt.joint_sigma_tilt = 1e-7;
+    opt.shared_joint_corrections = true;
+  }
+  const bool corrected = refine_joints || req.backlash;
   bool correlated = true;  // every pair of mast cameras has its cross-covariance
   for (size_t i = 0; i < cams.size(); ++i) {
     for (size_t j = 0; j < cams.size(); ++j) correlated = correlated && (i == j || cam_cal[i]->cross_covariance.count(cams[j].name) > 0);
@@ -658,13 +687,19 @@ json calibrate_mast(const CalibrateMastRequest& req) {
   // The items with points in the fit (their index is the joint state), and their joints: the
   // readings, corrected when the joints were fitted.
   std::set<size_t> items_used;
-  for (const auto& o : mobs) items_used.insert(static_cast<size_t>(o.joint_state));
+  for (const size_t item : mob_item) items_used.insert(item);
   const auto joints_of = [&](size_t item) {
     Eigen::Vector2d j(ds.items[item].pan, ds.items[item].tilt);
-    if (refine_joints) j += fit->joint_correction.at(item);
+    if (corrected) j += fit->joint_correction.at(req.backlash ? static_cast<size_t>(approach_state[item]) : item);
     return j;
   };
-  report["joints"] = {{"refined", refine_joints}};
+  report["joints"] = {{"refined", refine_joints}, {"backlash", req.backlash}};
+  if (req.backlash) {
+    const auto& jc = fit->joint_correction;
+    const double plus = jc.size() > 0 ? jc[0].x() : 0, minus = jc.size() > 1 ? jc[1].x() : 0;
+    report["joints"]["pan_correction_mrad"] = {{"after_positive_moves", plus * 1e3}, {"after_negative_moves", minus * 1e3}};
+    report["joints"]["pan_lost_motion_mrad"] = (plus - minus) * 1e3;
+  }
   if (refine_joints) {
     // The corrections of the items' readings, rms and largest per axis.
     Eigen::Vector2d sum2 = Eigen::Vector2d::Zero(), largest = Eigen::Vector2d::Zero();
@@ -722,7 +757,7 @@ json calibrate_mast(const CalibrateMastRequest& req) {
     plot::ResidualSet in{"inliers", {}, {}, plot::marker(0)}, out{"outliers", {}, {}, plot::marker(1)};
     for (const size_t k : per_cam[c]) {
       const auto& o = mobs[k];
-      const Eigen::Vector2d j = joints_of(static_cast<size_t>(o.joint_state));
+      const Eigen::Vector2d j = joints_of(mob_item[k]);
       const auto x = camera::project(fitted.model_in_rover(fitted.camera(cams[c].name), j[0], j[1]), o.p_in_rover);
       if (!x) continue;
       auto& set = outliers.count(static_cast<int>(k)) ? out : in;

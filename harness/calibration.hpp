@@ -43,6 +43,11 @@ struct CalibrateMastRequest {
   // one the readings are exact on the built-in plans (every joint sits on an encoder step), and
   // freeing them only lets them absorb the detector's bias.
   std::optional<bool> refine_joints;
+  // The backlash-aware joint model instead (`--joints backlash`; needs refine_joints unset or
+  // false): the pan as read plus one correction per direction of the last pan move (the items'
+  // order is the mast's move order, from pan 0), the tilt as read. The difference of the two
+  // corrections is the pan drive's lost motion.
+  bool backlash = false;
   // The mast cameras' models fitted too, held to their camera calibration by its covariances
   // (calib::MastFitOptions::refine_models: each model's S and, from cameras_covariance.json, the
   // cross-covariances of the cameras fitted together); false: the models as calibrated (the

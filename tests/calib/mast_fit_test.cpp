@@ -825,6 +825,55 @@ TEST(MastFit, JointsAsParametersRemoveTheEncoderError) {
   EXPECT_NE(why.find("other readings"), std::string::npos) << why;
 }
 
+// The backlash-aware joint model: the pan drive lags its encoder by half its lost motion b
+// against the direction of the last move (from pan 0). One pan correction per direction, shared by
+// every image of that direction (tilt held), recovers b from the images, where the readings held
+// as exact leave it in the residuals.
+TEST(MastFit, SharedPanCorrectionsRecoverTheBacklash) {
+  Scenario s = make_scenario({});
+  add_noise(s.obs, 0.05, 47);
+  constexpr double kLostMotion = 0.3e-3;  // rad: a harmonic drive's arc-minute
+  // The shots in the order the mast took them, and the direction of the move to each.
+  std::map<std::pair<double, double>, int> direction_of;
+  int approach = 1, moves[2] = {0, 0};
+  double last = 0;
+  for (const MastObservation& o : s.obs) {
+    if (direction_of.count({o.pan, o.tilt})) continue;
+    if (o.pan != last) approach = o.pan > last ? 1 : -1;
+    last = o.pan;
+    direction_of[{o.pan, o.tilt}] = approach;
+    ++moves[approach > 0 ? 0 : 1];
+  }
+  ASSERT_GT(moves[0], 1);
+  ASSERT_GT(moves[1], 1);  // the scenario reverses the pan
+  // The true pan is the reading plus approach · b/2 (the drive trails the motor-side encoder).
+  for (MastObservation& o : s.obs) {
+    const int a = direction_of.at({o.pan, o.tilt});
+    o.pan -= a * kLostMotion / 2;
+    o.joint_state = a > 0 ? 0 : 1;
+  }
+  std::string why;
+  MastFitOptions opt;
+  const auto held = fit_mast(s.cameras, s.obs, opt, &why);
+  ASSERT_TRUE(held) << why;
+  opt.joint_sigma_pan = 1e-2;
+  opt.joint_sigma_tilt = 1e-7;
+  EXPECT_FALSE(fit_mast(s.cameras, s.obs, opt, &why)) << "shared corrections need the option";
+  opt.shared_joint_corrections = true;
+  const auto fitted = fit_mast(s.cameras, s.obs, opt, &why);
+  ASSERT_TRUE(fitted) << why;
+  ASSERT_EQ(fitted->joint_correction.size(), 2u);
+  const double b = fitted->joint_correction[0].x() - fitted->joint_correction[1].x();
+  std::printf("lost motion %.4f mrad (true %.4f); residual rms %.3f px held, %.3f px fitted\n", b * 1e3, kLostMotion * 1e3,
+              held->residual_rms_px[0].norm() / std::sqrt(2.0), fitted->residual_rms_px[0].norm() / std::sqrt(2.0));
+  // Thousands of dots at 0.05 px fix the difference to a few µrad (1 µrad moves a Pancam dot
+  // by 0.003 px).
+  EXPECT_NEAR(b, kLostMotion, 5e-6);
+  EXPECT_NEAR(fitted->joint_correction[0].y(), 0, 1e-6);  // the tilt as read
+  for (size_t k = 0; k < s.cameras.size(); ++k) EXPECT_NEAR(fitted->residual_rms_px[k].norm() / std::sqrt(2.0), 0.05, 0.005) << k;
+  EXPECT_GT(held->residual_rms_px[0].norm() / std::sqrt(2.0), 0.15);
+}
+
 TEST(MastFit, ModelsAsParametersHeldToTheirCalibration) {
   // K_o fitted to 0.3 px camera-calibration images (with their covariance), and mast images
   // with 0.05 px noise: the mast images know the models better than their calibration does.
