@@ -11,7 +11,8 @@ namespace {
 
 struct ApproachArgs {
   harness::ApproachRequest req;
-  std::string scene, cal, out, shard, timing = "on", merge_dir;
+  std::string scene, cal, out, timing = "on", merge_dir;
+  ShardArgs shard;
   std::vector<double> xyz;
 };
 
@@ -23,7 +24,7 @@ void fill(ApproachArgs& a) {
     a.req.target_xyz = Eigen::Vector3d(a.xyz[0], a.xyz[1], a.xyz[2]);
   }
   a.req.timing = a.timing == "on";
-  if (!a.shard.empty()) a.req.shard = harness::parse_shard(a.shard);
+  a.req.shard = a.shard.resolve();
   a.req.out = a.out;
 }
 
@@ -55,7 +56,7 @@ void register_approach(CLI::App& app, std::function<int()>& run) {
       "Writes R/report.json, R/summary.md and PNGs (trajectory, pixel_error, final_error, thumbnails).");
   add_campaign_options(c, a);
   c->add_option("--trials", a.req.trials, "Monte Carlo trials (default 30)");
-  c->add_option("--shard", a.shard, "K/N: run trials i with i mod N = K-1 only (merge with `approach merge R`)");
+  add_shard_options(c, a.shard, "trials i", "mastsim approach merge R");
   c->add_option("--timing", a.timing, "on, or off: time fields null, so runs are byte-identical")->check(CLI::IsMember({"on", "off"}));
   c->add_option("--out", a.out, "report folder (required)");
   CLI::App* m = c->add_subcommand("merge", "Merge a sharded campaign's trials into the report.\nExample:\n  mastsim approach merge R");

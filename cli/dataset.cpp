@@ -10,7 +10,8 @@ namespace mastsim::cli {
 namespace {
 
 struct DatasetArgs {
-  std::string scene, plan, out, noise = "default", shard = "1/1", merge_dir, clicks = "integer";
+  std::string scene, plan, out, noise = "default", merge_dir, clicks = "integer";
+  ShardArgs shard;
   uint64_t seed = 1;
   bool resume = false;
   int threads = 0;
@@ -33,6 +34,7 @@ void register_dataset(CLI::App& app, std::function<int()>& run) {
       "Generate a calibration dataset (images, joint log, total-station measurements, truth/ apart; docs/dataset.md).\n"
       "Example:\n  mastsim dataset --plan mast-cal --out out/mast-cal\n"
       "  mastsim dataset --plan mast-cal --out out/mc --shard 2/3   (then: mastsim dataset merge out/mc)\n"
+      "  sbatch --array=0-2 scripts/slurm/campaign.sbatch dataset --plan mast-cal --out out/mc   (--shard auto: docs/scale-out.md)\n"
       "  mastsim dataset --plan handoff-pancam-navcam --clicks exact --out out/hpn   (docs/handoff.md)");
   ds->add_option("SCENE", a.scene, "scene file; default: the embedded default scene");
   ds->add_option("--plan", a.plan, "camera-cal, mast-cal, pointing, handoff-pancam-navcam, handoff-pancam-navcam-repointed, handoff-navcam-hazcam, or a plan file");
@@ -42,7 +44,7 @@ void register_dataset(CLI::App& app, std::function<int()>& run) {
                  "default, off (no total-station, sensor or encoder noise), or rocky8 (default plus the mast's "
                  "mechanics: docs/errors.md)")
       ->check(CLI::IsMember({"default", "off", "rocky8"}));
-  ds->add_option("--shard", a.shard, "K/N: write only items i with i mod N = K-1 (merge the shards afterwards)");
+  add_shard_options(ds, a.shard, "items i", "mastsim dataset merge DIR");
   ds->add_option("--spp", a.spp, "samples per pixel (default: the plan's)")->check(CLI::Range(1, 1024));
   ds->add_option("--clicks", a.clicks,
                  "handoff plans: the current pair's target points as integer clicks (default), detected tape centroids, "
@@ -72,7 +74,7 @@ void register_dataset(CLI::App& app, std::function<int()>& run) {
       r.seed = d.seed;
       r.noise = d.noise != "off";
       if (r.noise) r.profile = d.noise;
-      r.shard = harness::parse_shard(d.shard);
+      r.shard = d.shard.resolve();
       r.resume = d.resume;
       r.threads = d.threads;
       r.spp = d.spp;

@@ -13,7 +13,8 @@ namespace {
 struct HandoffArgs {
   std::string dataset, scene, cal, method = "geometric", perturb = "none", out, timing = "on";
   std::vector<std::string> score_inputs;
-  std::string from, to, noise = "default", clicks = "integer";
+  std::string from, to, noise = "default", clicks = "integer", merge_dir;
+  ShardArgs shard;
   int trials = 0, spp = 0, threads = 0;
   uint64_t seed = 1;
   bool repoint = false;
@@ -42,7 +43,7 @@ void register_handoff(CLI::App& app, std::function<int()>& run) {
   r->add_option("--cal", a.cal, "calibration folder (mastsim calibrate): the rig a rover would use");
   r->add_option("--method", a.method, "geometric, ncc-warped, ncc-warped-fused, ncc-warped-oracle, ncc, ecc, a comma list, or all");
   r->add_option("--perturb", a.perturb, "none, or paper: the next pair turned to give the paper's geometric errors");
-  r->add_option("--timing", a.timing, "on, or off: time_us left empty, so runs are byte-identical")
+  r->add_option("--timing", a.timing, "on, or off: time_us left empty (and run.json's stereo_ms), so runs are byte-identical")
       ->check(CLI::IsMember({"on", "off"}));
   r->add_option("--out", a.out, "predictions folder")->required();
   r->callback([&run, args] {
@@ -113,10 +114,11 @@ void register_handoff(CLI::App& app, std::function<int()>& run) {
       "Example:\n  mastsim handoff experiment --from pancam --to navcam --out out/handoff-pn\n"
       "  mastsim handoff experiment --from navcam --to hazcam --cal out/cal --perturb paper --out out/handoff-nh\n"
       "  mastsim handoff experiment --from pancam --to navcam --repoint --cal out/cal --out out/handoff-pn-repointed\n"
-      "Writes R/dataset/, R/predictions/<method>.csv, R/report.json, R/summary.md and PNGs.");
+      "  mastsim handoff experiment --from pancam --to navcam --timing off --shard 2/3 --out R   (then: mastsim handoff experiment merge R)\n"
+      "Writes R/campaign.json, R/dataset/, R/predictions/<method>.csv, R/report.json, R/summary.md and PNGs.");
   e->add_option("SCENE", a.scene, "scene file; default: the embedded default scene");
-  e->add_option("--from", a.from, "current pair: pancam or navcam")->required();
-  e->add_option("--to", a.to, "next pair: navcam or hazcam")->required();
+  e->add_option("--from", a.from, "current pair: pancam or navcam (required)");
+  e->add_option("--to", a.to, "next pair: navcam or hazcam (required)");
   e->add_flag("--repoint", a.repoint,
               "Pancam to Navcam only: the Navcam re-pointed by the exact pointing solver at what the Pancam sees "
               "(plan handoff-pancam-navcam-repointed), not left at the Pancam's joints");
@@ -129,9 +131,27 @@ void register_handoff(CLI::App& app, std::function<int()>& run) {
   e->add_option("--perturb", a.perturb, "none, or paper");
   e->add_option("--spp", a.spp, "samples per pixel (default: the plan's)")->check(CLI::Range(1, 1024));
   e->add_option("--threads", a.threads, "worker threads (0: all cores)")->check(CLI::NonNegativeNumber);
-  e->add_option("--out", a.out, "experiment folder")->required();
-  e->callback([&run, args] {
+  e->add_option("--timing", a.timing, "on, or off: the predictions' time_us left empty, so runs are byte-identical")
+      ->check(CLI::IsMember({"on", "off"}));
+  add_shard_options(e, a.shard, "the dataset's items i", "mastsim handoff experiment merge R");
+  e->add_option("--out", a.out, "experiment folder (required)");
+  CLI::App* em = e->add_subcommand(
+      "merge",
+      "Merge a sharded experiment: finish its dataset, run every method and score them.\nExample:\n"
+      "  mastsim handoff experiment merge out/handoff-pn");
+  em->add_option("DIR", a.dataset, "the experiment folder all shards wrote to")->required();
+  em->callback([&run, args] {
     run = [args] {
+      const harness::HandoffExperimentRequest q = harness::handoff_experiment_request(args->dataset);
+      std::cout << harness::handoff_paper_text(harness::merge_handoff_experiment(args->dataset), q.from, q.to);
+      return 0;
+    };
+  });
+  e->callback([&run, args, e] {
+    if (e->got_subcommand("merge")) return;
+    run = [args] {
+      for (const auto& [flag, v] : {std::pair<const char*, const std::string*>{"--from", &args->from}, {"--to", &args->to}, {"--out", &args->out}})
+        if (v->empty()) throw InputError(flag, 0, "", "required");
       harness::HandoffExperimentRequest q;
       q.scene = optional_path(args->scene);
       q.from = args->from;
@@ -146,10 +166,16 @@ void register_handoff(CLI::App& app, std::function<int()>& run) {
       q.perturb = args->perturb;
       q.spp = args->spp;
       q.threads = args->threads;
+      q.timing = args->timing == "on";
+      q.shard = args->shard.resolve();
       q.out = args->out;
       q.progress = true;
       const auto report = harness::run_handoff_experiment(q);
-      std::cout << harness::handoff_paper_text(report, q.from, q.to);
+      if (report.contains("shard"))
+        std::cerr << "handoff experiment: shard " << report["shard"].get<std::string>() << ", " << report["items_written"].get<int>()
+                  << " dataset items rendered into " << args->out << "/dataset (then: mastsim handoff experiment merge " << args->out << ")\n";
+      else
+        std::cout << harness::handoff_paper_text(report, q.from, q.to);
       return 0;
     };
   });

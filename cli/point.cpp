@@ -15,7 +15,8 @@ struct SolveArgs {
 };
 
 struct ExperimentArgs {
-  std::string scene, camera = "navcam", cal, correspondence = "truth", ranges = "10,6,2", out;
+  std::string scene, camera = "navcam", cal, correspondence = "truth", ranges = "10,6,2", out, merge_dir;
+  ShardArgs shard;
   harness::PointingExperimentRequest req;
 };
 
@@ -72,6 +73,7 @@ void register_point(CLI::App& app, std::function<int()>& run) {
       "mast, render the new view, measure where the target landed, point once more.\n"
       "Example:\n  mastsim point experiment --camera navcam --trials 50 --ranges 10,6,2 --out out/pointing\n"
       "  mastsim point experiment --correspondence match --cal out/cal --out out/pointing-cal\n"
+      "  mastsim point experiment --trials 50 --shard 2/3 --out R   (then: mastsim point experiment merge R)\n"
       "Writes OUT/report.json (first and second pointing, per range: rms_dx_px, rms_dy_px from the exact\n"
       "landing, the detected landing, every trial) and OUT/landing_errors.png; prints Table VI beside the\n"
       "paper's. Triangulation and pointing use the true rig, or the calibrated one with --cal; the views are\n"
@@ -87,23 +89,40 @@ void register_point(CLI::App& app, std::function<int()>& run) {
   exp->add_option("--noise", e.req.noise,
                   "off (no sensor noise), default, or rocky8 (default plus the true mast's mechanics: docs/errors.md)")
       ->check(CLI::IsMember({"off", "default", "rocky8"}));
-  exp->add_option("--out", e.out, "output folder")->required();
+  exp->add_option("--out", e.out, "output folder (required): a campaign folder, resumed when run again");
   exp->add_option("--spp", e.req.spp, "samples per pixel of every render, 1-1024; default 16");
   exp->add_option("--window", e.req.window, "side of the windows rendered around the expected target, pixels; default 128");
   exp->add_option("--patch", e.req.patch, "side of the matched patch, pixels (odd); default 41");
   exp->add_option("--threads", e.req.threads, "render threads (0: all cores)");
-  exp->callback([&run, eargs] {
+  add_shard_options(exp, e.shard, "trials i (counted range by range)", "mastsim point experiment merge OUT");
+  CLI::App* merge = exp->add_subcommand(
+      "merge", "Merge a sharded experiment's trials into the report.\nExample:\n  mastsim point experiment merge out/pointing");
+  merge->add_option("DIR", e.merge_dir, "the experiment folder all shards wrote to")->required();
+  merge->callback([&run, eargs] {
+    run = [eargs] {
+      std::cout << harness::table_vi_text(harness::merge_pointing_experiment(eargs->merge_dir));
+      return 0;
+    };
+  });
+  exp->callback([&run, eargs, exp] {
+    if (exp->got_subcommand("merge")) return;
     run = [eargs] {
       ExperimentArgs& a = *eargs;
+      if (a.out.empty()) throw InputError("--out", 0, "", "required: the experiment folder");
       a.req.scene = optional_path(a.scene);
       a.req.camera = a.camera;
       a.req.ranges = harness::parse_ranges(a.ranges);
       a.req.correspondence = harness::parse_correspondence(a.correspondence);
       a.req.cal = optional_path(a.cal);
       a.req.out = a.out;
+      a.req.shard = a.shard.resolve();
       a.req.progress = true;
       const nlohmann::json report = harness::run_pointing_experiment(a.req);
-      std::cout << harness::table_vi_text(report);
+      if (report.contains("shard"))
+        std::cerr << "point experiment: shard " << report["shard"].get<std::string>() << ", " << report["trials_written"].get<int>()
+                  << " trials written to " << a.out << "/trials (then: mastsim point experiment merge " << a.out << ")\n";
+      else
+        std::cout << harness::table_vi_text(report);
       return 0;
     };
   });

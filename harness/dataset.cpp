@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cstdio>
 #include <map>
+#include <set>
 #include <nlohmann/json.hpp>
 
 #include "camera/model_file.hpp"
@@ -61,24 +62,31 @@ json identity(const scenes::Scene& scene, const scenes::Plan& plan, uint64_t see
   return ident;
 }
 
-// An item is complete when its record exists and every file it lists has the recorded hash.
-bool item_complete(const fs::path& dir, const std::string& id, json* record = nullptr) {
-  const fs::path rec = dir / "items" / (id + ".json");
+// Why item `id` is not complete, "" when it is: its record (written last) missing, damaged or
+// written for another dataset (its dataset_hash is not the hash of this folder's dataset.json), or
+// a file it lists missing or not matching its recorded hash. `file` is the file at fault.
+std::string item_problem(const fs::path& dir, const std::string& id, const std::string& dataset_hash, json* record = nullptr,
+                         std::string* file = nullptr) {
+  const std::string rel = "items/" + id + ".json";
+  if (file) *file = rel;
   std::error_code ec;
-  if (!fs::is_regular_file(rec, ec)) return false;
+  if (!fs::is_regular_file(dir / rel, ec)) return "missing";
   json j;
   try {
-    j = json::parse(read_file(rec));
+    j = json::parse(read_file(dir / rel));
   } catch (const json::exception&) {
-    return false;
+    return "damaged (not JSON)";
   }
-  if (!j.contains("files") || !j["files"].is_object()) return false;
+  if (!j.is_object() || !j.contains("files") || !j["files"].is_object()) return "damaged (no files)";
+  if (j.value("dataset_hash", "") != dataset_hash) return "written for another dataset (its dataset_hash is not this dataset.json's)";
   for (auto it = j["files"].begin(); it != j["files"].end(); ++it) {
-    if (!fs::is_regular_file(dir / it.key(), ec)) return false;
-    if (hash_hex(hash_bytes(read_file(dir / it.key()))) != it.value().get<std::string>()) return false;
+    if (file) *file = it.key();
+    if (!fs::is_regular_file(dir / it.key(), ec)) return "missing (item '" + id + "')";
+    if (!it.value().is_string() || hash_hex(hash_bytes(read_file(dir / it.key()))) != it.value().get<std::string>())
+      return "damaged: does not match its hash in " + rel;
   }
   if (record) *record = std::move(j);
-  return true;
+  return "";
 }
 
 // Files that do not depend on the items (every shard writes the same bytes).
@@ -205,7 +213,7 @@ namespace {
 // Renders one item and writes its files, then its record (last, so an interrupted item is
 // simply redone).
 int write_item(const fs::path& dir, const scenes::Scene& scene, const scenes::Plan& plan, size_t index, uint64_t seed,
-               const rover::ErrorProfile& profile, Clicks clicks, int threads) {
+               const rover::ErrorProfile& profile, Clicks clicks, int threads, const std::string& dataset_hash) {
   const bool noise = profile.noise;
   const scenes::PlanItem& item = plan.items[index];
   const scenes::Scene s = scenes::scene_for_item(scene, item);
@@ -336,7 +344,7 @@ int write_item(const fs::path& dir, const scenes::Scene& scene, const scenes::Pl
   }
   json record = {{"id", item.id},       {"index", index},  {"cameras", item.cameras},
                  {"pan_rad", pan},      {"tilt_rad", tilt}, {"total_station", shots},
-                 {"boards", boards},    {"files", files}};
+                 {"boards", boards},    {"files", files},       {"dataset_hash", dataset_hash}};
   if (plan.handoff) record["targets"] = handoff_targets;
   if (item.repoint) record["repoint"] = std::move(repoint_record);
   fs::create_directories(dir / "items");
@@ -348,6 +356,25 @@ std::string csv_number(double x) {
   char buf[40];
   std::snprintf(buf, sizeof buf, "%.17g", x);
   return buf;
+}
+
+// A merge refuses an item record or an item's folder that is not one of the dataset's items (a
+// shard of another plan, or a folder copied over this one).
+void check_no_strangers(const fs::path& dir, const json& ident) {
+  std::set<std::string> ids;
+  for (const auto& id : ident["items"]) ids.insert(id.get<std::string>());
+  std::error_code ec;
+  for (const char* sub : {"items", "images"}) {
+    if (!fs::is_directory(dir / sub, ec)) continue;
+    for (const auto& e : fs::directory_iterator(dir / sub)) {
+      if (is_atomic_temporary(e.path())) continue;
+      const bool record = std::string(sub) == "items";
+      const std::string id = record ? e.path().stem().string() : e.path().filename().string();
+      if ((record && e.path().extension() != ".json") || !ids.count(id))
+        throw InputError(e.path().string(), 0, "item", "not an item of this dataset (plan '" + ident["plan"].value("name", "") +
+                                                           "'): remove it, or merge the dataset it belongs to");
+    }
+  }
 }
 
 // Joint log, total-station measurements and the manifest, from the item records.
@@ -363,13 +390,18 @@ void finish(const fs::path& dir, const json& ident) {
   std::string truth_targets = "target,camera,u,v,x,y,z,range_m,texture,edge_px,view_change_deg,visible\n";
   json items = json::array();
   std::vector<std::string> missing;
+  const std::string dataset_hash = hash_hex(hash_bytes(dump(ident)));
+  check_no_strangers(dir, ident);
   for (const auto& id_json : ident["items"]) {
     const std::string id = id_json.get<std::string>();
     json rec;
-    if (!item_complete(dir, id, &rec)) {
+    std::string file;
+    const std::string problem = item_problem(dir, id, dataset_hash, &rec, &file);
+    if (problem == "missing") {
       missing.push_back(id);
       continue;
     }
+    if (!problem.empty()) throw InputError((dir / file).string(), 0, file.rfind("items/", 0) == 0 ? "record" : "file", problem + ": run its shard again with --resume");
     for (const auto& cam : rec["cameras"]) {
       // A re-pointed camera's line has its pose's readings.
       const json* pose = &rec;
@@ -406,7 +438,7 @@ void finish(const fs::path& dir, const json& ident) {
     for (size_t i = 0; i < missing.size() && i < 8; ++i) list += (i ? ", " : "") + missing[i];
     if (missing.size() > 8) list += ", ...";
     throw InputError(dir.string(), 0, "items", std::to_string(missing.size()) + " of " + std::to_string(ident["items"].size()) +
-                                                   " items are missing or damaged (" + list + "): run the missing shards, or --resume");
+                                                   " items are missing (" + list + "): run the missing shards, or --resume");
   }
   json files = json::object();
   put(dir, "joints.csv", joints, files);
@@ -427,22 +459,6 @@ void finish(const fs::path& dir, const json& ident) {
 
 }  // namespace
 
-Shard parse_shard(const std::string& spec) {
-  const auto slash = spec.find('/');
-  Shard s;
-  try {
-    if (slash == std::string::npos) throw std::invalid_argument("");
-    size_t a = 0, b = 0;
-    s.k = std::stoi(spec.substr(0, slash), &a);
-    s.n = std::stoi(spec.substr(slash + 1), &b);
-    if (a != slash || b != spec.size() - slash - 1) throw std::invalid_argument("");
-  } catch (const std::exception&) {
-    throw InputError("--shard", 0, spec, "expected K/N, as in --shard 2/3");
-  }
-  if (s.n < 1 || s.n > 100000 || s.k < 1 || s.k > s.n) throw InputError("--shard", 0, spec, "needs 1 <= K <= N");
-  return s;
-}
-
 DatasetSummary generate_dataset(const DatasetRequest& req) {
   const auto t0 = std::chrono::steady_clock::now();
   const scenes::Scene scene = load_scene_or_default(req.scene);
@@ -461,6 +477,7 @@ DatasetSummary generate_dataset(const DatasetRequest& req) {
   // The true rover in this plan's session.
   const scenes::Scene truth_scene = session_scene(scene, plan.session, profile, req.seed);
   const std::string ident_text = dump(ident);
+  const std::string dataset_hash = hash_hex(hash_bytes(ident_text));
   // The folder: new, empty, or holding this very dataset.
   std::error_code ec;
   if (fs::exists(req.out, ec)) {
@@ -488,7 +505,7 @@ DatasetSummary generate_dataset(const DatasetRequest& req) {
   std::vector<size_t> todo;
   for (size_t i = 0; i < plan.items.size(); ++i) {
     if (static_cast<int>(i % static_cast<size_t>(req.shard.n)) + 1 != req.shard.k) continue;
-    if (item_complete(req.out, plan.items[i].id)) {
+    if (item_problem(req.out, plan.items[i].id, dataset_hash).empty()) {
       if (!req.resume) {
         throw InputError(req.out.string(), 0, "--out",
                          "item '" + plan.items[i].id + "' is already written: use --resume to finish this dataset");
@@ -509,7 +526,7 @@ DatasetSummary generate_dataset(const DatasetRequest& req) {
                    std::string(static_cast<size_t>(width - filled), ' ').c_str(), k, todo.size(), plan.items[todo[k]].id.c_str());
       std::fflush(stderr);
     }
-    sum.images += write_item(req.out, truth_scene, plan, todo[k], req.seed, profile, clicks, req.threads);
+    sum.images += write_item(req.out, truth_scene, plan, todo[k], req.seed, profile, clicks, req.threads, dataset_hash);
     ++sum.written;
   }
   if (tty) std::fprintf(stderr, "\rdataset %s [%s] %zu/%zu %-24s\n", plan.name.c_str(), std::string(30, '#').c_str(), todo.size(), todo.size(), "done");

@@ -5,6 +5,8 @@
 #include <optional>
 #include <string>
 
+#include "harness/campaign.hpp"
+
 namespace mastsim::scenes {
 struct Plan;
 struct Scene;
@@ -14,12 +16,6 @@ struct ErrorProfile;
 }
 
 namespace mastsim::harness {
-
-struct Shard {
-  int k = 1, n = 1;  // this is shard k of n (1-based); item i belongs to shard (i mod n) + 1
-};
-// "K/N" with 1 <= K <= N; InputError naming --shard otherwise.
-Shard parse_shard(const std::string& spec);
 
 struct DatasetRequest {
   std::optional<std::filesystem::path> scene;

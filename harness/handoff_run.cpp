@@ -19,6 +19,7 @@
 #include "core/hash.hpp"
 #include "core/version.hpp"
 #include "handoff/handoff.hpp"
+#include "harness/campaign.hpp"
 #include "harness/dataset.hpp"
 #include "harness/handoff_dataset.hpp"
 #include "harness/handoff_score.hpp"
@@ -423,7 +424,7 @@ json run_handoff(const HandoffRunRequest& req) {
                    j[cam] = {{"sigma_px", {std::sqrt(m(0, 0)), std::sqrt(m(1, 1))}}, {"n", res.propagated_n.at(cam)}};
                  return j;
                }()},
-              {"stereo_ms", stereo_ms.empty() ? json() : json{{"n", stereo_ms.size()}, {"median", stereo_ms[stereo_ms.size() / 2]},
+              {"stereo_ms", stereo_ms.empty() || !req.timing ? json() : json{{"n", stereo_ms.size()}, {"median", stereo_ms[stereo_ms.size() / 2]},
                                                              {"max", stereo_ms.back()}}}};
   write_file_atomic(req.out / "run.json", run.dump(1) + "\n");
   return run;
@@ -541,7 +542,37 @@ json bench_handoff(const HandoffBenchRequest& req) {
   return out;
 }
 
-json run_handoff_experiment(const HandoffExperimentRequest& req) {
+namespace handoff_run_detail {
+
+constexpr const char* kCampaign = "handoff experiment";
+constexpr const char* kCampaignKey = "mastsim_handoff_experiment";
+
+// The experiment's identity (campaign.json): every input that changes its results. Its units are
+// its dataset's items, which the dataset records itself (R/dataset/items/).
+CampaignFolder experiment_folder(const HandoffExperimentRequest& req, const scenes::Scene& scene) {
+  const json id = {{kCampaignKey, 1},
+                   {"version", kVersion},
+                   {"scene", req.scene ? json(req.scene->string()) : json()},
+                   {"scene_hash", hash_hex(hash_bytes(scene.text))},
+                   {"from", req.from},
+                   {"to", req.to},
+                   {"repoint", req.repoint},
+                   {"cal", req.cal ? json(req.cal->string()) : json()},
+                   {"cal_hash", req.cal ? json(folder_hash(*req.cal, "--cal")) : json()},
+                   {"trials", req.trials},
+                   {"seed", req.seed},
+                   {"noise", req.noise},
+                   {"profile", req.profile},
+                   {"clicks", req.clicks},
+                   {"perturb", req.perturb},
+                   {"spp", req.spp},
+                   {"timing", req.timing}};
+  return CampaignFolder(req.out, id, kCampaign, kCampaignKey, "dataset", "item");
+}
+
+// The experiment; `merge`: its shards have written the dataset's items, which are checked and the
+// dataset finished instead of rendered.
+json experiment(const HandoffExperimentRequest& req, bool merge) {
   if (req.out.empty()) throw InputError("--out", 0, "", "no output folder");
   if (req.trials < 0 || req.trials > 1000) throw InputError("--trials", 0, "", "must be 0 (the plan's) to 1000");
   std::string plan_name = "handoff-" + req.from + "-" + req.to;
@@ -555,6 +586,9 @@ json run_handoff_experiment(const HandoffExperimentRequest& req) {
   check_perturb(req.perturb);
   if (fs::exists(req.out) && !fs::is_directory(req.out)) throw InputError("--out", 0, "", req.out.string() + " is not a folder");
   const scenes::Scene scene = load_scene_or_default(req.scene);
+  const CampaignFolder folder = experiment_folder(req, scene);
+  folder.check();
+  folder.create();
   std::string plan = plan_name;
   if (req.trials > 0) {
     // The built-in plan with req.trials rock and terrain points per item, kept beside the dataset.
@@ -577,13 +611,20 @@ json run_handoff_experiment(const HandoffExperimentRequest& req) {
   dr.threads = req.threads;
   dr.progress = req.progress;
   dr.resume = true;
-  generate_dataset(dr);
+  dr.shard = req.shard;
+  if (merge) {
+    merge_dataset(dr.out);
+  } else {
+    const DatasetSummary sum = generate_dataset(dr);
+    if (req.shard.n > 1) return {{"shard", std::to_string(req.shard.k) + "/" + std::to_string(req.shard.n)}, {"items_written", sum.written}};
+  }
   HandoffRunRequest rr;
   rr.dataset = dr.out;
   rr.scene = req.scene;
   rr.cal = req.cal;
   rr.methods = handoff_methods();
   rr.perturb = req.perturb;
+  rr.timing = req.timing;
   rr.out = req.out / "predictions";
   rr.progress = req.progress;
   run_handoff(rr);
@@ -638,6 +679,45 @@ json run_handoff_experiment(const HandoffExperimentRequest& req) {
   }
   return report;
 }
+
+}  // namespace handoff_run_detail
+
+json run_handoff_experiment(const HandoffExperimentRequest& req) { return handoff_run_detail::experiment(req, false); }
+
+HandoffExperimentRequest handoff_experiment_request(const fs::path& out) {
+  namespace d = handoff_run_detail;
+  const CampaignFolder folder = CampaignFolder::open(out, d::kCampaign, d::kCampaignKey, "dataset", "item");
+  const json& id = folder.identity();
+  HandoffExperimentRequest req;
+  try {
+    if (id["scene"].is_string()) req.scene = id["scene"].get<std::string>();
+    if (id["cal"].is_string()) req.cal = id["cal"].get<std::string>();
+    req.from = id.at("from").get<std::string>();
+    req.to = id.at("to").get<std::string>();
+    req.repoint = id.at("repoint").get<bool>();
+    req.trials = id.at("trials").get<int>();
+    req.seed = id.at("seed").get<uint64_t>();
+    req.noise = id.at("noise").get<bool>();
+    req.profile = id.at("profile").get<std::string>();
+    req.clicks = id.at("clicks").get<std::string>();
+    req.perturb = id.at("perturb").get<std::string>();
+    req.spp = id.at("spp").get<int>();
+    req.timing = id.at("timing").get<bool>();
+  } catch (const json::exception& e) {
+    throw InputError((out / "campaign.json").string(), 0, "campaign", std::string("damaged: ") + e.what());
+  }
+  req.out = out;
+  req.progress = true;
+  // The scene and the calibration the shards used must still be the same files.
+  const json now = d::experiment_folder(req, load_scene_or_default(req.scene)).identity();
+  for (const char* k : {"scene_hash", "cal_hash"})
+    if (now[k] != id[k])
+      throw InputError((out / "campaign.json").string(), 0, k,
+                       std::string("the ") + (k[0] == 's' ? "scene file" : "calibration folder") + " has changed since the shards ran");
+  return req;
+}
+
+json merge_handoff_experiment(const fs::path& out) { return handoff_run_detail::experiment(handoff_experiment_request(out), true); }
 
 std::string handoff_paper_text(const json& report, const std::string& from, const std::string& to) {
   // Section V: geometric handoff at most 2.5 px (Pancam→Navcam) and 4 px (Navcam→Hazcam), biases

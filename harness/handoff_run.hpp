@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/core/mat.hpp>
 
+#include "harness/campaign.hpp"
 #include "rover/rig.hpp"
 
 namespace mastsim::harness {
@@ -35,7 +36,7 @@ struct HandoffRunRequest {
   std::optional<std::filesystem::path> cal;    // calibrated rig; without it the scene's true rig (an oracle)
   std::vector<std::string> methods = {"geometric"};
   std::string perturb = "none";
-  bool timing = true;  // false: time_us left empty (byte-identical predictions across runs)
+  bool timing = true;  // false: time_us left empty, run.json's stereo_ms null (byte-identical runs)
   std::filesystem::path out;
   bool progress = false;
   // The error budget's hybrid rigs: the calibrated rig with the TRUE models of one pair (and,
@@ -90,12 +91,23 @@ struct HandoffExperimentRequest {
   std::string perturb = "none";
   int spp = 0;
   int threads = 0;
+  bool timing = true;  // false: the predictions' time_us left empty (byte-identical runs)
+  Shard shard;         // the dataset's items i with i mod n == k - 1
   std::filesystem::path out;
   bool progress = false;
 };
 
-// R/dataset/, R/predictions/<method>.csv, then R/report.json, R/summary.md and the PNGs.
+// R/campaign.json, R/dataset/, R/predictions/<method>.csv, then R/report.json, R/summary.md and
+// the PNGs. Sharded, only R/campaign.json and the shard's items of R/dataset/ (then
+// {"shard", "items_written"} is returned): the rendering is what is split.
 nlohmann::json run_handoff_experiment(const HandoffExperimentRequest& request);
+
+// `handoff experiment merge R`: the dataset's merge (every item present, intact and of the
+// dataset), then the methods and the score as an unsharded run (the same bytes with timing off).
+// InputError when R holds no handoff experiment, or its scene or calibration changed since.
+nlohmann::json merge_handoff_experiment(const std::filesystem::path& out);
+// The request R/campaign.json records (what the merge runs); InputError as the merge's.
+HandoffExperimentRequest handoff_experiment_request(const std::filesystem::path& out);
 
 // The paper's handoff figures (section V) beside ours, as text.
 std::string handoff_paper_text(const nlohmann::json& report, const std::string& from, const std::string& to);

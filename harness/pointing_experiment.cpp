@@ -15,9 +15,11 @@
 #include "camera/move.hpp"
 #include "core/atomic_file.hpp"
 #include "core/error.hpp"
+#include "core/hash.hpp"
 #include "core/random.hpp"
 #include "core/version.hpp"
 #include "geometry/triangulate.hpp"
+#include "harness/campaign.hpp"
 #include "harness/dataset.hpp"
 #include "harness/plot.hpp"
 #include "harness/render_job.hpp"
@@ -36,6 +38,8 @@ using match::MatchOptions;
 using match::MatchResult;
 using match::match_patch;
 using camera::subframe;
+namespace fs = std::filesystem;
+using LandingPoints = std::map<std::string, std::vector<plot::Point>>;
 
 namespace {
 
@@ -233,6 +237,96 @@ Rect window_around(const Vec2d& lo, const Vec2d& hi, double pad, int width, int 
   return r;
 }
 
+// OUT/landing_errors.png: the landings of every range, first and second pointing, exact and
+// detected.
+void write_plot(const fs::path& out, const std::vector<std::string>& keys, const LandingPoints& first, const LandingPoints& second,
+              const LandingPoints& first_det, const LandingPoints& second_det) {
+  auto panel = [&](const std::string& title, const LandingPoints& data) {
+    plot::ScatterPlot p;
+    p.title = title;
+    p.x_label = "dx [px]";
+    p.y_label = "dy [px]";
+    p.width = 520;
+    p.height = 520;
+    p.y_up = false;  // image rows: +dy is down
+    double s2 = 0;
+    int n = 0;
+    for (size_t i = 0; i < keys.size(); ++i) {
+      const std::string& key = keys[i];
+      const auto it = data.find(key);
+      plot::Marker m = plot::marker(static_cast<int>(i));
+      m.filled = true;
+      plot::Series s{key + " m", it == data.end() ? std::vector<plot::Point>{} : it->second, m};
+      for (const plot::Point& e : s.points) {
+        s2 += e.squaredNorm();
+        ++n;
+      }
+      p.series.push_back(std::move(s));
+    }
+    if (n > 0 && s2 > 0) {
+      // The rms circle; its value goes into the title (a label beside the circle could fall
+      // outside the plot area).
+      p.circles.push_back({{0, 0}, std::sqrt(s2 / n), ""});
+      p.title += " (rms " + fmt("%.3g", std::sqrt(s2 / n)) + " px)";
+    }
+    return plot::render_scatter(p);
+  };
+  const plot::Image top = plot::hconcat({panel("first pointing, exact", first), panel("second pointing, exact", second)});
+  const plot::Image bottom = plot::hconcat({panel("first pointing, detected", first_det),
+                                            panel("second pointing, detected", second_det)});
+  plot::Image both;
+  both.width = std::max(top.width, bottom.width);
+  both.height = top.height + bottom.height;
+  both.grey.assign(static_cast<size_t>(both.width) * both.height, 255);
+  for (int y = 0; y < top.height; ++y)
+    std::copy_n(top.grey.data() + static_cast<size_t>(y) * top.width, top.width, both.grey.data() + static_cast<size_t>(y) * both.width);
+  for (int y = 0; y < bottom.height; ++y)
+    std::copy_n(bottom.grey.data() + static_cast<size_t>(y) * bottom.width, bottom.width,
+                both.grey.data() + static_cast<size_t>(y + top.height) * both.width);
+  plot::write_png(out / "landing_errors.png", both);
+}
+
+// The figures of one range from its trials' records (trial_json, as a shard recorded them).
+struct RangeFigures {
+  Stats first_exact, first_det, second_exact, second_det, first_click, second_click;
+  std::map<std::string, int> failures;
+  std::vector<plot::Point> first, second, first_det_points, second_det_points;
+};
+
+Vec2d json_vec2(const json& j) { return Vec2d(j[0].get<double>(), j[1].get<double>()); }
+
+RangeFigures range_figures(const std::vector<json>& trials, const Vec2d& aim) {
+  RangeFigures f;
+  auto stage = [&](const json& st, Stats& exact, Stats& click, Stats& det, std::vector<plot::Point>& points,
+                   std::vector<plot::Point>& det_points) {
+    if (!st.is_object() || !st.value("ok", false)) return false;
+    exact.add(json_vec2(st["landing_px"]) - aim);
+    click.add(json_vec2(st["clicked_px"]) - aim);
+    points.push_back(json_vec2(st["landing_px"]) - aim);
+    if (st["detected_px"].is_array()) {
+      det.add(json_vec2(st["detected_px"]) - aim);
+      det_points.push_back(json_vec2(st["detected_px"]) - aim);
+    }
+    return true;
+  };
+  for (const json& t : trials) {
+    if (t.contains("failure")) {
+      ++f.failures[t["failure"].get<std::string>()];
+      continue;
+    }
+    const json& a = t["first"];
+    const json& b = t["second"];
+    const bool first_ok = stage(a, f.first_exact, f.first_click, f.first_det, f.first, f.first_det_points);
+    const bool second_ok = stage(b, f.second_exact, f.second_click, f.second_det, f.second, f.second_det_points);
+    auto failure = [](const json& st) { return st.is_object() ? st.value("failure", std::string()) : std::string(); };
+    if (!first_ok)
+      ++f.failures["first: " + failure(a)];
+    else if (!second_ok)
+      ++f.failures["second: " + failure(b)];
+  }
+  return f;
+}
+
 class Experiment {
  public:
   Experiment(const PointingExperimentRequest& req, const scenes::Scene& scene, const rover::Rig& belief,
@@ -253,43 +347,60 @@ class Experiment {
     click_aim_px_ = profile.click_aim_px;
   }
 
-  json run() {
+  // Everything of the report that does not depend on the trials: the campaign's settings, the
+  // aim pixel and each range's look pose (the rover's own solver; InputError for a range it
+  // cannot look at, before anything is rendered or written).
+  json header() {
     json per_range = json::array();
-    json trials = json::array();
-    std::map<std::string, Stats> first_exact, first_det, second_exact, second_det, first_click, second_click;
-    std::map<std::string, std::map<std::string, int>> failures;
-    std::map<std::string, std::vector<plot::Point>> plot_first, plot_second, plot_first_det, plot_second_det;
+    looks_.clear();
+    for (const double range : req_.ranges) {
+      looks_.push_back(look_pose(range));
+      per_range.push_back({{"range_m", range}, {"initial_pan_rad", looks_.back().pan}, {"initial_tilt_rad", looks_.back().tilt}});
+    }
+    json h;
+    h["software"] = std::string("mastsim ") + kVersion;
+    h["pixel_convention"] = camera::kPixelConvention;
+    h["scene"] = scene_.source;
+    h["camera"] = left_;
+    h["right_camera"] = right_;
+    h["correspondence"] = req_.correspondence == Correspondence::truth ? "truth" : "match";
+    h["rig"] = req_.cal ? "calibrated" : "true";
+    h["cal"] = req_.cal ? json(req_.cal->string()) : json();
+    h["trials_per_range"] = req_.trials;
+    h["seed"] = req_.seed;
+    h["noise"] = req_.noise;
+    h["spp"] = req_.spp;
+    h["window_px"] = req_.window;
+    h["patch_px"] = 2 * mopt_.half + 1;
+    h["aim_px"] = vec_json(aim_);
+    h["ranges"] = per_range;
+    h["landing_error"] = "measured landing pixel minus aim pixel; rms over the trials that were pointed";
+    h["clicked_landing"] = {{"aim_sigma_px", click_aim_px_},
+                            {"what", "a person's click on the target in the new view: the exact landing plus the aim's "
+                                     "error, rounded to the pixel (first/second.<range>.clicked)"}};
+    return h;
+  }
+
+  // Runs the trials of `folder`'s campaign that `shard` owns and that are not recorded yet (unit
+  // ri * trials + t is trial t at range ri), recording each; returns how many it ran.
+  int run(const CampaignFolder& folder, const Shard& shard) {
+    int written = 0;
     for (size_t ri = 0; ri < req_.ranges.size(); ++ri) {
       const double range = req_.ranges[ri];
       const std::string key = range_key(range);
-      const auto t0 = std::chrono::steady_clock::now();
-      setup_range(static_cast<int>(ri), range);
+      std::vector<int> todo;
       for (int t = 0; t < req_.trials; ++t) {
-        const Trial tr = run_trial(static_cast<int>(ri), t, range);
-        if (tr.first.ok) {
-          first_exact[key].add(tr.first.landing - aim_);
-          first_click[key].add(tr.first.clicked_px - aim_);
-          plot_first[key].push_back(tr.first.landing - aim_);
-          if (tr.first.detected) {
-            first_det[key].add(tr.first.detected_px - aim_);
-            plot_first_det[key].push_back(tr.first.detected_px - aim_);
-          }
-        }
-        if (tr.second.ok) {
-          second_exact[key].add(tr.second.landing - aim_);
-          second_click[key].add(tr.second.clicked_px - aim_);
-          plot_second[key].push_back(tr.second.landing - aim_);
-          if (tr.second.detected) {
-            second_det[key].add(tr.second.detected_px - aim_);
-            plot_second_det[key].push_back(tr.second.detected_px - aim_);
-          }
-        }
-        const std::string why = !tr.have_target   ? tr.failure
-                                : !tr.first.ok    ? "first: " + tr.first.failure
-                                : !tr.second.ok   ? "second: " + tr.second.failure
-                                                  : "";
-        if (!why.empty()) ++failures[key][why];
-        trials.push_back(trial_json(tr, range));
+        const long long unit = static_cast<long long>(ri) * req_.trials + t;
+        if (shard.owns(unit) && !folder.done(unit)) todo.push_back(t);
+      }
+      if (todo.empty()) continue;
+      const auto t0 = std::chrono::steady_clock::now();
+      setup_range(static_cast<int>(ri), looks_[ri]);
+      std::vector<json> mine;
+      for (const int t : todo) {
+        mine.push_back(trial_json(run_trial(static_cast<int>(ri), t, range), range));
+        folder.write(static_cast<long long>(ri) * req_.trials + t, mine.back());
+        ++written;
         if (req_.progress && ::isatty(STDERR_FILENO)) {
           std::fprintf(stderr, "\rpoint experiment: %s m, trial %d/%d", key.c_str(), t + 1, req_.trials);
           std::fflush(stderr);
@@ -297,54 +408,14 @@ class Experiment {
       }
       if (req_.progress) {
         const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-        const json f = first_exact[key].to_json();
-        std::fprintf(stderr, "%spoint experiment: %s m: %d/%d trials pointed, first rms (%s, %s) px, %.1f s\n",
-                     ::isatty(STDERR_FILENO) ? "\r" : "", key.c_str(), first_exact[key].n, req_.trials,
+        const json f = range_figures(mine, aim_).first_exact.to_json();
+        std::fprintf(stderr, "%spoint experiment: %s m: %d/%zu trials pointed, first rms (%s, %s) px, %.1f s\n",
+                     ::isatty(STDERR_FILENO) ? "\r" : "", key.c_str(), f["n"].get<int>(), todo.size(),
                      f["rms_dx_px"].is_null() ? "-" : fmt("%.3g", f["rms_dx_px"].get<double>()).c_str(),
                      f["rms_dy_px"].is_null() ? "-" : fmt("%.3g", f["rms_dy_px"].get<double>()).c_str(), s);
       }
-      per_range.push_back({{"range_m", range},
-                           {"initial_pan_rad", initial_.pan},
-                           {"initial_tilt_rad", initial_.tilt}});
     }
-
-    json report;
-    report["software"] = std::string("mastsim ") + kVersion;
-    report["pixel_convention"] = camera::kPixelConvention;
-    report["scene"] = scene_.source;
-    report["camera"] = left_;
-    report["right_camera"] = right_;
-    report["correspondence"] = req_.correspondence == Correspondence::truth ? "truth" : "match";
-    report["rig"] = req_.cal ? "calibrated" : "true";
-    report["cal"] = req_.cal ? json(req_.cal->string()) : json();
-    report["trials_per_range"] = req_.trials;
-    report["seed"] = req_.seed;
-    report["noise"] = req_.noise;
-    report["spp"] = req_.spp;
-    report["window_px"] = req_.window;
-    report["patch_px"] = 2 * mopt_.half + 1;
-    report["aim_px"] = vec_json(aim_);
-    report["ranges"] = per_range;
-    report["landing_error"] = "measured landing pixel minus aim pixel; rms over the trials that were pointed";
-    report["clicked_landing"] = {{"aim_sigma_px", click_aim_px_},
-                                 {"what", "a person's click on the target in the new view: the exact landing plus the aim's "
-                                          "error, rounded to the pixel (first/second.<range>.clicked)"}};
-    for (const double range : req_.ranges) {
-      const std::string key = range_key(range);
-      json f = first_exact[key].to_json(), s = second_exact[key].to_json();
-      f["detected"] = first_det[key].to_json();
-      s["detected"] = second_det[key].to_json();
-      f["clicked"] = first_click[key].to_json();
-      s["clicked"] = second_click[key].to_json();
-      report["first"][key] = f;
-      report["second"][key] = s;
-      report["failures"][key] = failures[key].empty() ? json::object() : json(failures[key]);
-    }
-    report["paper_table_vi"] = paper_table_vi();
-    report["trials"] = trials;
-    write_plot(plot_first, plot_second, plot_first_det, plot_second_det);
-    write_file_atomic(req_.out / "report.json", report.dump(1) + "\n");
-    return report;
+    return written;
   }
 
  private:
@@ -376,13 +447,17 @@ class Experiment {
     return grey_window(f, r.x0, r.y0);
   }
 
-  void setup_range(int ri, double range) {
-    // Look at the ground `range` metres ahead: the rover's own solver, from the zero pose.
+  // Look at the ground `range` metres ahead: the rover's own solver, from the zero pose.
+  pointing::Joints look_pose(double range) const {
     const Vec3d ahead_site = to_site(Vec3d(range, 0, 0));
     const Vec3d ground = to_rover(Vec3d(ahead_site.x(), ahead_site.y(), scene_.ground_z(ahead_site.x(), ahead_site.y())));
     const pointing::Result r = pointing::solve(belief_, left_, ground, aim_, scene_.rover.joints, {});
     if (!r.ok()) throw InputError("--ranges", 0, "", "the mast cannot look at the ground " + range_key(range) + " m ahead: " + r.reason);
-    initial_ = {r.best().pan, r.best().tilt};
+    return {r.best().pan, r.best().tilt};
+  }
+
+  void setup_range(int ri, const pointing::Joints& look) {
+    initial_ = look;
     // From the zero pose; a range's look pose is reached anew for every range.
     initial_approach_ = initial_.pan < 0 ? -1 : 1;
     const render::Frame fl = render::render_frame(world_, true_site(left_, initial_, initial_approach_), options(item(ri, 0, 0)));
@@ -663,55 +738,6 @@ class Experiment {
     return j;
   }
 
-  void write_plot(const std::map<std::string, std::vector<plot::Point>>& first,
-                  const std::map<std::string, std::vector<plot::Point>>& second,
-                  const std::map<std::string, std::vector<plot::Point>>& first_det,
-                  const std::map<std::string, std::vector<plot::Point>>& second_det) const {
-    auto panel = [&](const std::string& title, const std::map<std::string, std::vector<plot::Point>>& data) {
-      plot::ScatterPlot p;
-      p.title = title;
-      p.x_label = "dx [px]";
-      p.y_label = "dy [px]";
-      p.width = 520;
-      p.height = 520;
-      p.y_up = false;  // image rows: +dy is down
-      double s2 = 0;
-      int n = 0;
-      for (size_t i = 0; i < req_.ranges.size(); ++i) {
-        const std::string key = range_key(req_.ranges[i]);
-        const auto it = data.find(key);
-        plot::Marker m = plot::marker(static_cast<int>(i));
-        m.filled = true;
-        plot::Series s{key + " m", it == data.end() ? std::vector<plot::Point>{} : it->second, m};
-        for (const plot::Point& e : s.points) {
-          s2 += e.squaredNorm();
-          ++n;
-        }
-        p.series.push_back(std::move(s));
-      }
-      if (n > 0 && s2 > 0) {
-        // The rms circle; its value goes into the title (a label beside the circle could fall
-        // outside the plot area).
-        p.circles.push_back({{0, 0}, std::sqrt(s2 / n), ""});
-        p.title += " (rms " + fmt("%.3g", std::sqrt(s2 / n)) + " px)";
-      }
-      return plot::render_scatter(p);
-    };
-    const plot::Image top = plot::hconcat({panel("first pointing, exact", first), panel("second pointing, exact", second)});
-    const plot::Image bottom = plot::hconcat({panel("first pointing, detected", first_det),
-                                              panel("second pointing, detected", second_det)});
-    plot::Image both;
-    both.width = std::max(top.width, bottom.width);
-    both.height = top.height + bottom.height;
-    both.grey.assign(static_cast<size_t>(both.width) * both.height, 255);
-    for (int y = 0; y < top.height; ++y)
-      std::copy_n(top.grey.data() + static_cast<size_t>(y) * top.width, top.width, both.grey.data() + static_cast<size_t>(y) * both.width);
-    for (int y = 0; y < bottom.height; ++y)
-      std::copy_n(bottom.grey.data() + static_cast<size_t>(y) * bottom.width, bottom.width,
-                  both.grey.data() + static_cast<size_t>(y + top.height) * both.width);
-    plot::write_png(req_.out / "landing_errors.png", both);
-  }
-
   const PointingExperimentRequest& req_;
   const scenes::Scene& scene_;
   const rover::Rig& belief_;
@@ -720,6 +746,7 @@ class Experiment {
   int width_ = 0, height_ = 0;
   Vec2d aim_{0, 0};
   MatchOptions mopt_, detect_opt_;
+  std::vector<pointing::Joints> looks_;  // each range's look pose (header())
   // The current range's initial pose and views.
   pointing::Joints initial_;
   int initial_approach_ = 1;
@@ -729,6 +756,66 @@ class Experiment {
   std::vector<float> depth0_;
   std::vector<uint16_t> ids0_, ids_right0_;
 };
+
+}  // namespace
+
+// ---- the campaign folder --------------------------------------------------------------------
+
+namespace {
+
+constexpr const char* kCampaign = "point experiment";
+constexpr const char* kCampaignKey = "mastsim_point_experiment";
+
+CampaignFolder pointing_folder(const fs::path& out, json identity) {
+  return CampaignFolder(out, std::move(identity), kCampaign, kCampaignKey, "trials", "trial");
+}
+
+// The campaign's identity: the report's settings (every input that changes a result) and the
+// hashes of the scene and the calibration folder.
+json campaign_identity(const json& header, const scenes::Scene& scene, const std::optional<fs::path>& cal) {
+  return {{kCampaignKey, 1},
+          {"version", kVersion},
+          {"scene_hash", hash_hex(hash_bytes(scene.text))},
+          {"cal_hash", cal ? json(folder_hash(*cal, "--cal")) : json()},
+          {"report", header}};
+}
+
+// The report from every trial's record, in the order of the units (range by range): the same
+// figures, in the same order of summation, whichever shards ran the trials.
+json write_report(const CampaignFolder& folder) {
+  const json& h = folder.identity()["report"];
+  const size_t per = h["trials_per_range"].get<size_t>();
+  const std::vector<json> trials = folder.collect(static_cast<long long>(h["ranges"].size() * per));
+  const Vec2d aim = json_vec2(h["aim_px"]);
+  json report = h;
+  std::vector<std::string> keys;
+  LandingPoints first, second, first_det, second_det;
+  json all = json::array();
+  for (size_t ri = 0; ri < h["ranges"].size(); ++ri) {
+    const std::vector<json> of(trials.begin() + static_cast<long>(ri * per), trials.begin() + static_cast<long>((ri + 1) * per));
+    const RangeFigures f = range_figures(of, aim);
+    const std::string key = range_key(h["ranges"][ri]["range_m"].get<double>());
+    keys.push_back(key);
+    json fj = f.first_exact.to_json(), sj = f.second_exact.to_json();
+    fj["detected"] = f.first_det.to_json();
+    sj["detected"] = f.second_det.to_json();
+    fj["clicked"] = f.first_click.to_json();
+    sj["clicked"] = f.second_click.to_json();
+    report["first"][key] = fj;
+    report["second"][key] = sj;
+    report["failures"][key] = f.failures.empty() ? json::object() : json(f.failures);
+    first[key] = f.first;
+    second[key] = f.second;
+    first_det[key] = f.first_det_points;
+    second_det[key] = f.second_det_points;
+    for (const json& t : of) all.push_back(t);
+  }
+  report["paper_table_vi"] = paper_table_vi();
+  report["trials"] = std::move(all);
+  write_plot(folder.out(), keys, first, second, first_det, second_det);
+  write_file_atomic(folder.out() / "report.json", report.dump(1) + "\n");
+  return report;
+}
 
 }  // namespace
 
@@ -760,11 +847,23 @@ json run_pointing_experiment(const PointingExperimentRequest& req) {
   rig_camera(belief, left, "--cal");
   rig_camera(belief, right, "--cal");
   if (!scene.rover.rig.camera(left).model.has_size()) throw InputError("--camera", 0, "", "the left camera has no image size");
-  if (std::filesystem::exists(req.out) && !std::filesystem::is_directory(req.out))
-    throw InputError("--out", 0, "", req.out.string() + " exists and is not a folder");
-  std::filesystem::create_directories(req.out);
+  if (fs::exists(req.out) && !fs::is_directory(req.out)) throw InputError("--out", 0, "", req.out.string() + " exists and is not a folder");
   Experiment e(req, scene, belief, profile, left, right);
-  return e.run();
+  const CampaignFolder folder = pointing_folder(req.out, campaign_identity(e.header(), scene, req.cal));
+  folder.check();
+  const int written = e.run(folder, req.shard);
+  folder.create();
+  if (req.shard.n > 1)
+    return {{"shard", std::to_string(req.shard.k) + "/" + std::to_string(req.shard.n)}, {"trials_written", written}};
+  return write_report(folder);
+}
+
+json merge_pointing_experiment(const fs::path& out) {
+  const CampaignFolder folder = CampaignFolder::open(out, kCampaign, kCampaignKey, "trials", "trial");
+  const json& h = folder.identity()["report"];
+  if (!h.is_object() || !h["ranges"].is_array() || !h["trials_per_range"].is_number_integer() || !h["aim_px"].is_array())
+    throw InputError((out / "campaign.json").string(), 0, "report", "damaged: not a point experiment's campaign");
+  return write_report(folder);
 }
 
 std::string table_vi_text(const json& report) {

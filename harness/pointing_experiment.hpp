@@ -30,6 +30,7 @@
 #include <nlohmann/json.hpp>
 
 #include "camera/camera_model.hpp"
+#include "harness/campaign.hpp"
 #include "pointing/pointing.hpp"
 #include "rover/rig.hpp"
 
@@ -82,11 +83,19 @@ struct PointingExperimentRequest {
   int patch = 41;     // side of the matched patch, pixels (odd)
   int threads = 0;
   bool progress = false;  // progress on stderr
+  Shard shard;            // trials i with i mod n == k - 1 (i counts range by range)
 };
 
-// Runs the experiment; writes OUT/report.json and OUT/landing_errors.png (nothing when the
-// request is bad: everything is validated first) and returns the report.
+// Runs the experiment's trials into OUT/trials/ (a campaign folder, harness/campaign.hpp: a trial
+// already recorded for this campaign is kept, so a re-run resumes) and, unsharded, writes
+// OUT/report.json and OUT/landing_errors.png and returns the report; sharded, it returns
+// {"shard", "trials_written"}. Nothing is written when the request is bad (everything is
+// validated first) or OUT holds another campaign.
 nlohmann::json run_pointing_experiment(const PointingExperimentRequest& request);
+
+// `point experiment merge OUT`: checks that every trial of OUT's campaign is recorded, intact
+// and of that campaign, then writes the report as an unsharded run would (the same bytes).
+nlohmann::json merge_pointing_experiment(const std::filesystem::path& out);
 
 // The paper's Table VI (rms pixel errors, first and second pointing, Δx and Δy).
 nlohmann::json paper_table_vi();

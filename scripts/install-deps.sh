@@ -14,7 +14,8 @@ RUNTIME_PACKAGES=(
   nlohmann-json3-dev
   libgtest-dev libgmock-dev
 )
-# What building, testing, benchmarking and the demo need beyond that.
+# What building, testing, benchmarking and the demo need beyond that. slurm-wlm and munge: the
+# scale-out test brings up a private one-node Slurm (tests/slurm/, docs/scale-out.md).
 BUILD_PACKAGES=(
   build-essential cmake ninja-build pkg-config
   openimageio-tools
@@ -23,6 +24,7 @@ BUILD_PACKAGES=(
   libbenchmark-dev
   python3 python3-numpy python3-mrcal mrcal
   chromium
+  slurm-wlm munge
 )
 PACKAGES=("${RUNTIME_PACKAGES[@]}" "${BUILD_PACKAGES[@]}")
 

@@ -128,6 +128,30 @@ inline std::string fmt(double x) {
   return buf;
 }
 
+// Every file under `dir` (relative path -> contents).
+inline std::map<std::string, std::string> snapshot(const fs::path& dir) {
+  std::map<std::string, std::string> out;
+  if (!fs::exists(dir)) return out;
+  for (const auto& e : fs::recursive_directory_iterator(dir)) {
+    if (e.is_regular_file()) out[fs::relative(e.path(), dir).string()] = read_text(e.path());
+  }
+  return out;
+}
+
+// The same files with the same bytes in both snapshots.
+inline void expect_same(const std::map<std::string, std::string>& a, const std::map<std::string, std::string>& b,
+                        const std::string& what) {
+  EXPECT_EQ(a.size(), b.size()) << what;
+  for (const auto& [name, bytes] : a) {
+    const auto it = b.find(name);
+    if (it == b.end()) {
+      ADD_FAILURE() << what << ": " << name << " missing";
+    } else if (it->second != bytes) {
+      ADD_FAILURE() << what << ": " << name << " differs";
+    }
+  }
+}
+
 struct Result {
   int status = -1;  // exit status; -1 if the process did not exit normally
   std::string out, err;
@@ -167,11 +191,27 @@ class CliTest : public ::testing::Test {
   }
 
   // Runs `mastsim ARGS...` with `input` on stdin. Arguments are quoted for the shell.
-  Result run(const std::vector<std::string>& args, const std::string& input = "") {
+  Result run(const std::vector<std::string>& args, const std::string& input = "") { return run_in({}, {}, args, input); }
+
+  // The same in folder `cwd` (when given), with the environment's batch-system variables
+  // (SLURM_ARRAY_TASK_*, JOB_COMPLETION_INDEX: the tests may themselves run in a Slurm job)
+  // replaced by the assignments `env` ("NAME=value") when either is given.
+  Result run_in(const fs::path& cwd, const std::vector<std::string>& env, const std::vector<std::string>& args,
+                const std::string& input = "") {
     const std::string n = std::to_string(++runs_);
     const fs::path in = io_ / ("in" + n), out = io_ / ("out" + n), err = io_ / ("err" + n);
     write_text(in, input);
-    std::string cmd = sh_quote(MASTSIM_BINARY);
+    std::string cmd;
+    if (!cwd.empty() || !env.empty()) {
+      if (!cwd.empty()) cmd += "cd " + sh_quote(cwd.string()) + " && ";
+      cmd += "env";
+      for (const char* v : {"SLURM_ARRAY_TASK_ID", "SLURM_ARRAY_TASK_MIN", "SLURM_ARRAY_TASK_MAX", "SLURM_ARRAY_TASK_COUNT",
+                            "SLURM_ARRAY_TASK_STEP", "JOB_COMPLETION_INDEX"})
+        cmd += std::string(" -u ") + v;
+      for (const auto& e : env) cmd += " " + sh_quote(e);
+      cmd += " ";
+    }
+    cmd += sh_quote(MASTSIM_BINARY);
     for (const auto& a : args) cmd += " " + sh_quote(a);
     cmd += " <" + sh_quote(in.string()) + " >" + sh_quote(out.string()) + " 2>" + sh_quote(err.string());
     const int st = std::system(cmd.c_str());

@@ -13,29 +13,6 @@ namespace {
 
 using namespace clitest;
 
-// Every file under `dir` (relative path -> contents).
-std::map<std::string, std::string> snapshot(const fs::path& dir) {
-  std::map<std::string, std::string> out;
-  if (!fs::exists(dir)) return out;
-  for (const auto& e : fs::recursive_directory_iterator(dir)) {
-    if (e.is_regular_file()) out[fs::relative(e.path(), dir).string()] = read_text(e.path());
-  }
-  return out;
-}
-
-void expect_same(const std::map<std::string, std::string>& a, const std::map<std::string, std::string>& b,
-                 const std::string& what) {
-  EXPECT_EQ(a.size(), b.size()) << what;
-  for (const auto& [name, bytes] : a) {
-    const auto it = b.find(name);
-    if (it == b.end()) {
-      ADD_FAILURE() << what << ": " << name << " missing";
-    } else if (it->second != bytes) {
-      ADD_FAILURE() << what << ": " << name << " differs";
-    }
-  }
-}
-
 class DatasetCli : public CliTest {
  protected:
   // The test plan of mast-cal items (16 items, Navcam pairs), fast: one sample per pixel (noise

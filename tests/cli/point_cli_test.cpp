@@ -139,7 +139,8 @@ TEST_F(PointCli, ExperimentWritesTheReport) {
   EXPECT_TRUE(fs::is_regular_file(out / "landing_errors.png"));
   std::set<std::string> files;
   for (const auto& e : fs::directory_iterator(out)) files.insert(e.path().filename().string());
-  EXPECT_EQ(files, (std::set<std::string>{"landing_errors.png", "report.json"}));
+  // The campaign's identity and its one trial's record (docs/scale-out.md) beside the report.
+  EXPECT_EQ(files, (std::set<std::string>{"campaign.json", "landing_errors.png", "report.json", "trials"}));
 }
 
 TEST_F(PointCli, ExperimentBadFlagsWriteNothing) {
