@@ -7,7 +7,7 @@ ifneq ($(CI),)
   CMAKE_ARGS += -DMASTSIM_WERROR=ON
 endif
 
-.PHONY: all deps configure build demo test bench package clean
+.PHONY: all deps configure build demo test test-slurm bench package clean
 
 all: build
 
@@ -27,6 +27,10 @@ demo: build
 
 test: build
 	@ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS)
+
+# Only the campaign on a real Slurm (tests/slurm/slurm_test.sh; `make test` runs it too).
+test-slurm: build
+	@ctest --test-dir $(BUILD) --output-on-failure -V -L slurm
 
 # The Debian package (cmake/package.cmake): $(BUILD)/mastsim_<version>_<arch>.deb.
 package: build

@@ -34,7 +34,7 @@ void register_dataset(CLI::App& app, std::function<int()>& run) {
       "Generate a calibration dataset (images, joint log, total-station measurements, truth/ apart; docs/dataset.md).\n"
       "Example:\n  mastsim dataset --plan mast-cal --out out/mast-cal\n"
       "  mastsim dataset --plan mast-cal --out out/mc --shard 2/3   (then: mastsim dataset merge out/mc)\n"
-      "  sbatch --array=0-2 scripts/slurm/campaign.sbatch dataset --plan mast-cal --out out/mc   (--shard auto: docs/scale-out.md)\n"
+      "  scripts/slurm/submit.sh dataset --plan mast-cal --out /shared/mc --shards 3   (Slurm: docs/scale-out.md)\n"
       "  mastsim dataset --plan handoff-pancam-navcam --clicks exact --out out/hpn   (docs/handoff.md)");
   ds->add_option("SCENE", a.scene, "scene file; default: the embedded default scene");
   ds->add_option("--plan", a.plan, "camera-cal, mast-cal, pointing, handoff-pancam-navcam, handoff-pancam-navcam-repointed, handoff-navcam-hazcam, or a plan file");

@@ -56,6 +56,8 @@ rm -rf "$CAL" "$CAL-4"
 echo "reports: $CAL/cameras_report.json, $CAL/mast_report.json, $CAL-4/mast_report.json; residual plots: $CAL/*.png" >&2
 
 step "4/13 Table VI: exact camera pointing, rendered (paper section IV)"
+# Campaign folders resume what they hold: a demo run afresh starts from empty ones.
+rm -rf "$OUT/pointing" "$OUT/pointing-cal"
 "$M" point experiment --camera navcam --trials 50 --ranges 10,6,2 --out "$OUT/pointing"
 "$M" point experiment --camera navcam --trials 50 --ranges 10,6,2 --correspondence match --cal "$CAL" --out "$OUT/pointing-cal"
 

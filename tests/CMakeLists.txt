@@ -82,3 +82,13 @@ add_test(NAME layers
   COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/scripts/check-layers.py --root ${PROJECT_SOURCE_DIR})
 add_test(NAME layers_self_test
   COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/scripts/check-layers.py --self-test)
+
+# A campaign on a real Slurm that the test brings up (tests/slurm/slurm_test.sh, docs/scale-out.md):
+# munged, slurmctld and slurmd on this host in a private folder, a dataset campaign as a 3-task
+# array with its dependent merge, then one task cancelled mid-run and re-submitted; each merged
+# dataset against a single-machine run, byte for byte. It fails, with the daemons' own logs,
+# when they cannot start. Its own deadline (200 s) comes before this TIMEOUT, so that it always
+# stops its daemons itself. `make test-slurm` runs it alone.
+add_test(NAME slurm_campaign
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/slurm/slurm_test.sh $<TARGET_FILE:mastsim> ${PROJECT_SOURCE_DIR})
+set_tests_properties(slurm_campaign PROPERTIES TIMEOUT 300 LABELS slurm COST 5000)
