@@ -788,16 +788,6 @@ struct PaperRow {
 };
 constexpr PaperRow kTableI[3] = {{"pancam", 9.7, 22.2, 1.5}, {"navcam", 38.8, 43.7, 3.9}, {"hazcam", 202.2, 203.2, 10.1}};
 
-uint64_t cal_hash(const fs::path& dir) {
-  std::vector<fs::path> files;
-  for (const auto& e : fs::directory_iterator(dir))
-    if (e.is_regular_file()) files.push_back(e.path());
-  std::sort(files.begin(), files.end());
-  std::string all;
-  for (const fs::path& f : files) all += f.filename().string() + "\n" + io::read_text_file(f, "--cal") + "\n";
-  return hash_bytes(all);
-}
-
 json campaign_json(const ApproachRequest& req, const scenes::Scene& scene) {
   json c;
   c["mastsim_approach"] = 1;
@@ -808,7 +798,7 @@ json campaign_json(const ApproachRequest& req, const scenes::Scene& scene) {
   c["trials"] = req.trials;
   c["seed"] = req.seed;
   c["rig"] = req.cal ? "calibrated" : "true";
-  c["cal_hash"] = req.cal ? json(hash_hex(cal_hash(*req.cal))) : json();
+  c["cal_hash"] = req.cal ? json(folder_hash(*req.cal, "--cal")) : json();
   c["noise"] = req.noise;
   c["ablation"] = req.ablation;
   c["spp"] = req.spp;
@@ -1222,6 +1212,9 @@ json merge_approach(const fs::path& out) {
   if (!campaign.contains("mastsim_approach") || !campaign["trials"].is_number_integer())
     throw InputError(c.string(), 0, "mastsim_approach", "not an approach campaign");
   const std::string chash = hash_hex(hash_bytes(campaign.dump()));
+  std::set<std::string> expected;
+  for (int t = 0; t < campaign["trials"].get<int>(); ++t) expected.insert(d::trial_path(out, t).filename().string());
+  refuse_strangers(out / "trials", expected, "trial", "a trial of this campaign (it has " + campaign["trials"].dump() + ")");
   std::vector<int> missing;
   for (int t = 0; t < campaign["trials"].get<int>(); ++t) {
     const fs::path tp = d::trial_path(out, t);

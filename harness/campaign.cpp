@@ -110,6 +110,17 @@ std::string folder_hash(const fs::path& dir, const std::string& flag) {
   return hash_hex(hash_bytes(all));
 }
 
+void refuse_strangers(const fs::path& dir, const std::set<std::string>& expected, const std::string& field, const std::string& what) {
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec)) return;
+  std::vector<fs::path> strangers;
+  for (const auto& e : fs::directory_iterator(dir))
+    if (!expected.count(e.path().filename().string()) && !is_atomic_temporary(e.path())) strangers.push_back(e.path());
+  if (strangers.empty()) return;
+  std::sort(strangers.begin(), strangers.end());
+  throw InputError(strangers[0].string(), 0, field, "not " + what + ": remove it, or merge the folder it belongs to");
+}
+
 // ---- the campaign folder --------------------------------------------------------------------
 
 CampaignFolder::CampaignFolder(fs::path out, json identity, std::string kind, std::string key, std::string units, std::string unit)
@@ -223,16 +234,9 @@ void CampaignFolder::write(long long unit, const json& result) const {
 std::vector<json> CampaignFolder::collect(long long count) const {
   std::error_code ec;
   const fs::path dir = out_ / units_;
-  // Nothing but this campaign's records (and a killed write's temporary) in the records' folder.
   std::set<std::string> expected;
   for (long long u = 0; u < count; ++u) expected.insert(record_path(u).filename().string());
-  if (fs::is_directory(dir, ec))
-    for (const auto& e : fs::directory_iterator(dir)) {
-      const std::string name = e.path().filename().string();
-      if (!expected.count(name) && !is_atomic_temporary(e.path()))
-        throw InputError(e.path().string(), 0, "unit",
-                         "not a record of this campaign (it has " + std::to_string(count) + " units): remove it, or merge the folder it belongs to");
-    }
+  refuse_strangers(dir, expected, "unit", "a record of this campaign (it has " + std::to_string(count) + ")");
   std::vector<json> out;
   std::vector<long long> missing;
   for (long long u = 0; u < count; ++u) {

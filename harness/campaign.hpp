@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <functional>
 #include <optional>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -39,6 +40,12 @@ Shard resolve_shard(const std::string& spec, int count, const Environment& env);
 // A hash of a folder's regular files (names and contents, not recursive), as a campaign's
 // identity records a calibration folder (--cal).
 std::string folder_hash(const std::filesystem::path& dir, const std::string& flag);
+
+// A merge's check that a shards' folder holds only what they write: InputError naming the first
+// entry of `dir` that is not in `expected` (nor a killed write's temporary), with `field` and a
+// message that says what it should have been (`what`: "a record of this campaign (it has 30)").
+void refuse_strangers(const std::filesystem::path& dir, const std::set<std::string>& expected, const std::string& field,
+                      const std::string& what);
 
 // A campaign folder: OUT/campaign.json holds the campaign's identity (every input that changes
 // its results), OUT/<units>/<unit>_NNNNNN.json one record per unit of work:

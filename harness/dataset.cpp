@@ -361,20 +361,14 @@ std::string csv_number(double x) {
 // A merge refuses an item record or an item's folder that is not one of the dataset's items (a
 // shard of another plan, or a folder copied over this one).
 void check_no_strangers(const fs::path& dir, const json& ident) {
-  std::set<std::string> ids;
-  for (const auto& id : ident["items"]) ids.insert(id.get<std::string>());
-  std::error_code ec;
-  for (const char* sub : {"items", "images"}) {
-    if (!fs::is_directory(dir / sub, ec)) continue;
-    for (const auto& e : fs::directory_iterator(dir / sub)) {
-      if (is_atomic_temporary(e.path())) continue;
-      const bool record = std::string(sub) == "items";
-      const std::string id = record ? e.path().stem().string() : e.path().filename().string();
-      if ((record && e.path().extension() != ".json") || !ids.count(id))
-        throw InputError(e.path().string(), 0, "item", "not an item of this dataset (plan '" + ident["plan"].value("name", "") +
-                                                           "'): remove it, or merge the dataset it belongs to");
-    }
+  std::set<std::string> records, folders;
+  for (const auto& id : ident["items"]) {
+    records.insert(id.get<std::string>() + ".json");
+    folders.insert(id.get<std::string>());
   }
+  const std::string what = "an item of this dataset (plan '" + ident["plan"].value("name", "") + "')";
+  refuse_strangers(dir / "items", records, "item", what);
+  refuse_strangers(dir / "images", folders, "item", what);
 }
 
 // Joint log, total-station measurements and the manifest, from the item records.

@@ -763,17 +763,17 @@ class Experiment {
 
 namespace {
 
-constexpr const char* kCampaign = "point experiment";
-constexpr const char* kCampaignKey = "mastsim_point_experiment";
+constexpr const char* kPointCampaign = "point experiment";
+constexpr const char* kPointCampaignKey = "mastsim_point_experiment";
 
 CampaignFolder pointing_folder(const fs::path& out, json identity) {
-  return CampaignFolder(out, std::move(identity), kCampaign, kCampaignKey, "trials", "trial");
+  return CampaignFolder(out, std::move(identity), kPointCampaign, kPointCampaignKey, "trials", "trial");
 }
 
 // The campaign's identity: the report's settings (every input that changes a result) and the
 // hashes of the scene and the calibration folder.
 json campaign_identity(const json& header, const scenes::Scene& scene, const std::optional<fs::path>& cal) {
-  return {{kCampaignKey, 1},
+  return {{kPointCampaignKey, 1},
           {"version", kVersion},
           {"scene_hash", hash_hex(hash_bytes(scene.text))},
           {"cal_hash", cal ? json(folder_hash(*cal, "--cal")) : json()},
@@ -859,7 +859,7 @@ json run_pointing_experiment(const PointingExperimentRequest& req) {
 }
 
 json merge_pointing_experiment(const fs::path& out) {
-  const CampaignFolder folder = CampaignFolder::open(out, kCampaign, kCampaignKey, "trials", "trial");
+  const CampaignFolder folder = CampaignFolder::open(out, kPointCampaign, kPointCampaignKey, "trials", "trial");
   const json& h = folder.identity()["report"];
   if (!h.is_object() || !h["ranges"].is_array() || !h["trials_per_range"].is_number_integer() || !h["aim_px"].is_array())
     throw InputError((out / "campaign.json").string(), 0, "report", "damaged: not a point experiment's campaign");

@@ -118,7 +118,8 @@ TEST_F(ScaleOutCli, HandoffExperimentShardsMergeToTheBytesOfOneRun) {
 }
 
 // The approach's trials from a Slurm array's tasks (--shard auto), and a re-submitted task
-// (--array=1 with --shard-count 3) resuming into the same folder.
+// (--array=1 with --shard-count 3) resuming into the same folder; its merge refuses a missing
+// trial and a stray one.
 TEST_F(ScaleOutCli, ApproachShardsFromASlurmArrayMergeToTheBytesOfOneRun) {
   const fs::path a = dir_ / "a", b = dir_ / "b";
   fs::create_directories(a);
@@ -126,7 +127,12 @@ TEST_F(ScaleOutCli, ApproachShardsFromASlurmArrayMergeToTheBytesOfOneRun) {
   const std::vector<std::string> ap = {"approach", "--ablation", "no-tracking", "--trials", "5", "--timing", "off", "--out", "R"};
   succeed(a, {}, ap);
   for (const int id : {0, 2}) succeed(b, slurm_task(id, 0, 3), ap + std::vector<std::string>{"--shard", "auto"});
+  refused(b, {"approach", "merge", "R"}, "R", "trials", "R/report.json");
   succeed(b, slurm_task(1, 1, 1), ap + std::vector<std::string>{"--shard", "auto", "--shard-count", "3"});
+  // A trial file beyond the campaign's five.
+  fs::copy_file(b / "R/trials/trial_0000.json", b / "R/trials/trial_0005.json");
+  refused(b, {"approach", "merge", "R"}, "R/trials/trial_0005.json", "trial", "R/report.json");
+  fs::remove(b / "R/trials/trial_0005.json");
   succeed(b, {}, {"approach", "merge", "R"});
   expect_same(snapshot(a / "R"), snapshot(b / "R"), "merged against one run");
 }

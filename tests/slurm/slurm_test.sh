@@ -194,6 +194,8 @@ wait_jobs() {
   done
 }
 state() { scontrol show job "$1" 2> /dev/null | grep -o 'JobState=[A-Z_]*' | head -1 | cut -d= -f2; }
+# A job's SubmitTime, StartTime or EndTime in seconds since the epoch (Slurm keeps whole seconds).
+when() { date -d "$(scontrol show job "$1" 2> /dev/null | grep -o "$2=[0-9T:-]*" | head -1 | cut -d= -f2)" +%s; }
 same() { diff -r "$1" "$2" > /dev/null || fail "$2 differs from the single-machine run $1: $(diff -rq "$1" "$2" | head -3)"; }
 
 t0=$(now)
@@ -218,6 +220,15 @@ for j in "${array_job}_0" "${array_job}_1" "${array_job}_2" "$merge_job"; do
 done
 same single slurm
 say "array job $array_job (3 tasks) and merge job $merge_job COMPLETED; merged dataset identical to the single-machine run"
+# Where Slurm's time goes (whole seconds): the first task's start after the submission, the
+# merge's start after the last task's end.
+first_start=$(when "${array_job}_0" StartTime)
+last_end=$(for j in 0 1 2; do when "${array_job}_$j" EndTime; done | sort -n | tail -1)
+first_end=$(for j in 0 1; do when "${array_job}_$j" EndTime; done | sort -n | head -1)
+say "Slurm's latencies: first task started $((first_start - $(when "${array_job}_0" SubmitTime))) s after the submission;" \
+  "the third task $(($(when "${array_job}_2" StartTime) - first_end)) s after the first CPU freed;" \
+  "the merge $(($(when "$merge_job" StartTime) - last_end)) s after the last task ended;" \
+  "the tasks ran $(for j in 0 1 2; do echo -n "$(($(when "${array_job}_$j" EndTime) - $(when "${array_job}_$j" StartTime))) "; done)s"
 
 # ---- 7. the fault: one task cancelled mid-run, re-submitted ----------------------------------
 t0=$(now)
