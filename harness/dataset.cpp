@@ -395,7 +395,9 @@ void finish(const fs::path& dir, const json& ident) {
       missing.push_back(id);
       continue;
     }
-    if (!problem.empty()) throw InputError((dir / file).string(), 0, file.rfind("items/", 0) == 0 ? "record" : "file", problem + ": run its shard again with --resume");
+    if (!problem.empty())
+      throw InputError((dir / file).string(), 0, file.rfind("items/", 0) == 0 ? "record" : "file",
+                       problem + ": run its shard again with --resume");
     for (const auto& cam : rec["cameras"]) {
       // A re-pointed camera's line has its pose's readings.
       const json* pose = &rec;

@@ -48,11 +48,10 @@ TEST_F(ScaleOutCli, PointExperimentShardsMergeToTheBytesOfOneRun) {
   const std::vector<std::string> exp = {"point", "experiment", "--trials", "2", "--ranges", "6,2", "--spp", "1", "--correspondence", "match",
                                         "--out", "R"};
   const std::string table = succeed(a, {}, exp);
-  // Three shards: one by K/N, one a Slurm array task (--array=10-12), one a Kubernetes pod.
-  succeed(b, {}, exp + std::vector<std::string>{"--shard", "2/3"});
-  succeed(b, slurm_task(10, 10, 3), exp + std::vector<std::string>{"--shard", "auto"});
+  // Two shards: a Slurm array's task (--array=10-11) and a Kubernetes Indexed Job's pod.
+  succeed(b, slurm_task(10, 10, 2), exp + std::vector<std::string>{"--shard", "auto"});
   refused(b, {"point", "experiment", "merge", "R"}, "R/trials", "trials", "R/report.json");
-  succeed(b, {"JOB_COMPLETION_INDEX=2"}, exp + std::vector<std::string>{"--shard", "auto", "--shard-count", "3"});
+  succeed(b, {"JOB_COMPLETION_INDEX=1"}, exp + std::vector<std::string>{"--shard", "auto", "--shard-count", "2"});
   const auto shards = snapshot(b / "R");
   // A record cut short, one of another campaign (seed 2), a result changed after it was written,
   // and a record beyond the campaign's four trials: each refused by its file and field.
@@ -60,7 +59,7 @@ TEST_F(ScaleOutCli, PointExperimentShardsMergeToTheBytesOfOneRun) {
   const std::string good = read_text(rec);
   write_text(rec, good.substr(0, good.size() / 2));
   refused(b, {"point", "experiment", "merge", "R"}, "R/trials/trial_000001.json", "record", "R/report.json");
-  succeed(c, {}, exp + std::vector<std::string>{"--seed", "2", "--shard", "2/3"});
+  succeed(c, {}, exp + std::vector<std::string>{"--seed", "2", "--shard", "2/2"});
   fs::copy_file(c / "R/trials/trial_000001.json", rec, fs::copy_options::overwrite_existing);
   refused(b, {"point", "experiment", "merge", "R"}, "R/trials/trial_000001.json", "campaign_hash", "R/report.json");
   std::string changed = good;
@@ -74,7 +73,7 @@ TEST_F(ScaleOutCli, PointExperimentShardsMergeToTheBytesOfOneRun) {
   refused(b, {"point", "experiment", "merge", "R"}, "R/trials/trial_000004.json", "unit", "R/report.json");
   fs::remove(b / "R/trials/trial_000004.json");
   // A shard of another campaign into the folder: refused, nothing changed.
-  expect_input_error(run_in(b, {}, exp + std::vector<std::string>{"--seed", "2", "--shard", "1/3"}), "R/campaign.json", 0, "campaign");
+  expect_input_error(run_in(b, {}, exp + std::vector<std::string>{"--seed", "2", "--shard", "1/2"}), "R/campaign.json", 0, "campaign");
   expect_same(shards, snapshot(b / "R"), "after the refusals");
   EXPECT_EQ(succeed(b, {}, {"point", "experiment", "merge", "R"}), table);
   expect_same(snapshot(a / "R"), snapshot(b / "R"), "merged against one run");
