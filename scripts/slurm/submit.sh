@@ -14,13 +14,15 @@
 #   --shards N       the number of shards (array tasks 0 .. N-1); required
 #   --tasks LIST     submit only these tasks (Slurm's --array syntax, e.g. 1 or 3,7): the
 #                    re-submission of tasks that were cancelled or failed; they resume
-#   --after JOBS     the merge also waits for these jobs (colon-separated, e.g. 1234_0:1234_2,
-#                    the first array's tasks that are still running)
+#   --after JOBS     the merge also waits for these jobs to end, however they end
+#                    (colon-separated; with --tasks, the first array: --after 1234)
 #   --mastsim PATH   the mastsim binary the nodes run (default: mastsim on PATH)
 #   --logs DIR       the jobs' output files (default: slurm-logs in the current folder)
 #   --sbatch ARGS    more sbatch options for both jobs, one word each time (--sbatch --partition=long)
 # A task the array's merge needed and that was cancelled leaves that merge never satisfied:
-# Slurm cancels it (--kill-on-invalid-dep=yes), and the re-submission brings a new one.
+# Slurm cancels it (--kill-on-invalid-dep=yes), and the re-submission brings a new one, which
+# waits for the re-submitted tasks to succeed (afterok) and for the first array to end
+# (afterany: its cancelled task never succeeds, and the merge checks every shard anyway).
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 
@@ -83,7 +85,7 @@ if [[ -n $tasks ]]; then export MASTSIM_SHARD_COUNT=$shards; else unset MASTSIM_
 array=$(sbatch --parsable --array="${tasks:-0-$((shards - 1))}" --output="$logs/%A_%a.out" "${sbatch_args[@]}" \
   "$here/shard.sbatch" "${campaign[@]}")
 array=${array%%;*}
-merge_job=$(sbatch --parsable --dependency="afterok:$array${after:+:$after}" --kill-on-invalid-dep=yes \
+merge_job=$(sbatch --parsable --dependency="afterok:$array${after:+,afterany:$after}" --kill-on-invalid-dep=yes \
   --output="$logs/%j-merge.out" "${sbatch_args[@]}" "$here/merge.sbatch" "${merge[@]}")
 merge_job=${merge_job%%;*}
 echo "array_job=$array"

@@ -244,8 +244,8 @@ for _ in $(seq 200); do [[ $(state "${a}_1") == CANCELLED ]] && break; sleep 0.0
 done_items=0
 for i in 1 4 7; do [[ -f fault/items/${items[i]}.json ]] && done_items=$((done_items + 1)); done
 ((done_items < 3)) || fail "task ${a}_1 finished its three items before scancel took effect: no fault was injected"
-# The re-submission: task 1 alone, its merge after it and the first array's other tasks.
-eval "$(bash "$SRC/scripts/slurm/submit.sh" "${campaign[@]}" --out fault --shards 3 --tasks 1 --after "${a}_0:${a}_2" \
+# The re-submission: task 1 alone, its merge after it and after the first array's end.
+eval "$(bash "$SRC/scripts/slurm/submit.sh" "${campaign[@]}" --out fault --shards 3 --tasks 1 --after "$a" \
   --mastsim "$M" --logs "$T/logs")"
 wait_jobs "$a,$first_merge,$array_job,$merge_job"
 t_fault=$(since "$t0")
