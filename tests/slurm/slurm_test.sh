@@ -57,7 +57,6 @@ stop_daemons() {
   pids=()
 }
 show_logs() {
-  local f
   local d f
   for d in munged slurmctld slurmd; do
     # The daemon's log file; what it printed before it had one (a bad configuration) otherwise.
@@ -184,7 +183,6 @@ items=($(python3 -c 'import json; print(*[i["id"] for i in json.load(open("plan.
 
 # Waits for jobs (ids) to leave the queue; fails after the bounded timeout.
 wait_jobs() {
-  local t0
   while [[ -n $(squeue -h -j "$1" 2> /dev/null) ]]; do
     if late; then
       squeue >&2
@@ -225,8 +223,11 @@ say "array job $array_job (3 tasks) and merge job $merge_job COMPLETED; merged d
 first_start=$(when "${array_job}_0" StartTime)
 last_end=$(for j in 0 1 2; do when "${array_job}_$j" EndTime; done | sort -n | tail -1)
 first_end=$(for j in 0 1; do when "${array_job}_$j" EndTime; done | sort -n | head -1)
+third=""
+# With two CPUs the third task waits for one of the first two.
+if ((cpus == 2)); then third="the third task $(($(when "${array_job}_2" StartTime) - first_end)) s after the first CPU freed;"; fi
 say "Slurm's latencies: first task started $((first_start - $(when "${array_job}_0" SubmitTime))) s after the submission;" \
-  "the third task $(($(when "${array_job}_2" StartTime) - first_end)) s after the first CPU freed;" \
+  "$third" \
   "the merge $(($(when "$merge_job" StartTime) - last_end)) s after the last task ended;" \
   "the tasks ran $(for j in 0 1 2; do echo -n "$(($(when "${array_job}_$j" EndTime) - $(when "${array_job}_$j" StartTime))) "; done)s"
 
