@@ -11,7 +11,8 @@ namespace mastsim::cli {
 void register_budget(CLI::App& app, std::function<int()>& run) {
   struct Args {
     harness::ErrorBudgetRequest req;
-    std::string scene, out, sources, shard;
+    std::string scene, out, sources;
+    ShardArgs shard;
   };
   auto args = std::make_shared<Args>();
   CLI::App* c = app.add_subcommand(
@@ -26,7 +27,7 @@ void register_budget(CLI::App& app, std::function<int()>& run) {
   c->add_option("--out", args->out, "budget folder")->required();
   c->add_option("--seed", args->req.seed, "master seed (default 1)");
   c->add_option("--sources", args->sources, "rocky8 sources to break down, comma-separated (default: all)");
-  c->add_option("--shard", args->shard, "K/N: run only profiles i with i mod N = K-1");
+  add_shard_options(c, args->shard, "profiles i", "mastsim budget --out R without --shard");
   c->add_option("--threads", args->req.threads, "worker threads (0: all cores)")->check(CLI::NonNegativeNumber);
   c->callback([&run, args] {
     run = [args] {
@@ -34,7 +35,7 @@ void register_budget(CLI::App& app, std::function<int()>& run) {
       q.scene = optional_path(args->scene);
       q.out = args->out;
       q.progress = true;
-      if (!args->shard.empty()) q.shard = harness::parse_shard(args->shard);
+      q.shard = args->shard.resolve();
       size_t at = 0;
       while (!args->sources.empty()) {
         const size_t comma = args->sources.find(',', at);
