@@ -23,6 +23,7 @@ BUILD_PACKAGES=(
   libbenchmark-dev
   python3 python3-numpy python3-mrcal mrcal
   chromium
+  clang-14 libfuzzer-14-dev   # make fuzz (libFuzzer targets, docs/fuzzing.md)
 )
 PACKAGES=("${RUNTIME_PACKAGES[@]}" "${BUILD_PACKAGES[@]}")
 
