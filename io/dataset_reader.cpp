@@ -97,6 +97,8 @@ Dataset read_dataset(const fs::path& dir) {
     c.require_object();
     DatasetCamera dc;
     dc.name = c.at("name").string();
+    if (!plain_name(dc.name))
+      c.at("name").fail("must be a name of letters, digits, '_' and '-'");
     if (!names.insert(dc.name).second) c.at("name").fail("duplicate camera '" + dc.name + "'");
     const std::string mount = c.at("mount").string();
     if (mount != "masthead" && mount != "body") c.at("mount").fail("must be 'masthead' or 'body'");
@@ -142,6 +144,9 @@ Dataset read_dataset(const fs::path& dir) {
   for (size_t n = 0; n < items.size(); ++n) {
     DatasetItem it;
     it.id = items.at(n).string();
+    // Item ids name files (items/<id>.json, images/<id>/): a plan's ids, nothing that leaves the folder.
+    if (!plain_name(it.id))
+      items.at(n).fail("must be a name of letters, digits, '_' and '-'");
     const std::string rec_path = (dir / "items" / (it.id + ".json")).string();
     const json rec = read_json_file(rec_path);
     const JsonNode o(rec, "", rec_path);
@@ -160,7 +165,11 @@ Dataset read_dataset(const fs::path& dir) {
     if (o.has("boards")) {
       const JsonNode b = o.at("boards");
       b.require_array();
-      for (size_t k = 0; k < b.size(); ++k) it.boards.push_back(parse_board(b.at(k)));
+      for (size_t k = 0; k < b.size(); ++k) {
+        it.boards.push_back(parse_board(b.at(k)));
+        for (size_t e = 0; e + 1 < it.boards.size(); ++e)
+          if (it.boards[e].name == it.boards.back().name) b.at(k).at("name").fail("board '" + it.boards.back().name + "' appears twice");
+      }
     }
     if (o.has("repoint")) {
       const JsonNode rp = o.at("repoint").at("cameras");

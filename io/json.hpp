@@ -74,10 +74,7 @@ class JsonNode {
   int integer(const char* key, int def, int lo, int hi) const {
     if (!has(key)) return def;
     const JsonNode n = at(key);
-    if (!n.j_.is_number_integer()) n.fail("must be an integer");
-    const long long v = n.j_.get<long long>();
-    if (v < lo || v > hi) n.fail("must be from " + std::to_string(lo) + " to " + std::to_string(hi));
-    return static_cast<int>(v);
+    return n.integer(lo, hi);
   }
   uint64_t seed(const char* key, uint64_t def) const {
     if (!has(key)) return def;
@@ -111,7 +108,9 @@ class JsonNode {
   }
   int integer(int lo, int hi) const {
     if (!j_.is_number_integer()) fail("must be an integer");
-    const long long v = j_.get<long long>();
+    // Above the largest long long only as an unsigned: out of range, not wrapped around.
+    const bool huge = j_.is_number_unsigned() && j_.get<uint64_t>() > static_cast<uint64_t>(std::numeric_limits<long long>::max());
+    const long long v = huge ? std::numeric_limits<long long>::max() : j_.get<long long>();
     if (v < lo || v > hi) fail("must be from " + std::to_string(lo) + " to " + std::to_string(hi));
     return static_cast<int>(v);
   }
@@ -137,6 +136,12 @@ class JsonNode {
 };
 
 
+// A name that is safe as a file name (plan item ids, camera names: images/<item>/<camera>.png):
+// non-empty, of letters, digits, '_' and '-'.
+inline bool plain_name(const std::string& s) {
+  return !s.empty() && s.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-") == std::string::npos;
+}
+
 // Parses JSON text; a syntax error becomes InputError(source, line, "json", ...).
 inline json parse_json(const std::string& text, const std::string& source) {
   try {
@@ -147,6 +152,15 @@ inline json parse_json(const std::string& text, const std::string& source) {
     const std::string what = e.what();
     const auto pos = what.find("syntax error");
     throw InputError(source, line, "json", pos == std::string::npos ? what : what.substr(pos));
+  } catch (const json::out_of_range& e) {
+    // "number overflow parsing '1e999'": a number beyond a double's range. The line is the
+    // first one holding that number.
+    const std::string what = e.what();
+    const size_t q = what.find('\''), q2 = what.rfind('\'');
+    const std::string token = q != std::string::npos && q2 > q ? what.substr(q + 1, q2 - q - 1) : std::string();
+    const size_t at = token.empty() ? std::string::npos : text.find(token);
+    const int line = at == std::string::npos ? 0 : 1 + static_cast<int>(std::count(text.begin(), text.begin() + static_cast<long>(at), '\n'));
+    throw InputError(source, line, "json", token.empty() ? what : "'" + token + "' is out of range for a double");
   }
 }
 

@@ -4,6 +4,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <set>
 #include <sstream>
 
@@ -76,7 +77,7 @@ Plan parse_plan(const std::string& text, const std::string& source, const Scene&
     n.allow_only({"id", "cameras", "pan_rad", "tilt_rad", "rover", "boards", "targets_m", "repoint"});
     PlanItem it;
     it.id = n.string("id", "");
-    if (it.id.empty() || it.id.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-") != std::string::npos) {
+    if (!io::plain_name(it.id)) {
       n.at("id").fail("must be a non-empty name of letters, digits, '_' and '-'");
     }
     if (!ids.insert(it.id).second) n.at("id").fail("item '" + it.id + "' appears twice");
@@ -141,7 +142,15 @@ Plan parse_plan(const std::string& text, const std::string& source, const Scene&
       at_item.rover.site_from_rover = it.site_from_rover;
       const Vec3d toward = at_item.camera_in_site(it.cameras.front(), it.pan, it.tilt).c();
       it.boards.emplace();
-      for (size_t k = 0; k < b.size(); ++k) it.boards->push_back(detail::parse_board(b.at(k), toward, static_cast<int>(k)));
+      // The item's boards replace the scene's; the scene's bricks and rocks stay.
+      std::map<std::string, std::string> names;
+      for (size_t k = 0; k < scene.bricks.size(); ++k) names.emplace(scene.bricks[k].name, "the scene's bricks[" + std::to_string(k) + "]");
+      for (size_t k = 0; k < scene.rocks.size(); ++k) names.emplace(scene.rocks[k].name, "the scene's rocks[" + std::to_string(k) + "]");
+      for (size_t k = 0; k < b.size(); ++k) {
+        it.boards->push_back(detail::parse_board(b.at(k), toward, static_cast<int>(k)));
+        detail::claim_name(names, b.at(k), it.boards->back().name);
+      }
+      detail::check_tag_ids(*it.boards, b);
     }
     if (n.has("targets_m")) {
       const Node t = n.at("targets_m");

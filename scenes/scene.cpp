@@ -119,6 +119,7 @@ Board detail::parse_board(const Node& n, const Vec3d& toward, int index) {
   b.dot_diameter = n.positive("dot_diameter_m", b.dot_diameter);
   b.margin = n.positive("margin_m", b.margin);
   b.tape_diameter = n.positive("tape_diameter_m", b.tape_diameter);
+  if (!n.has("tag_id") && index > 586) n.fail("only 587 tag36h11 tags: give this board's tag_id");
   b.tag_id = n.integer("tag_id", index, 0, 586);
   b.tag_size = n.positive("tag_size_m", b.tag_size);
   b.albedo = n.number("albedo", b.albedo, 0, 1);
@@ -129,6 +130,28 @@ Board detail::parse_board(const Node& n, const Vec3d& toward, int index) {
     n.fail("the corner margin (margin_m) must hold the tapes and the tag");
   }
   return b;
+}
+
+void detail::claim_name(std::map<std::string, std::string>& names, const Node& object, const std::string& name) {
+  const Node where = object.has("name") ? object.at("name") : object;
+  const std::string what = object.has("name") ? "name '" + name + "'" : "default name '" + name + "'";
+  if (name.empty()) where.fail("must not be empty");
+  if (name.find('/') != std::string::npos) where.fail(what + " must not hold '/' (feature ids are <name>/...)");
+  const auto [it, fresh] = names.emplace(name, object.path());
+  if (!fresh) where.fail(what + " is also " + it->second + "'s: truth's feature ids would be ambiguous");
+}
+
+void detail::check_tag_ids(const std::vector<Board>& boards, const Node& list) {
+  std::map<int, size_t> first;
+  for (size_t i = 0; i < boards.size(); ++i) {
+    const auto [it, fresh] = first.emplace(boards[i].tag_id, i);
+    if (!fresh) {
+      const Node b = list.at(i);
+      (b.has("tag_id") ? b.at("tag_id") : b)
+          .fail("tag " + std::to_string(boards[i].tag_id) + " is also " + list.at(it->second).path() +
+                "'s: a board's tag is its identity in the images");
+    }
+  }
 }
 
 geometry::Rigid3 detail::parse_rover_pose(const Node& n, const geometry::Rigid3& fallback) {
@@ -227,6 +250,9 @@ rover::CameraSpec parse_camera_spec(const Node& n) {
                 "yaw_deg", "pitch_deg", "distortion_px", "seed", "imperfect"});
   rover::CameraSpec s;
   s.name = n.at("name").raw().is_string() ? n.at("name").raw().get<std::string>() : (n.at("name").fail("must be a string"), "");
+  // Camera names name files (a dataset's images/<item>/<camera>.png, models/<camera>.cahvor).
+  if (!io::plain_name(s.name))
+    n.at("name").fail("must be a non-empty name of letters, digits, '_' and '-'");
   const std::string mount = n.string("mount", "masthead");
   if (mount != "masthead" && mount != "body") n.at("mount").fail("must be 'masthead' or 'body'");
   s.mount = mount == "body" ? rover::Mount::body : rover::Mount::masthead;
@@ -398,20 +424,31 @@ Scene parse_scene(const std::string& text, const std::string& source, const std:
   }
   // Boards and bricks face the masthead at zero pan and tilt unless told otherwise.
   const Vec3d masthead = scene.rover.site_from_rover * scene.rover.rig.mast.rover_from_masthead(0, 0).translation;
+  std::map<std::string, std::string> names;  // object name -> the JSON path that took it
   if (root.has("boards")) {
     const Node b = root.at("boards");
     b.require_array();
-    for (size_t i = 0; i < b.size(); ++i) scene.boards.push_back(detail::parse_board(b.at(i), masthead, static_cast<int>(i)));
+    for (size_t i = 0; i < b.size(); ++i) {
+      scene.boards.push_back(detail::parse_board(b.at(i), masthead, static_cast<int>(i)));
+      detail::claim_name(names, b.at(i), scene.boards.back().name);
+    }
+    detail::check_tag_ids(scene.boards, b);
   }
   if (root.has("bricks")) {
     const Node b = root.at("bricks");
     b.require_array();
-    for (size_t i = 0; i < b.size(); ++i) scene.bricks.push_back(parse_brick(b.at(i), scene, masthead, static_cast<int>(i)));
+    for (size_t i = 0; i < b.size(); ++i) {
+      scene.bricks.push_back(parse_brick(b.at(i), scene, masthead, static_cast<int>(i)));
+      detail::claim_name(names, b.at(i), scene.bricks.back().name);
+    }
   }
   if (root.has("rocks")) {
     const Node r = root.at("rocks");
     r.require_array();
-    for (size_t i = 0; i < r.size(); ++i) scene.rocks.push_back(parse_rock(r.at(i), scene, base_dir, static_cast<int>(i)));
+    for (size_t i = 0; i < r.size(); ++i) {
+      scene.rocks.push_back(parse_rock(r.at(i), scene, base_dir, static_cast<int>(i)));
+      detail::claim_name(names, r.at(i), scene.rocks.back().name);
+    }
   }
   return scene;
 }

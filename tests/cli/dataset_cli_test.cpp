@@ -163,6 +163,12 @@ TEST_F(DatasetCli, BadInputsChangeNothing) {
   r = run({"dataset", "--plan", (dir_ / "plan2.json").string(), "--out", out.string()});
   EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.err.find("items[0].tilt_rad"), std::string::npos) << r.err;
+  // Two boards of one name in an item: truth's feature ids would be ambiguous.
+  write_text(dir_ / "plan4.json", R"({"mastsim_plan": 1, "items": [{"id": "a", "cameras": ["navcam_left"],
+    "boards": [{"name": "b", "position_m": [3, 0, -0.8]}, {"name": "b", "position_m": [3, 1, -0.8]}]}]})");
+  r = run({"dataset", "--plan", (dir_ / "plan4.json").string(), "--out", out.string()});
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("items[0].boards[1].name: name 'b' is also items[0].boards[0]'s"), std::string::npos) << r.err;
   write_text(dir_ / "plan3.json", "{\"mastsim_plan\": 1, \"items\": [");
   EXPECT_EQ(run({"dataset", "--plan", (dir_ / "plan3.json").string(), "--out", out.string()}).status, 2);
   // Bad shard specs.

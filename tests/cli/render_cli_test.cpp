@@ -133,8 +133,7 @@ struct BadScene {
   const char* field; // the JSON path named in the error
 };
 
-std::string with(const std::string& from, const std::string& to) {
-  std::string s = kSmallScene;
+std::string with(const std::string& from, const std::string& to, std::string s = kSmallScene) {
   const size_t at = s.find(from);
   EXPECT_NE(at, std::string::npos) << from;
   return s.replace(at, from.size(), to);
@@ -164,6 +163,19 @@ std::vector<BadScene> bad_scenes() {
       {"albedo_too_many_pebbles", with("\"relief_m\": 0.02", "\"relief_m\": 0.02, \"albedo\": {\"pebble_cover\": 0.9}"),
        "terrain.albedo.pebble_cover"},
       {"terrain_dust", with("\"relief_m\": 0.02", "\"relief_m\": 0.02, \"albedo\": {\"dust\": 0.1}"), "terrain.albedo.dust"},
+      // Object names prefix truth's feature ids: one name, one object, of any kind.
+      {"duplicate_board_names", with("\"boards\": [{", "\"boards\": [{\"name\": \"b\", \"position_m\": [3, 1, -0.8]}, {"),
+       "boards[1].name"},
+      {"brick_named_as_a_board", with("\"name\": \"k\"", "\"name\": \"b\""), "bricks[0].name"},
+      {"default_name_taken", with("\"name\": \"k\", ", "", with("\"name\": \"b\"", "\"name\": \"brick0\"")), "bricks[0]"},
+      {"rock_named_as_a_brick",
+       with("\"bricks\"", "\"rocks\": [{\"name\": \"k\", \"position_m\": [1, 1], \"generate\": {}}], \"bricks\""),
+       "rocks[0].name"},
+      {"name_with_slash", with("\"name\": \"b\"", "\"name\": \"b/dot\""), "boards[0].name"},
+      {"empty_name", with("\"name\": \"k\"", "\"name\": \"\""), "bricks[0].name"},
+      {"duplicate_tag_ids", with("\"boards\": [{", "\"boards\": [{\"name\": \"a\", \"position_m\": [3, 1, -0.8], \"tag_id\": 1}, {"),
+       "boards[1]"},
+      {"camera_name_not_a_file_name", with("\"name\": \"cam\"", "\"name\": \"up/../cam\""), "rover.cameras[0].name"},
       {"rock_albedo_not_texture",
        with("\"bricks\"", "\"rocks\": [{\"position_m\": [1, 1], \"generate\": {}, \"albedo\": \"paint\"}], \"bricks\""),
        "rocks[0].albedo"},
