@@ -1,0 +1,158 @@
+// calib/calibration_files: a small calibration folder read back into a rig, then one defect at
+// a time, each refused with an InputError naming the file and the field (docs/errors.md, "Bad
+// input the project refuses").
+#include "calib/calibration_files.hpp"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <string>
+
+#include "camera/model_file.hpp"
+#include "core/error.hpp"
+
+namespace mastsim::calib {
+namespace {
+
+namespace fs = std::filesystem;
+using Files = std::map<std::string, std::string>;
+
+std::string matrix(int rows, int cols, double diagonal) {
+  std::string s = "[";
+  for (int r = 0; r < rows; ++r) {
+    s += r ? ", [" : "[";
+    for (int c = 0; c < cols; ++c) s += (c ? ", " : "") + std::to_string(r == c ? diagonal : 0.0);
+    s += "]";
+  }
+  return s + "]";
+}
+
+// A body camera (hazcam_left, CAHVORE: 21 parameters) and a mast camera (navcam_left) of the
+// default rig, their models taken from it, the covariance between them and the mast.
+Files valid_folder() {
+  const rover::Rig rig = rover::default_rig();
+  const std::string frame = R"({"rover_from_station": {"rotation": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "translation": [0, 0, 0]}})";
+  return {
+      {"cameras.json", R"({"mastsim_calibration": 1, "cameras": {
+        "hazcam_left": {"model": "hazcam_left.cahvore", "mount": "body", "pan_rad": 0, "tilt_rad": 0, "rover_frame": 0},
+        "navcam_left": {"model": "navcam_left.cahvor", "mount": "masthead", "pan_rad": 0.1, "tilt_rad": -0.2, "rover_frame": 0}},
+        "rover_frames": [)" + frame + "]}"},
+      {"hazcam_left.cahvore", camera::format_model(rig.camera("hazcam_left").model)},
+      {"navcam_left.cahvor", camera::format_model(rig.camera("navcam_left").model)},
+      {"cameras_covariance.json", R"({"mastsim_covariance": 1, "pairs": [{"rows": "hazcam_left", "columns": "navcam_left",
+        "covariance": )" + matrix(21, 18, 0) + "}]}"},
+      {"mast.json", R"({"mastsim_mast": 1, "params": 6, "translation_m": [0.1, 0, -1.2], "rotation_rad": [0, 0, 0],
+        "pan_offset_rad": 0, "tilt_offset_rad": 0, "covariance": )" + matrix(6, 6, 1e-6) + R"(,
+        "cameras": {"navcam_left": "masthead/navcam_left.cahvor"}})"},
+      {"masthead/navcam_left.cahvor", camera::format_model(rig.camera("navcam_left").model)},
+  };
+}
+
+void replace(Files& f, const std::string& file, const std::string& from, const std::string& to) {
+  const size_t at = f[file].find(from);
+  ASSERT_NE(at, std::string::npos) << file << ": " << from;
+  f[file].replace(at, from.size(), to);
+}
+
+struct BadFolder {
+  const char* name;
+  std::function<void(Files&)> damage;
+  const char* file;  // the file the error names
+  int line;
+  const char* field;
+  const char* message;  // a part of the message
+};
+
+const BadFolder kBad[] = {
+    {"no_cameras_json", [](Files& f) { f.erase("cameras.json"); }, "cameras.json", 0, "cameras.json", "cannot be read (missing?)"},
+    {"not_json", [](Files& f) { f["cameras.json"] = "{\n\"mastsim_calibration\": 1,"; }, "cameras.json", 2, "json", "syntax error"},
+    {"future_format", [](Files& f) { replace(f, "cameras.json", "\"mastsim_calibration\": 1", "\"mastsim_calibration\": 2"); },
+     "cameras.json", 0, "mastsim_calibration", "not a calibration file of this format version"},
+    {"no_camera", [](Files& f) { f["cameras.json"] = R"({"mastsim_calibration": 1, "cameras": {}, "rover_frames": []})"; },
+     "cameras.json", 0, "cameras", "must name at least one camera"},
+    {"unknown_mount", [](Files& f) { replace(f, "cameras.json", "\"body\"", "\"wheel\""); }, "cameras.json", 0,
+     "cameras.hazcam_left.mount", "must be 'masthead' or 'body'"},
+    {"model_outside_the_folder", [](Files& f) { replace(f, "cameras.json", "\"hazcam_left.cahvore\"", "\"up/../../hazcam_left.cahvore\""); },
+     "cameras.json", 0, "cameras.hazcam_left.model", "must be a path inside the calibration folder"},
+    {"model_file_missing", [](Files& f) { f.erase("hazcam_left.cahvore"); }, "hazcam_left.cahvore", 0, "file", "cannot be opened"},
+    {"model_file_bad", [](Files& f) { f["hazcam_left.cahvore"] = "Model = CAHVOR\n"; }, "hazcam_left.cahvore", 0, "C", "missing (the file is truncated or not a camera model)"},
+    {"rover_frame_out_of_range", [](Files& f) { replace(f, "cameras.json", "\"rover_frame\": 0}}", "\"rover_frame\": 1}}"); },
+     "cameras.json", 0, "cameras.navcam_left.rover_frame", "must be from 0 to 0"},
+    {"frame_not_a_rotation_array", [](Files& f) { replace(f, "cameras.json", "[[1, 0, 0], [0, 1, 0], [0, 0, 1]]", "[[1, 0, 0], [0, 1, 0]]"); },
+     "cameras.json", 0, "rover_frames[0].rover_from_station.rotation", "must be 3 rows of 3 numbers"},
+    {"covariance_unknown_camera", [](Files& f) { replace(f, "cameras_covariance.json", "\"rows\": \"hazcam_left\"", "\"rows\": \"x\""); },
+     "cameras_covariance.json", 0, "pairs[0].rows", "not a camera of cameras.json"},
+    {"covariance_one_camera", [](Files& f) { replace(f, "cameras_covariance.json", "\"columns\": \"navcam_left\"", "\"columns\": \"hazcam_left\""); },
+     "cameras_covariance.json", 0, "pairs[0].columns", "must name another camera than rows"},
+    {"covariance_wrong_size", [](Files& f) { replace(f, "cameras_covariance.json", matrix(21, 18, 0), matrix(20, 18, 0)); },
+     "cameras_covariance.json", 0, "pairs[0].covariance", "must have 21 rows"},
+    // JSON has no infinity: a number beyond a double's range is refused where it is written.
+    {"covariance_overflows", [](Files& f) { replace(f, "cameras_covariance.json", "[0.000000, ", "[1e999, "); },
+     "cameras_covariance.json", 2, "json", "'1e999' is out of range for a double"},
+    {"mast_five_params", [](Files& f) { replace(f, "mast.json", "\"params\": 6", "\"params\": 5"); }, "mast.json", 0, "params", "must be 6 or 4"},
+    {"mast_covariance_not_6x6", [](Files& f) { replace(f, "mast.json", matrix(6, 6, 1e-6), matrix(5, 6, 1e-6)); }, "mast.json", 0,
+     "covariance", "must be 6x6"},
+    {"mast_model_outside", [](Files& f) { replace(f, "mast.json", "\"masthead/navcam_left.cahvor\"", "\"/etc/navcam_left.cahvor\""); },
+     "mast.json", 0, "cameras.navcam_left", "must be a path inside the calibration folder"},
+    {"mast_camera_without_mast", [](Files& f) { f.erase("mast.json"); }, "mast.json", 0, "mast.json", "missing: a mast camera's calibrated model needs the mast calibration"},
+    {"mast_camera_without_masthead_model", [](Files& f) { replace(f, "mast.json", "\"navcam_left\": \"masthead", "\"navcam_right\": \"masthead"); },
+     "mast.json", 0, "cameras.navcam_left", "missing: no masthead model for this camera"},
+    {"camera_not_in_rig",
+     [](Files& f) {
+       replace(f, "cameras.json", "\"hazcam_left\": {", "\"wheelcam\": {");
+       replace(f, "cameras_covariance.json", "\"hazcam_left\"", "\"wheelcam\"");
+     },
+     "cameras.json", 0, "cameras.wheelcam", "not a camera of the rig"},
+};
+
+class CalibrationFolder : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() / ("mastsim_calibration_files_" + std::to_string(::getpid()));
+    fs::remove_all(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  void write(const Files& files) {
+    fs::remove_all(dir_);
+    for (const auto& [rel, text] : files) {
+      fs::create_directories((dir_ / rel).parent_path());
+      std::ofstream(dir_ / rel, std::ios::binary) << text;
+    }
+  }
+  fs::path dir_;
+};
+
+TEST_F(CalibrationFolder, LoadsTheValidBase) {
+  write(valid_folder());
+  const auto cams = read_camera_calibration(dir_);
+  ASSERT_EQ(cams.size(), 2u);
+  EXPECT_EQ(cams[0].cross_covariance.at("navcam_left").rows(), 21);
+  const rover::Rig rig = load_calibration(dir_, rover::default_rig());
+  EXPECT_EQ(rig.mast.translation.x(), 0.1);
+}
+
+TEST_F(CalibrationFolder, RefusesEachDefectNamingFileAndField) {
+  for (const BadFolder& c : kBad) {
+    SCOPED_TRACE(c.name);
+    Files files = valid_folder();
+    c.damage(files);
+    write(files);
+    try {
+      load_calibration(dir_, rover::default_rig());
+      ADD_FAILURE() << "accepted";
+    } catch (const InputError& e) {
+      EXPECT_EQ(e.source(), (dir_ / c.file).string()) << e.what();
+      EXPECT_EQ(e.line(), c.line) << e.what();
+      EXPECT_EQ(e.field(), c.field) << e.what();
+      EXPECT_NE(std::string(e.what()).find(c.message), std::string::npos) << e.what();
+      EXPECT_EQ(std::string(e.what()).find('\n'), std::string::npos) << e.what();
+    }
+  }
+}
+
+}  // namespace
+}  // namespace mastsim::calib
