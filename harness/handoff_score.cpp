@@ -744,6 +744,37 @@ plot::Image scatter_plot(const std::string& method, const std::string& cam, cons
   return plot::render_scatter(p);
 }
 
+// Everything score_handoff reads, read and checked before anything is written.
+std::vector<Method> read_methods(const std::vector<fs::path>& predictions, const Truth& t) {
+  std::vector<Method> methods;
+  std::map<std::string, std::string> file_of;  // method -> file
+  for (const auto& f : predictions) {
+    const std::string stem = f.stem().string();
+    if (const auto it = file_of.find(stem); it != file_of.end())
+      throw InputError(f.string(), 0, "method", "'" + stem + "' is also the method name of " + it->second);
+    methods.push_back(read_method(f, t));
+    file_of[stem] = f.string();
+  }
+  const std::vector<std::string> cameras(t.cameras.begin(), t.cameras.end());
+  // Output names must not clash (e.g. scatter_a_b_c.png from a_b + c and from a + b_c).
+  {
+    std::map<std::string, std::string> owner;
+    auto claim = [&](const std::string& name, const Method* m) {
+      const std::string who = m ? m->name : std::string("camera");
+      const auto [it, fresh] = owner.emplace(name, who);
+      if (!fresh && m) throw InputError(m->file.string(), 0, "method", "its output " + name + " clashes with " + it->second + "'s");
+    };
+    claim("report.json", nullptr);
+    claim("summary.md", nullptr);
+    for (const std::string& cam : cameras) claim("precision_" + cam + ".png", nullptr);
+    for (const Method& m : methods) {
+      claim("errors_" + m.name + ".png", &m);
+      for (const std::string& cam : cameras) claim("scatter_" + m.name + "_" + cam + ".png", &m);
+    }
+  }
+  return methods;
+}
+
 }  // namespace handoff_score_detail
 
 nlohmann::json score_handoff(const std::filesystem::path& dataset, const std::vector<std::filesystem::path>& predictions,
@@ -753,32 +784,8 @@ nlohmann::json score_handoff(const std::filesystem::path& dataset, const std::ve
 
   // Read and check everything first.
   const d::Truth t = d::read_dataset(dataset);
-  std::vector<d::Method> methods;
-  std::map<std::string, std::string> file_of;  // method -> file
-  for (const auto& f : predictions) {
-    const std::string stem = f.stem().string();
-    if (const auto it = file_of.find(stem); it != file_of.end())
-      throw InputError(f.string(), 0, "method", "'" + stem + "' is also the method name of " + it->second);
-    methods.push_back(d::read_method(f, t));
-    file_of[stem] = f.string();
-  }
+  const std::vector<d::Method> methods = d::read_methods(predictions, t);
   const std::vector<std::string> cameras(t.cameras.begin(), t.cameras.end());
-  // Output names must not clash (e.g. scatter_a_b_c.png from a_b + c and from a + b_c).
-  {
-    std::map<std::string, std::string> owner;
-    auto claim = [&](const std::string& name, const d::Method* m) {
-      const std::string who = m ? m->name : std::string("camera");
-      const auto [it, fresh] = owner.emplace(name, who);
-      if (!fresh && m) throw InputError(m->file.string(), 0, "method", "its output " + name + " clashes with " + it->second + "'s");
-    };
-    claim("report.json", nullptr);
-    claim("summary.md", nullptr);
-    for (const std::string& cam : cameras) claim("precision_" + cam + ".png", nullptr);
-    for (const d::Method& m : methods) {
-      claim("errors_" + m.name + ".png", &m);
-      for (const std::string& cam : cameras) claim("scatter_" + m.name + "_" + cam + ".png", &m);
-    }
-  }
 
   // Attribute bins per camera, from the visible truth rows.
   std::map<std::string, std::map<std::string, std::vector<double>>> edges;
@@ -876,6 +883,14 @@ nlohmann::json score_handoff(const std::filesystem::path& dataset, const std::ve
   write_file_atomic(out / "summary.md", md);
   write_file_atomic(out / "report.json", report.dump(1) + "\n");
   return report;
+}
+
+size_t check_handoff_inputs(const std::filesystem::path& dataset, const std::vector<std::filesystem::path>& predictions) {
+  namespace d = handoff_score_detail;
+  const d::Truth t = d::read_dataset(dataset);
+  size_t rows = 0;
+  for (const d::Method& m : d::read_methods(predictions, t)) rows += m.rows.size();
+  return rows;
 }
 
 }  // namespace mastsim::harness

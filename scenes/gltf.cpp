@@ -483,6 +483,12 @@ Mesh load_gltf(const std::filesystem::path& path) {
   if (!in) throw InputError(src, 0, "", "cannot open the file");
   std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   if (in.bad()) throw InputError(src, 0, "", "cannot read the file");
+  std::filesystem::path base = path.parent_path();
+  if (base.empty()) base = ".";
+  return parse_gltf(bytes, src, base);
+}
+
+Mesh parse_gltf(const std::string& bytes, const std::string& src, const std::filesystem::path& base) {
   if (bytes.size() >= std::numeric_limits<uint32_t>::max()) throw InputError(src, 0, "", "larger than 4 GiB");
   if (bytes.empty()) throw InputError(src, 0, "", "empty file, not glTF");
 
@@ -490,8 +496,6 @@ Mesh load_gltf(const std::filesystem::path& path) {
   tinygltf::TinyGLTF gltf;
   gltf.SetPreserveImageChannels(true);
   std::string err, warn;
-  std::filesystem::path base = path.parent_path();
-  if (base.empty()) base = ".";
   const bool binary = bytes.compare(0, 4, "glTF") == 0;
   bool ok = false;
   try {

@@ -27,6 +27,9 @@ namespace mastsim::scenes {
 // not glTF, no triangle primitive, out-of-range indices or references, non-finite positions,
 // a TEXCOORD_0 count that differs from POSITION's, accessors outside their buffers, etc.
 Mesh load_gltf(const std::filesystem::path& path);
+// The same from the file's bytes: `source` names it in errors, external URIs are relative to
+// `base_dir`.
+Mesh parse_gltf(const std::string& bytes, const std::string& source, const std::filesystem::path& base_dir);
 
 // The bytes of a .glb holding `mesh`: POSITION, NORMAL (area-weighted vertex normals), TEXCOORD_0
 // (when the mesh has uvs), indices (16-bit when there are at most 65536 vertices, else 32-bit),
