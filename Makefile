@@ -7,7 +7,7 @@ ifneq ($(CI),)
   CMAKE_ARGS += -DMASTSIM_WERROR=ON
 endif
 
-.PHONY: all deps configure build demo test bench package clean
+.PHONY: all deps configure build demo test bench package clean fuzz sanitize tsan
 
 all: build
 
@@ -36,5 +36,17 @@ bench: build
 	@cmake --build $(BUILD) -j $(JOBS) --target benchmarks
 	@bash scripts/bench.sh $(BUILD)
 
+# Hostile input and memory safety (docs/fuzzing.md), each in its own build folder and none part of
+# `make test`: libFuzzer targets (clang 14), the suite under ASan + UBSan, and under TSan.
+FUZZ_SECONDS ?= 60
+fuzz: deps
+	@nice -n 10 bash scripts/fuzz.sh build-fuzz $(FUZZ_SECONDS) $(JOBS)
+
+sanitize: deps
+	@nice -n 10 bash scripts/sanitize.sh address build-asan $(JOBS)
+
+tsan: deps
+	@nice -n 10 bash scripts/sanitize.sh thread build-tsan $(JOBS)
+
 clean:
-	rm -rf $(BUILD) out
+	rm -rf $(BUILD) out build-fuzz build-asan build-tsan

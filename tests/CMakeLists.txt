@@ -43,6 +43,10 @@ mastsim_test(tracking DEPS mastsim_tracking mastsim_harness)
 # The GoogleTest helpers (testing/): each assertion passing on truth and failing, with its
 # message, on a perturbed input (gtest-spi.h).
 mastsim_test(testing DEPS mastsim_testing)
+# The fuzz targets' findings (tests/data/fuzz-regressions/<target>/) replayed through the normal
+# build by the targets' own bodies (fuzz/, docs/fuzzing.md): seconds, not a fuzzing run.
+mastsim_test(fuzz DEPS mastsim_harness)
+target_sources(test_fuzz PRIVATE ${PROJECT_SOURCE_DIR}/fuzz/fuzz_targets.cpp ${PROJECT_SOURCE_DIR}/fuzz/fuzz_files.cpp)
 foreach(t test_cli test_e2e)
   if(TARGET ${t})
     add_dependencies(${t} mastsim)
