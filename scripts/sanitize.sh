@@ -1,0 +1,48 @@
+#!/usr/bin/env bash
+# The whole test suite under a sanitizer, in its own build folder (docs/fuzzing.md). Not part of
+# `make test`: the instrumented build and suite take far longer than CI's run.
+#   scripts/sanitize.sh address [BUILD_DIR] [JOBS]   ASan + UBSan (gcc), every test
+#   scripts/sanitize.sh thread  [BUILD_DIR] [JOBS]   TSan (gcc), the renderer's, dataset and
+#                                                    calibration tests (TSAN_TESTS below)
+# Exit 0 only when the build succeeds and every test passes with no sanitizer report.
+# Suppressions (scripts/sanitizers/*.supp) name only uninstrumented system libraries.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+mode=${1:?usage: sanitize.sh address|thread [BUILD_DIR] [JOBS]}
+jobs=${3:-$(nproc)}
+supp=$PWD/scripts/sanitizers
+case $mode in
+  address)
+    build=${2:-build-asan}
+    # -fno-sanitize-recover: a UBSan report aborts the test that made it, so it cannot pass.
+    flags="-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer -g1"
+    export ASAN_OPTIONS="detect_leaks=1:abort_on_error=1:strict_string_checks=1:detect_stack_use_after_return=1:check_initialization_order=1"
+    export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1:suppressions=$supp/ubsan.supp"
+    export LSAN_OPTIONS="suppressions=$supp/lsan.supp:print_suppressions=0"
+    ;;
+  thread)
+    build=${2:-build-tsan}
+    flags="-fsanitize=thread -fno-omit-frame-pointer -g1"
+    export TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1:suppressions=$supp/tsan.supp"
+    ;;
+  *) echo "sanitize.sh: mode must be address or thread" >&2; exit 2 ;;
+esac
+
+bash scripts/install-deps.sh
+cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release -DMASTSIM_BUILD_BENCH=OFF \
+  -DCMAKE_CXX_FLAGS="$flags" -DCMAKE_EXE_LINKER_FLAGS="$flags" -DCMAKE_SHARED_LINKER_FLAGS="$flags" \
+  -DCMAKE_MODULE_LINKER_FLAGS="$flags" > "$build.configure.log" 2>&1 || { cat "$build.configure.log"; exit 1; }
+rm -f "$build.configure.log"
+cmake --build "$build" -j "$jobs"
+
+# The downstream_package test configures examples/downstream/ against the installed (instrumented)
+# libraries: CMake takes these flags from the environment for that fresh project.
+export CXXFLAGS="$flags" LDFLAGS="$flags"
+if [[ $mode == address ]]; then
+  ctest --test-dir "$build" --output-on-failure -j "$jobs" --timeout 3000
+else
+  # TSAN_TESTS: the tests whose code runs threads: the renderer's TBB loops and the sensor, the
+  # dataset writer (through the renderer) and the calibrations' std::thread workers.
+  TSAN_TESTS=${TSAN_TESTS:-'^(Render|RenderCli|Sensor|Truth|Exposure|TerrainViews|EmbreeDevice|Views/Golden|DatasetCli|CalibrateCli|CahvorFit|MastFit|ErrorBudget|DetectBoards|BoardFit|CadPrisms)\.'}
+  ctest --test-dir "$build" --output-on-failure -j "$jobs" --timeout 3000 -R "$TSAN_TESTS"
+fi
