@@ -467,6 +467,27 @@ class Loader {
   int first_material_ = -1, textured_material_ = -1;
 };
 
+// tinygltf's own image loader (channels preserved), once an image's bufferView is known to lie
+// inside its buffer; `model` is the model being loaded.
+bool checked_image_loader(tinygltf::Image* image, const int index, std::string* err, std::string* warn, int width,
+                          int height, const unsigned char* bytes, int size, void* model) {
+  if (image->bufferView >= 0) {
+    const auto* m = static_cast<const tinygltf::Model*>(model);
+    const tinygltf::BufferView& bv = m->bufferViews.at(static_cast<size_t>(image->bufferView));
+    const size_t data = m->buffers.at(static_cast<size_t>(bv.buffer)).data.size();
+    if (bv.byteOffset > data || bv.byteLength > data - bv.byteOffset) {
+      if (err) {
+        *err += idx("images", static_cast<size_t>(index)) + ": " + idx("bufferViews", static_cast<size_t>(image->bufferView)) +
+                " lies outside " + idx("buffers", static_cast<size_t>(bv.buffer)) + "\n";
+      }
+      return false;
+    }
+  }
+  tinygltf::LoadImageDataOption option;
+  option.preserve_channels = true;
+  return tinygltf::LoadImageData(image, index, err, warn, width, height, bytes, size, &option);
+}
+
 std::string first_line(const std::string& s) {
   std::string out = s.substr(0, s.find('\n'));
   while (!out.empty() && (out.back() == '\r' || out.back() == ' ')) out.pop_back();
@@ -494,7 +515,10 @@ Mesh parse_gltf(const std::string& bytes, const std::string& src, const std::fil
 
   tinygltf::Model model;
   tinygltf::TinyGLTF gltf;
-  gltf.SetPreserveImageChannels(true);
+  // tinygltf 2.7 hands an image's bufferView to stb_image without checking it against its buffer
+  // (a heap over-read, found by `make fuzz`): the bounds are checked here first. The model's
+  // buffers and bufferViews are read before its images.
+  gltf.SetImageLoader(checked_image_loader, &model);
   std::string err, warn;
   const bool binary = bytes.compare(0, 4, "glTF") == 0;
   bool ok = false;
