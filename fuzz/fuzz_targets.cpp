@@ -82,11 +82,19 @@ void check_features(const scenes::Scene& s) {
   for (const auto& cam : s.rover.rig.cameras) require_finite(s.camera_in_site(cam.name, 0, 0), "camera " + cam.name);
 }
 
-// Terrain is generated while the scene is read: a valid terrain of 4000 x 4000 cells takes
-// seconds. Such inputs are declined (-1), not run: their cost is the terrain's, not the parser's.
+// Terrain and generated rocks are made while the scene is read: a valid terrain of 4000 x 4000
+// cells takes seconds, a generated rock a tenth of one. Scenes with more terrain cells than
+// kMaxFuzzTerrainCells a side or more than kMaxFuzzGeneratedRocks generated rocks are declined
+// (-1), not run: their cost is the generators', not the parser's.
 bool costly_scene(const std::string& text) {
   const nlohmann::json j = nlohmann::json::parse(text, nullptr, false);
-  if (j.is_discarded() || !j.is_object() || !j.contains("terrain") || !j["terrain"].is_object()) return false;
+  if (j.is_discarded() || !j.is_object()) return false;
+  if (j.contains("rocks") && j["rocks"].is_array()) {
+    int generated = 0;
+    for (const auto& r : j["rocks"]) generated += r.is_object() && r.contains("generate");
+    if (generated > kMaxFuzzGeneratedRocks) return true;
+  }
+  if (!j.contains("terrain") || !j["terrain"].is_object()) return false;
   const nlohmann::json& t = j["terrain"];
   const double size = t.contains("size_m") && t["size_m"].is_number() ? t["size_m"].get<double>() : 20.0;
   const double res = t.contains("resolution_m") && t["resolution_m"].is_number() ? t["resolution_m"].get<double>() : 0.1;

@@ -6,7 +6,8 @@
 // Each takes one input and returns 0 when the parser accepted it or refused it cleanly: an
 // InputError whose message is one line naming the input's file (what the CLI prints before
 // exiting 2). It returns -1 for an input it does not run because it is valid but too costly to
-// be worth fuzzing (a scene whose terrain has more than kMaxFuzzTerrainCells cells a side):
+// be worth fuzzing (a scene whose terrain has more than kMaxFuzzTerrainCells cells a side, or
+// with more than kMaxFuzzGeneratedRocks generated rocks):
 // libFuzzer then leaves it out of the corpus. Anything else is a finding: another exception
 // escapes (the CLI would exit 1, naming nothing), or an accepted input breaks a promise of its
 // reader (a NaN, an ambiguous feature id, a model that does not read back) and the target
@@ -18,7 +19,8 @@
 
 namespace mastsim::fuzz {
 
-inline constexpr double kMaxFuzzTerrainCells = 160;
+inline constexpr double kMaxFuzzTerrainCells = 64;
+inline constexpr int kMaxFuzzGeneratedRocks = 1;
 
 int model_file(const uint8_t* data, size_t size);   // a JPL model file (camera/model_file)
 int scene_json(const uint8_t* data, size_t size);   // a scene file (scenes/scene)

@@ -22,7 +22,6 @@ import zlib
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CORPUS = os.path.join(ROOT, "fuzz", "corpus")
 DICTS = os.path.join(ROOT, "fuzz", "dict")
-MAX_CELLS = 160  # fuzz/fuzz_targets.hpp kMaxFuzzTerrainCells
 
 
 def read(path, mode="r"):
@@ -115,14 +114,20 @@ def scene_seeds():
     c = Corpus("scene_json")
     text = read(os.path.join(ROOT, "scenes", "default_scene.cpp"))
     default = re.search(r'R"json\((.*)\)json"', text, re.S).group(1)
-    # The default terrain (32 m at 0.08 m) has more cells than the fuzz targets run.
-    default = default.replace('"resolution_m": 0.08', '"resolution_m": 0.2')
+    # The default terrain (32 m at 0.08 m) has more cells than the fuzz target runs
+    # (fuzz/fuzz_targets.hpp kMaxFuzzTerrainCells), and so has the golden scene's (12 m at 0.1 m).
+    default = json.loads(default.replace('"resolution_m": 0.08', '"resolution_m": 0.5'))
+    # ... and one of its generated rocks (fuzz/fuzz_targets.hpp kMaxFuzzGeneratedRocks).
+    default["rocks"] = default["rocks"][:1]
+    default = json.dumps(default, indent=1)
     # The target reads rocks' glTF from scenes/assets/.
-    scenes = {"default": default, "golden": read(os.path.join(ROOT, "golden", "scene.json")).replace("../scenes/assets/", ""), "small": SMALL_SCENE}
+    scenes = {"default": default, "golden": read(os.path.join(ROOT, "golden", "scene.json")).replace("../scenes/assets/", "")
+              .replace('"resolution_m": 0.1', '"resolution_m": 0.2'), "small": SMALL_SCENE}
     s = json.loads(SMALL_SCENE)
     s["rocks"] = [{"name": "r", "position_m": [1, 1], "gltf": "rock_a.glb", "scale": 0.5},
                   {"name": "g", "position_m": [2, -1, -0.1], "generate": {"seed": 2, "size_m": 0.3},
                    "albedo": {"mean": 0.3, "range": [0.1, 0.5], "dust": 0.2}}]
+    s["terrain"]["resolution_m"] = 0.25
     s["terrain"]["albedo"] = {"seed": 4, "pebble_cover": 0.2, "pebble_diameter_m": [0.01, 0.03]}
     s["lighting"] = {"sun_azimuth_deg": 100, "sun_elevation_deg": 30, "sky_ambient": 0.2}
     s["total_station"] = {"position_m": [-2, -2, -1.5], "yaw_deg": 20, "noise_m": 0.002}

@@ -33,16 +33,30 @@ cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release -DMASTSIM_BUILD_BENCH
   -DCMAKE_CXX_FLAGS="$flags" -DCMAKE_EXE_LINKER_FLAGS="$flags" -DCMAKE_SHARED_LINKER_FLAGS="$flags" \
   -DCMAKE_MODULE_LINKER_FLAGS="$flags" > "$build.configure.log" 2>&1 || { cat "$build.configure.log"; exit 1; }
 rm -f "$build.configure.log"
-cmake --build "$build" -j "$jobs"
+if [[ $mode == address ]]; then
+  # SANITIZE_TARGETS (default: everything) narrows a run to some programs and their tests.
+  cmake --build "$build" -j "$jobs" --target ${SANITIZE_TARGETS:-all}
+else
+  # Only the programs whose tests run under TSan (TSAN_TARGETS): by default the renderer's tests,
+  # the CLI (the dataset and calibration tests run it) and the calibration's.
+  cmake --build "$build" -j "$jobs" --target ${TSAN_TARGETS:-test_render mastsim test_cli test_calib test_e2e}
+fi
 
 # The downstream_package test configures examples/downstream/ against the installed (instrumented)
 # libraries: CMake takes these flags from the environment for that fresh project.
 export CXXFLAGS="$flags" LDFLAGS="$flags"
 if [[ $mode == address ]]; then
-  ctest --test-dir "$build" --output-on-failure -j "$jobs" --timeout 3000
+  if [[ -n ${SANITIZE_TARGETS:-} ]]; then
+    # The tests of the programs built: not the placeholders of the others, nor the tests that
+    # run the CLI or install the package.
+    ctest --test-dir "$build" --output-on-failure -j "$jobs" --timeout 3000 \
+      -E '_NOT_BUILT$|^(downstream_package|mrcal_crosscheck|report_html)$'
+  else
+    ctest --test-dir "$build" --output-on-failure -j "$jobs" --timeout 3000
+  fi
 else
   # TSAN_TESTS: the tests whose code runs threads: the renderer's TBB loops and the sensor, the
   # dataset writer (through the renderer) and the calibrations' std::thread workers.
-  TSAN_TESTS=${TSAN_TESTS:-'^(Render|RenderCli|Sensor|Truth|Exposure|TerrainViews|EmbreeDevice|Views/Golden|DatasetCli|CalibrateCli|CahvorFit|MastFit|ErrorBudget|DetectBoards|BoardFit|CadPrisms)\.'}
+  TSAN_TESTS=${TSAN_TESTS:-'^(Render|RenderCli|Sensor|Truth|Exposure|EmbreeDevice|Views/Golden|DatasetCli|CalibrateCli|CahvorFit|MastFit|DetectBoards|BoardFit|LinearCahv)\.'}
   ctest --test-dir "$build" --output-on-failure -j "$jobs" --timeout 3000 -R "$TSAN_TESTS"
 fi

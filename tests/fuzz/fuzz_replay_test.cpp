@@ -6,6 +6,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <ostream>
 #include <iterator>
 #include <set>
 #include <string>
@@ -15,6 +16,10 @@
 
 namespace mastsim::fuzz {
 namespace fs = std::filesystem;
+
+// Test names and messages show a target by its name (found by argument-dependent lookup).
+void PrintTo(const Target& t, std::ostream* os) { *os << t.name; }
+
 namespace {
 
 const fs::path kRegressions = fs::path(MASTSIM_SOURCE_DIR) / "tests" / "data" / "fuzz-regressions";
@@ -49,7 +54,9 @@ TEST(FuzzRegressions, EveryFolderNamesATarget) {
   std::set<std::string> names;
   for (const Target& t : targets()) names.insert(t.name);
   for (const auto& e : fs::directory_iterator(kRegressions)) {
-    if (e.is_directory()) EXPECT_TRUE(names.count(e.path().filename().string())) << e.path();
+    if (e.is_directory()) {
+      EXPECT_TRUE(names.count(e.path().filename().string())) << e.path();
+    }
   }
 }
 
