@@ -31,12 +31,12 @@ namespace {
 
 // A clean refusal: what the CLI prints after "mastsim: " and before exiting 2, on one line,
 // naming the input's file first.
-int refused(const InputError& e, const std::string& source) {
+Outcome refused(const InputError& e, const std::string& source) {
   const std::string what = e.what();
   if (what.find('\n') != std::string::npos || what.find('\r') != std::string::npos) finding("a refusal of more than one line: " + what);
   if (what.rfind(source, 0) != 0) finding("a refusal that does not start with the file '" + source + "': " + what);
   if (e.source().empty()) finding("a refusal that names no file: " + what);
-  return 0;
+  return Outcome::refused;
 }
 
 std::string text_of(const uint8_t* data, size_t size) { return std::string(reinterpret_cast<const char*>(data), size); }
@@ -110,7 +110,7 @@ Scratch& scratch() {
 
 }  // namespace
 
-int model_file(const uint8_t* data, size_t size) {
+Outcome model_file(const uint8_t* data, size_t size) {
   const std::string source = "fuzz.cahvor";
   camera::CameraModel m;
   try {
@@ -128,12 +128,12 @@ int model_file(const uint8_t* data, size_t size) {
     finding(std::string("an accepted model, written, does not read back: ") + e.what());
   }
   if (!same_model(m, back)) finding("an accepted model, written and read back, changed");
-  return 0;
+  return Outcome::accepted;
 }
 
-int scene_json(const uint8_t* data, size_t size) {
+Outcome scene_json(const uint8_t* data, size_t size) {
   const std::string text = text_of(data, size), source = "fuzz_scene.json";
-  if (costly_scene(text)) return -1;
+  if (costly_scene(text)) return Outcome::declined;
   scenes::Scene s;
   try {
     s = scenes::parse_scene(text, source, assets_dir());
@@ -141,10 +141,10 @@ int scene_json(const uint8_t* data, size_t size) {
     return refused(e, source);
   }
   check_features(s);
-  return 0;
+  return Outcome::accepted;
 }
 
-int plan_json(const uint8_t* data, size_t size) {
+Outcome plan_json(const uint8_t* data, size_t size) {
   static const scenes::Scene scene = scenes::default_scene();
   const std::string source = "fuzz_plan.json";
   scenes::Plan plan;
@@ -165,14 +165,13 @@ int plan_json(const uint8_t* data, size_t size) {
     for (const auto& t : it.targets) require_finite(t, "a target of item " + it.id);
     if (it.boards) check_features(scenes::scene_for_item(scene, it));
   }
-  return 0;
+  return Outcome::accepted;
 }
 
-int gltf(const uint8_t* data, size_t size) {
+Outcome gltf(const uint8_t* data, size_t size) {
   const auto files = split_files(std::string_view(reinterpret_cast<const char*>(data), size), "model.gltf");
-  if (files.empty()) return 0;
   scratch().write(files);
-  const fs::path main = scratch().dir() / files.front().first;
+  const fs::path main = scratch().dir() / (files.empty() ? "model.gltf" : files.front().first);
   scenes::Mesh mesh;
   try {
     mesh = scenes::load_gltf(main);
@@ -199,10 +198,10 @@ int gltf(const uint8_t* data, size_t size) {
   }
   if (back.positions != mesh.positions || back.indices != mesh.indices || back.uvs != mesh.uvs)
     finding("a loaded mesh, encoded and loaded again, changed");
-  return 0;
+  return Outcome::accepted;
 }
 
-int dataset(const uint8_t* data, size_t size) {
+Outcome dataset(const uint8_t* data, size_t size) {
   const auto files = split_files(std::string_view(reinterpret_cast<const char*>(data), size), "dataset.json");
   scratch().write(files);
   io::Dataset ds;
@@ -223,10 +222,10 @@ int dataset(const uint8_t* data, size_t size) {
     for (const auto& b : it.boards)
       if (!boards.insert(b.name).second) finding("item " + it.id + ": board '" + b.name + "' twice");
   }
-  return 0;
+  return Outcome::accepted;
 }
 
-int calibration(const uint8_t* data, size_t size) {
+Outcome calibration(const uint8_t* data, size_t size) {
   static const rover::Rig nominal = rover::default_rig();
   const auto files = split_files(std::string_view(reinterpret_cast<const char*>(data), size), "cameras.json");
   scratch().write(files);
@@ -249,10 +248,10 @@ int calibration(const uint8_t* data, size_t size) {
   } catch (const InputError& e) {
     return refused(e, dir.string());
   }
-  return 0;
+  return Outcome::accepted;
 }
 
-int handoff_csv(const uint8_t* data, size_t size) {
+Outcome handoff_csv(const uint8_t* data, size_t size) {
   const auto files = split_files(std::string_view(reinterpret_cast<const char*>(data), size), "targets.csv");
   scratch().write(files);
   const fs::path dir = scratch().dir();
@@ -264,7 +263,7 @@ int handoff_csv(const uint8_t* data, size_t size) {
   } catch (const InputError& e) {
     return refused(e, dir.string());
   }
-  return 0;
+  return Outcome::accepted;
 }
 
 const std::vector<Target>& targets() {

@@ -99,15 +99,10 @@ def model_seeds():
                                 "LENSMODEL_OPENCV4 =", "# ", "1e308", "-1e-308", "4.9e-324", "nan", "inf", "+", "\r\n"])
 
 
-SMALL_SCENE = """{"mastsim_scene": 1, "name": "small",
-  "terrain": {"seed": 3, "size_m": 8, "resolution_m": 0.2, "relief_m": 0.02},
-  "rover": {"body": false, "cameras": [{"name": "cam", "mount": "body", "kind": "CAHVOR", "width": 96, "height": 72,
-    "focal_mm": 6, "pixel_um": 30, "position_m": [0, 0, -1], "pitch_deg": -10, "seed": 4}]},
-  "boards": [{"name": "b", "position_m": [3, 0, -0.8], "rows": 3, "cols": 3, "spacing_m": 0.15,
-    "dot_diameter_m": 0.08, "margin_m": 0.15}],
-  "bricks": [{"name": "k", "position_m": [2.2, 0.6, 0], "on_ground": true}]
-}
-"""
+def small_scene():
+    """The render test's small scene (tests/cli/render_cli_test.cpp kSmallScene)."""
+    text = read(os.path.join(ROOT, "tests", "cli", "render_cli_test.cpp"))
+    return re.search(r'const char\* kSmallScene = R"\((.*?)\)";', text, re.S).group(1)
 
 
 def scene_seeds():
@@ -122,8 +117,8 @@ def scene_seeds():
     default = json.dumps(default, indent=1)
     # The target reads rocks' glTF from scenes/assets/.
     scenes = {"default": default, "golden": read(os.path.join(ROOT, "golden", "scene.json")).replace("../scenes/assets/", "")
-              .replace('"resolution_m": 0.1', '"resolution_m": 0.2'), "small": SMALL_SCENE}
-    s = json.loads(SMALL_SCENE)
+              .replace('"resolution_m": 0.1', '"resolution_m": 0.2'), "small": small_scene()}
+    s = json.loads(scenes["small"])
     s["rocks"] = [{"name": "r", "position_m": [1, 1], "gltf": "rock_a.glb", "scale": 0.5},
                   {"name": "g", "position_m": [2, -1, -0.1], "generate": {"seed": 2, "size_m": 0.3},
                    "albedo": {"mean": 0.3, "range": [0.1, 0.5], "dust": 0.2}}]

@@ -4,22 +4,19 @@
 #include "calib/calibration_files.hpp"
 
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <filesystem>
-#include <fstream>
-#include <functional>
-#include <map>
 #include <string>
 
 #include "camera/model_file.hpp"
 #include "core/error.hpp"
+#include "tests/folder_test_util.hpp"
 
 namespace mastsim::calib {
 namespace {
 
 namespace fs = std::filesystem;
-using Files = std::map<std::string, std::string>;
+using namespace folder_test;
 
 std::string matrix(int rows, int cols, double diagonal) {
   std::string s = "[";
@@ -52,22 +49,9 @@ Files valid_folder() {
   };
 }
 
-void replace(Files& f, const std::string& file, const std::string& from, const std::string& to) {
-  const size_t at = f[file].find(from);
-  ASSERT_NE(at, std::string::npos) << file << ": " << from;
-  f[file].replace(at, from.size(), to);
-}
 
-struct BadFolder {
-  const char* name;
-  std::function<void(Files&)> damage;
-  const char* file;  // the file the error names
-  int line;
-  const char* field;
-  const char* message;  // a part of the message
-};
 
-const BadFolder kBad[] = {
+const Defect kBad[] = {
     {"no_cameras_json", [](Files& f) { f.erase("cameras.json"); }, "cameras.json", 0, "cameras.json", "cannot be read (missing?)"},
     {"not_json", [](Files& f) { f["cameras.json"] = "{\n\"mastsim_calibration\": 1,"; }, "cameras.json", 2, "json", "syntax error"},
     {"future_format", [](Files& f) { replace(f, "cameras.json", "\"mastsim_calibration\": 1", "\"mastsim_calibration\": 2"); },
@@ -109,22 +93,7 @@ const BadFolder kBad[] = {
      "cameras.json", 0, "cameras.wheelcam", "not a camera of the rig"},
 };
 
-class CalibrationFolder : public ::testing::Test {
- protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("mastsim_calibration_files_" + std::to_string(::getpid()));
-    fs::remove_all(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-  void write(const Files& files) {
-    fs::remove_all(dir_);
-    for (const auto& [rel, text] : files) {
-      fs::create_directories((dir_ / rel).parent_path());
-      std::ofstream(dir_ / rel, std::ios::binary) << text;
-    }
-  }
-  fs::path dir_;
-};
+class CalibrationFolder : public FolderTest {};
 
 TEST_F(CalibrationFolder, LoadsTheValidBase) {
   write(valid_folder());
@@ -136,22 +105,7 @@ TEST_F(CalibrationFolder, LoadsTheValidBase) {
 }
 
 TEST_F(CalibrationFolder, RefusesEachDefectNamingFileAndField) {
-  for (const BadFolder& c : kBad) {
-    SCOPED_TRACE(c.name);
-    Files files = valid_folder();
-    c.damage(files);
-    write(files);
-    try {
-      load_calibration(dir_, rover::default_rig());
-      ADD_FAILURE() << "accepted";
-    } catch (const InputError& e) {
-      EXPECT_EQ(e.source(), (dir_ / c.file).string()) << e.what();
-      EXPECT_EQ(e.line(), c.line) << e.what();
-      EXPECT_EQ(e.field(), c.field) << e.what();
-      EXPECT_NE(std::string(e.what()).find(c.message), std::string::npos) << e.what();
-      EXPECT_EQ(std::string(e.what()).find('\n'), std::string::npos) << e.what();
-    }
-  }
+  expect_refused(valid_folder(), kBad, [](const fs::path& d) { load_calibration(d, rover::default_rig()); });
 }
 
 }  // namespace

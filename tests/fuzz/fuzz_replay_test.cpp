@@ -1,7 +1,9 @@
 // The fuzz targets' findings, replayed through the normal build (docs/fuzzing.md): every input in
 // tests/data/fuzz-regressions/<target>/ goes through the same target body that libFuzzer ran
 // (fuzz/fuzz_targets.cpp), which aborts on anything but a clean acceptance or a one-line
-// InputError naming the file. Each target is its own test, so a crash names its target.
+// InputError naming the file, and must be refused (accepted when its name starts with
+// "accepted_"): an over-read that the normal build does not see is still a regression when the
+// check that refuses the input goes. Each target is its own test, so a crash names its target.
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -40,8 +42,10 @@ TEST_P(FuzzRegressions, AreAcceptedOrRefusedCleanly) {
     if (e.path().filename() == "README.md") continue;
     const std::string data = bytes_of(e.path());
     SCOPED_TRACE(e.path().string());
-    const int r = GetParam().run(reinterpret_cast<const uint8_t*>(data.data()), data.size());
-    EXPECT_TRUE(r == 0 || r == -1) << r;
+    // A finding is an input the fixed reader refuses, unless its name says it is to be accepted.
+    const bool accept = e.path().filename().string().rfind("accepted_", 0) == 0;
+    const Outcome r = GetParam().run(reinterpret_cast<const uint8_t*>(data.data()), data.size());
+    EXPECT_EQ(r, accept ? Outcome::accepted : Outcome::refused) << static_cast<int>(r);
     ++n;
   }
   EXPECT_GT(n, 0u) << dir << " is empty";

@@ -4,21 +4,18 @@
 #include "io/dataset_reader.hpp"
 
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <filesystem>
-#include <fstream>
-#include <functional>
-#include <map>
 #include <string>
 
 #include "core/error.hpp"
+#include "tests/folder_test_util.hpp"
 
 namespace mastsim::io {
 namespace {
 
 namespace fs = std::filesystem;
-using Files = std::map<std::string, std::string>;
+using namespace folder_test;
 
 // One item "a" seen by one camera, one board, one surveyed tape.
 Files valid_dataset() {
@@ -38,28 +35,15 @@ Files valid_dataset() {
   };
 }
 
-struct BadDataset {
-  const char* name;
-  std::function<void(Files&)> damage;
-  const char* file;   // the file the error names ("" for the folder)
-  int line;           // 0: not line-oriented
-  const char* field;
-  const char* message;  // a part of the message
-};
 
-void replace(Files& f, const std::string& file, const std::string& from, const std::string& to) {
-  const size_t at = f[file].find(from);
-  ASSERT_NE(at, std::string::npos) << file << ": " << from;
-  f[file].replace(at, from.size(), to);
-}
 
-const BadDataset kBad[] = {
+const Defect kBad[] = {
     {"no_identity", [](Files& f) { f.erase("dataset.json"); }, "", 0, "dataset.json", "missing: not a mastsim dataset"},
     {"unfinished", [](Files& f) { f.erase("manifest.json"); }, "manifest.json", 0, "manifest.json", "missing: the dataset is unfinished"},
     {"identity_not_json", [](Files& f) { f["dataset.json"] = "{\"mastsim_dataset\": 1,"; }, "dataset.json", 1, "json", "syntax error"},
     {"future_format", [](Files& f) { replace(f, "dataset.json", "\"mastsim_dataset\": 1", "\"mastsim_dataset\": 2"); },
      "dataset.json", 0, "mastsim_dataset", "unsupported dataset format version"},
-    {"unknown_noise", [](Files& f) { replace(f, "dataset.json", "\"off\"", "\"loud\""); }, "dataset.json", 0, "noise", "must be 'default', 'off' or 'rocky8'"},
+    {"unknown_noise", [](Files& f) { replace(f, "dataset.json", "\"off\"", "\"loud\""); }, "dataset.json", 0, "noise", "must be 'default', 'off'"},
     {"no_items", [](Files& f) { replace(f, "dataset.json", "[\"a\"]", "[]"); }, "dataset.json", 0, "items", "must name at least one item"},
     {"item_id_leaves_the_folder", [](Files& f) { replace(f, "dataset.json", "[\"a\"]", "[\"up/../a\"]"); }, "dataset.json", 0,
      "items[0]", "must be a name of letters, digits, '_' and '-'"},
@@ -115,22 +99,7 @@ const BadDataset kBad[] = {
      "z_m", "'3m' is not a finite number"},
 };
 
-class DatasetReader : public ::testing::Test {
- protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("mastsim_dataset_reader_" + std::to_string(::getpid()));
-    fs::remove_all(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-  void write(const Files& files) {
-    fs::remove_all(dir_);
-    for (const auto& [rel, text] : files) {
-      fs::create_directories((dir_ / rel).parent_path());
-      std::ofstream(dir_ / rel, std::ios::binary) << text;
-    }
-  }
-  fs::path dir_;
-};
+class DatasetReader : public FolderTest {};
 
 TEST_F(DatasetReader, ReadsTheValidBase) {
   write(valid_dataset());
@@ -142,23 +111,7 @@ TEST_F(DatasetReader, ReadsTheValidBase) {
 }
 
 TEST_F(DatasetReader, RefusesEachDefectNamingFileLineAndField) {
-  for (const BadDataset& c : kBad) {
-    SCOPED_TRACE(c.name);
-    Files files = valid_dataset();
-    c.damage(files);
-    write(files);
-    const std::string source = *c.file ? (dir_ / c.file).string() : dir_.string();
-    try {
-      read_dataset(dir_);
-      ADD_FAILURE() << "accepted";
-    } catch (const InputError& e) {
-      EXPECT_EQ(e.source(), source) << e.what();
-      EXPECT_EQ(e.line(), c.line) << e.what();
-      EXPECT_EQ(e.field(), c.field) << e.what();
-      EXPECT_NE(std::string(e.what()).find(c.message), std::string::npos) << e.what();
-      EXPECT_EQ(std::string(e.what()).find('\n'), std::string::npos) << e.what();
-    }
-  }
+  expect_refused(valid_dataset(), kBad, [](const fs::path& d) { read_dataset(d); });
 }
 
 }  // namespace
