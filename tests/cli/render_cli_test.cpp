@@ -139,6 +139,15 @@ std::string with(const std::string& from, const std::string& to, std::string s =
   return s.replace(at, from.size(), to);
 }
 
+// 588 boards before the scene's own, none with a tag_id: tag36h11 has 587 tags.
+std::string too_many_untagged_boards() {
+  std::string boards;
+  for (int i = 0; i < 588; ++i) {
+    boards += "{\"position_m\": [" + std::to_string(3 + i % 20) + ", " + std::to_string(i / 20) + ", -0.8]}, ";
+  }
+  return with("\"boards\": [", "\"boards\": [" + boards);
+}
+
 std::vector<BadScene> bad_scenes() {
   return {
       {"not_json", "{\"mastsim_scene\": 1,", "json"},
@@ -175,6 +184,7 @@ std::vector<BadScene> bad_scenes() {
       {"empty_name", with("\"name\": \"k\"", "\"name\": \"\""), "bricks[0].name"},
       {"duplicate_tag_ids", with("\"boards\": [{", "\"boards\": [{\"name\": \"a\", \"position_m\": [3, 1, -0.8], \"tag_id\": 1}, {"),
        "boards[1]"},
+      {"board_588_without_a_tag", too_many_untagged_boards(), "boards[587]"},
       {"camera_name_not_a_file_name", with("\"name\": \"cam\"", "\"name\": \"up/../cam\""), "rover.cameras[0].name"},
       {"rock_albedo_not_texture",
        with("\"bricks\"", "\"rocks\": [{\"position_m\": [1, 1], \"generate\": {}, \"albedo\": \"paint\"}], \"bricks\""),
