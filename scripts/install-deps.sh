@@ -25,6 +25,7 @@ BUILD_PACKAGES=(
   python3 python3-numpy python3-mrcal mrcal
   chromium
   slurm-wlm munge
+  clang-14 libfuzzer-14-dev   # make fuzz (libFuzzer targets, docs/fuzzing.md)
 )
 PACKAGES=("${RUNTIME_PACKAGES[@]}" "${BUILD_PACKAGES[@]}")
 
