@@ -11,7 +11,7 @@ namespace mastsim::cli {
 void register_budget(CLI::App& app, std::function<int()>& run) {
   struct Args {
     harness::ErrorBudgetRequest req;
-    std::string scene, out, sources;
+    std::string scene, out;
     ShardArgs shard;
   };
   auto args = std::make_shared<Args>();
@@ -26,7 +26,7 @@ void register_budget(CLI::App& app, std::function<int()>& run) {
   c->add_option("SCENE", args->scene, "scene file; default: the embedded default scene");
   c->add_option("--out", args->out, "budget folder")->required();
   c->add_option("--seed", args->req.seed, "master seed (default 1)");
-  c->add_option("--sources", args->sources, "rocky8 sources to break down, comma-separated (default: all)");
+  c->add_option("--sources", args->req.sources, "rocky8 sources to break down, comma-separated (default: all)")->delimiter(',');
   add_shard_options(c, args->shard, "profiles i", "mastsim budget --out R without --shard");
   c->add_option("--threads", args->req.threads, "worker threads (0: all cores)")->check(CLI::NonNegativeNumber);
   c->callback([&run, args] {
@@ -36,13 +36,6 @@ void register_budget(CLI::App& app, std::function<int()>& run) {
       q.out = args->out;
       q.progress = true;
       q.shard = args->shard.resolve();
-      size_t at = 0;
-      while (!args->sources.empty()) {
-        const size_t comma = args->sources.find(',', at);
-        q.sources.push_back(args->sources.substr(at, comma == std::string::npos ? std::string::npos : comma - at));
-        if (comma == std::string::npos) break;
-        at = comma + 1;
-      }
       const auto r = harness::run_error_budget(q);
       if (!r.value("complete", false)) {
         std::cerr << "budget: profiles still to run (other shards): " << r["missing"].dump() << "\n";

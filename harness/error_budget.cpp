@@ -15,6 +15,7 @@
 #include "harness/handoff_run.hpp"
 #include "harness/plot.hpp"
 #include "harness/pointing_experiment.hpp"
+#include "harness/render_job.hpp"
 #include "rover/error_profile.hpp"
 
 namespace mastsim::harness {
@@ -212,6 +213,8 @@ json run_error_budget(const ErrorBudgetRequest& req) {
       throw InputError("--sources", 0, "", "'" + sources[i] + "' is named twice");
   }
   if (fs::exists(req.out) && !fs::is_directory(req.out)) throw InputError("--out", 0, "", req.out.string() + " is not a folder");
+  // A bad scene is refused before any profile's folder exists.
+  load_scene_or_default(req.scene);
   const std::vector<std::string> profiles = error_budget_profiles(sources);
   std::map<std::string, json> got;
   json missing = json::array();

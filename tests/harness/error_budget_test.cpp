@@ -47,6 +47,14 @@ TEST(ErrorBudget, RefusesUnknownOrRepeatedSourcesBeforeRunning) {
       EXPECT_EQ(e.source(), "--sources");
     }
   }
+  // A scene that does not parse is refused before any profile's folder exists.
+  const fs::path bad = fs::temp_directory_path() / "mastsim_budget_bad_scene.json";
+  std::ofstream(bad) << "{";
+  ErrorBudgetRequest r;
+  r.out = out;
+  r.scene = bad;
+  EXPECT_THROW(run_error_budget(r), InputError);
+  fs::remove(bad);
   EXPECT_FALSE(fs::exists(out));
 }
 
