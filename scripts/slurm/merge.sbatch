@@ -11,4 +11,8 @@
 #SBATCH --cpus-per-task=1
 set -euo pipefail
 echo "mastsim-merge: job ${SLURM_JOB_ID:-?} on $(hostname -s): ${MASTSIM:-mastsim} $*" >&2
-exec "${MASTSIM:-mastsim}" "$@"
+start=$(date +%s.%N)
+rc=0
+"${MASTSIM:-mastsim}" "$@" || rc=$?
+echo "mastsim-merge: job ${SLURM_JOB_ID:-?} exited $rc after $(awk -v a="$start" -v b="$(date +%s.%N)" 'BEGIN { printf "%.2f", b - a }') s" >&2
+exit $rc

@@ -25,5 +25,11 @@ if [[ -n ${MASTSIM_SHARD_COUNT:-} ]]; then args+=(--shard-count "$MASTSIM_SHARD_
 threads=1
 for a in "$@"; do if [[ $a == --threads || $a == --threads=* ]]; then threads=""; fi; done
 if [[ -n $threads ]]; then args+=(--threads "${SLURM_CPUS_PER_TASK:-1}"); fi
-echo "mastsim-shard: task ${SLURM_ARRAY_TASK_ID:-?} of array job ${SLURM_ARRAY_JOB_ID:-?} on $(hostname -s): ${MASTSIM:-mastsim} ${args[*]}" >&2
-exec "${MASTSIM:-mastsim}" "${args[@]}"
+task="task ${SLURM_ARRAY_TASK_ID:-?} of array job ${SLURM_ARRAY_JOB_ID:-?}"
+echo "mastsim-shard: $task on $(hostname -s): ${MASTSIM:-mastsim} ${args[*]}" >&2
+# The shard's own time, beside what the scheduler adds (docs/scale-out.md).
+start=$(date +%s.%N)
+rc=0
+"${MASTSIM:-mastsim}" "${args[@]}" || rc=$?
+echo "mastsim-shard: $task exited $rc after $(awk -v a="$start" -v b="$(date +%s.%N)" 'BEGIN { printf "%.2f", b - a }') s" >&2
+exit $rc

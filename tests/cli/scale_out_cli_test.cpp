@@ -41,11 +41,11 @@ std::vector<std::string> slurm_task(int id, int min, int count) {
 }
 
 TEST_F(ScaleOutCli, PointExperimentShardsMergeToTheBytesOfOneRun) {
-  const fs::path a = dir_ / "a", b = dir_ / "b", c = dir_ / "c";
+  const fs::path a = dir_ / "a", b = dir_ / "b";
   fs::create_directories(a);
   fs::create_directories(b);
-  fs::create_directories(c);
-  const std::vector<std::string> exp = {"point", "experiment", "--trials", "2", "--ranges", "6,2", "--spp", "1", "--correspondence", "match",
+  // One trial at each of two ranges: units 0 (6 m) and 1 (2 m), each shard renders one range.
+  const std::vector<std::string> exp = {"point", "experiment", "--trials", "1", "--ranges", "6,2", "--spp", "1", "--correspondence", "match",
                                         "--out", "R"};
   const std::string table = succeed(a, {}, exp);
   // Two shards: a Slurm array's task (--array=10-11) and a Kubernetes Indexed Job's pod.
@@ -53,14 +53,16 @@ TEST_F(ScaleOutCli, PointExperimentShardsMergeToTheBytesOfOneRun) {
   refused(b, {"point", "experiment", "merge", "R"}, "R/trials", "trials", "R/report.json");
   succeed(b, {"JOB_COMPLETION_INDEX=1"}, exp + std::vector<std::string>{"--shard", "auto", "--shard-count", "2"});
   const auto shards = snapshot(b / "R");
-  // A record cut short, one of another campaign (seed 2), a result changed after it was written,
-  // and a record beyond the campaign's four trials: each refused by its file and field.
+  // A record cut short, one of another campaign (its campaign_hash another campaign.json's), a
+  // result changed after it was written, and a record beyond the campaign's two trials: each
+  // refused by its file and field.
   const fs::path rec = b / "R/trials/trial_000001.json";
   const std::string good = read_text(rec);
   write_text(rec, good.substr(0, good.size() / 2));
   refused(b, {"point", "experiment", "merge", "R"}, "R/trials/trial_000001.json", "record", "R/report.json");
-  succeed(c, {}, exp + std::vector<std::string>{"--seed", "2", "--shard", "2/2"});
-  fs::copy_file(c / "R/trials/trial_000001.json", rec, fs::copy_options::overwrite_existing);
+  json foreign = json::parse(good);
+  foreign["campaign_hash"] = "0123456789abcdef";
+  write_text(rec, foreign.dump(1));
   refused(b, {"point", "experiment", "merge", "R"}, "R/trials/trial_000001.json", "campaign_hash", "R/report.json");
   std::string changed = good;
   const size_t at = changed.find_first_of("0123456789", changed.find("\"landing_px\""));
@@ -69,9 +71,9 @@ TEST_F(ScaleOutCli, PointExperimentShardsMergeToTheBytesOfOneRun) {
   write_text(rec, changed);
   refused(b, {"point", "experiment", "merge", "R"}, "R/trials/trial_000001.json", "result_hash", "R/report.json");
   write_text(rec, good);
-  write_text(b / "R/trials/trial_000004.json", good);
-  refused(b, {"point", "experiment", "merge", "R"}, "R/trials/trial_000004.json", "unit", "R/report.json");
-  fs::remove(b / "R/trials/trial_000004.json");
+  write_text(b / "R/trials/trial_000002.json", good);
+  refused(b, {"point", "experiment", "merge", "R"}, "R/trials/trial_000002.json", "unit", "R/report.json");
+  fs::remove(b / "R/trials/trial_000002.json");
   // A shard of another campaign into the folder: refused, nothing changed.
   expect_input_error(run_in(b, {}, exp + std::vector<std::string>{"--seed", "2", "--shard", "1/2"}), "R/campaign.json", 0, "campaign");
   expect_same(shards, snapshot(b / "R"), "after the refusals");
@@ -84,7 +86,7 @@ TEST_F(ScaleOutCli, HandoffExperimentShardsMergeToTheBytesOfOneRun) {
   fs::create_directories(a);
   fs::create_directories(b);
   const std::vector<std::string> exp = {"handoff", "experiment", "--from", "navcam", "--to", "hazcam", "--trials", "1", "--spp", "1",
-                                        "--timing", "off", "--out", "R"};
+                                        "--noise", "off", "--timing", "off", "--out", "R"};
   const std::string table = succeed(a, {}, exp);
   succeed(b, {}, exp + std::vector<std::string>{"--shard", "1/2"});
   const std::vector<std::string> merge = {"handoff", "experiment", "merge", "R"};

@@ -5,15 +5,17 @@
 #      and spool folders, munge socket and key; proctrack/linuxproc, task/none: no cgroups);
 #   3. munged, slurmctld and slurmd started, each in the foreground of a background job whose
 #      process id the test keeps;
-#   4. a small dataset campaign (9 one-camera items, 1 spp) submitted by scripts/slurm/submit.sh
-#      as a 3-task array plus the merge that depends on it;
+#   4. a small dataset campaign (9 Hazcam items, 1 spp) submitted by scripts/slurm/submit.sh as a
+#      3-task array plus the merge that depends on it;
 #   5. waited for with a bounded timeout;
 #   6. the merged dataset compared, byte for byte, with a single-machine run;
 #   7. the fault: the same campaign again, one task cancelled (scancel) after its first item and
 #      re-submitted; the merged dataset is still identical;
 #   8. the daemons stopped by their process ids, on every exit path (trap).
-# It prints the single-machine, bare-shard and Slurm times, and what Slurm adds. If a daemon
-# cannot start, the test fails and prints the daemons' own log lines: it never skips.
+# It prints the single-machine and Slurm times, and what Slurm adds over the bare shards: the
+# array's and the merge's wall time against the shards' and the merge's own times (each task
+# times its mastsim, scripts/slurm/*.sbatch). If a daemon cannot start, the test fails and prints
+# the daemons' own log lines: it never skips.
 #
 # Usage: slurm_test.sh MASTSIM SOURCE_DIR
 set -euo pipefail
@@ -171,11 +173,13 @@ python3 - "$SRC/tests/data/plans/navcam-mast-small.json" plan.json << 'EOF'
 import json, sys
 p = json.load(open(sys.argv[1]))
 p["name"] = "slurm-test"
-p["description"] = "mastsim's Slurm test: nine one-camera items of navcam-mast-small at 1 spp."
+p["description"] = ("mastsim's Slurm test: nine items of navcam-mast-small through the Hazcams (the "
+                    "smallest images) at 1 spp; shard 2/3's last two items with both, so that it "
+                    "is still running when the test cancels it after its first")
 p["spp"] = 1
 p["items"] = p["items"][:9]
-for it in p["items"]:
-    it["cameras"] = ["navcam_left"]
+for i, it in enumerate(p["items"]):
+    it["cameras"] = ["hazcam_left", "hazcam_right"] if i in (4, 7) else ["hazcam_left"]
 json.dump(p, open(sys.argv[2], "w"), indent=1)
 EOF
 campaign=(dataset --plan "$T/work/plan.json" --seed 5)
@@ -200,14 +204,6 @@ t0=$(now)
 "$M" "${campaign[@]}" --threads 1 --out single 2> /dev/null
 t_single=$(since "$t0")
 
-# The bare shards: the same three shards and merge, started directly two at a time (the node's
-# CPUs), for what Slurm adds.
-t0=$(now)
-printf '%s\n' 1 2 3 | xargs -P "$cpus" -I{} "$M" "${campaign[@]}" --threads 1 --shard {}/3 --out bare 2> /dev/null
-"$M" dataset merge bare 2> /dev/null
-t_bare=$(since "$t0")
-same single bare
-
 # ---- 4-6. the array and its merge ------------------------------------------------------------
 t0=$(now)
 eval "$(bash "$SRC/scripts/slurm/submit.sh" "${campaign[@]}" --out slurm --shards 3 --mastsim "$M" --logs "$T/logs")"
@@ -218,6 +214,15 @@ for j in "${array_job}_0" "${array_job}_1" "${array_job}_2" "$merge_job"; do
 done
 same single slurm
 say "array job $array_job (3 tasks) and merge job $merge_job COMPLETED; merged dataset identical to the single-machine run"
+# The bare shards: the tasks' own times (each timed its mastsim), laid on the node's CPUs in the
+# array's order as the tasks were, then the merge's own time.
+took() { grep -o 'exited 0 after [0-9.]*' "$1" | awk '{ print $4 }'; }
+t_tasks=($(for j in 0 1 2; do took "$T/logs/${array_job}_$j.out"; done))
+t_merge=$(took "$T/logs/$merge_job-merge.out")
+((${#t_tasks[@]} == 3)) && [[ -n $t_merge ]] || fail "no shard times in the jobs' output"
+t_bare=$(printf '%s\n' "${t_tasks[@]}" | awk -v c="$cpus" -v m="$t_merge" '
+  { best = 0; for (i = 1; i < c; i++) if (free[i] < free[best]) best = i; free[best] += $1 }
+  END { end = 0; for (i = 0; i < c; i++) if (free[i] > end) end = free[i]; printf "%.1f", end + m }')
 # Where Slurm's time goes (whole seconds): the first task's start after the submission, the
 # merge's start after the last task's end.
 first_start=$(when "${array_job}_0" StartTime)
@@ -258,7 +263,7 @@ say "fault: task ${a}_1 cancelled after $done_items of its 3 items; merge $first
   "task ${array_job}_1 re-submitted resumed, merge $merge_job COMPLETED; merged dataset identical to the single-machine run"
 
 # ---- figures ---------------------------------------------------------------------------------
-say "times: single-machine run $t_single s; bare shards ($cpus at a time) + merge $t_bare s;" \
+say "times: single-machine run $t_single s; bare shards ($cpus at a time: ${t_tasks[*]} s) + merge ($t_merge s) $t_bare s;" \
   "Slurm array + dependent merge (submission to the merge's end) $t_slurm s;" \
   "Slurm adds $(awk -v s="$t_slurm" -v b="$t_bare" 'BEGIN { printf "%.1f", s - b }') s over the bare shards;" \
   "fault run with the re-submission $t_fault s"
