@@ -8,7 +8,8 @@
 #
 # CAMPAIGN-ARGS is a campaign command as mastsim takes it, with --out (on a file system every
 # node sees) and without --shard: dataset ..., approach ..., point experiment ...,
-# handoff experiment .... Its merge is `mastsim <campaign> merge OUT`.
+# handoff experiment ..., budget .... Its merge is `mastsim <campaign> merge OUT`; the budget's is
+# the budget command itself without --shard.
 #
 # Options (anywhere among the campaign's arguments):
 #   --shards N       the number of shards (array tasks 0 .. N-1); required
@@ -71,7 +72,10 @@ case "${campaign[0]} ${campaign[1]:-}" in
   "approach "*) merge=(approach merge "$out") ;;
   "point experiment") merge=(point experiment merge "$out") ;;
   "handoff experiment") merge=(handoff experiment merge "$out") ;;
-  *) die "'${campaign[*]:0:2}' is not a campaign (dataset, approach, point experiment, handoff experiment)" ;;
+  # The budget has no merge subcommand: the same command without --shard runs any profile still
+  # missing and writes the report once every profile's figures are in.
+  "budget "*) merge=("${campaign[@]}") ;;
+  *) die "'${campaign[*]:0:2}' is not a campaign (dataset, approach, point experiment, handoff experiment, budget)" ;;
 esac
 command -v sbatch > /dev/null || die "sbatch is not on PATH (Slurm's client commands; slurm-client on Debian)"
 if [[ $mastsim == */* ]]; then mastsim=$(cd "$(dirname "$mastsim")" && pwd)/$(basename "$mastsim"); fi
