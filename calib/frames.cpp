@@ -44,6 +44,7 @@ RoverFrames rover_frames(const io::Dataset& ds) {
   struct Group {
     std::map<int, std::vector<Vec3d>> shots;  // per prism
     std::vector<std::string> items;
+    std::string survey;
   };
   std::vector<Group> groups;
   RoverFrames out;
@@ -55,6 +56,8 @@ RoverFrames rover_frames(const io::Dataset& ds) {
     }
     int found = -1;
     for (size_t g = 0; g < groups.size() && found < 0; ++g) {
+      // A new survey set the prisms up anew: its frame is its own, however close its shots.
+      if (groups[g].survey != it.survey) continue;
       bool same = true, common = false;
       for (const auto& [k, p] : shots) {
         const auto e = groups[g].shots.find(k);
@@ -67,6 +70,7 @@ RoverFrames rover_frames(const io::Dataset& ds) {
     if (found < 0) {
       found = static_cast<int>(groups.size());
       groups.emplace_back();
+      groups.back().survey = it.survey;
     }
     for (const auto& [k, p] : shots) groups[static_cast<size_t>(found)].shots[k].push_back(p);
     groups[static_cast<size_t>(found)].items.push_back(it.id);

@@ -10,6 +10,8 @@
 // kSameStationFactor · σ_station (σ per axis, so the difference of two shots has a per-axis σ of
 // √2·σ and a 3-D norm beyond 5·√2·σ ≈ 7σ essentially never happens by chance) or 1 mm, whichever
 // is larger. A tilted rover (the Hazcam items) moves its prisms by decimetres and gets its own frame.
+// Items of different prism surveys (their records' "survey") never share a frame: the prisms were
+// set up anew, so shots that agree within the noise still come from another centring.
 #include <optional>
 #include <string>
 #include <vector>

@@ -89,9 +89,15 @@ std::string item_problem(const fs::path& dir, const std::string& id, const std::
   return "";
 }
 
+// The stream of a prism survey's centring offsets: the plan's one survey, or an item's own.
+std::string centring_stream(const std::string& plan_name, const std::string& survey) {
+  return "rocky8/prism-centring/" + plan_name + (survey.empty() ? "" : "/" + survey);
+}
+
 // Files that do not depend on the items (every shard writes the same bytes).
 void write_static_files(const fs::path& dir, const scenes::Scene& scene, const json& ident, const rover::ErrorProfile& profile,
-                        const std::string& session, json& files) {
+                        const scenes::Plan& plan, json& files) {
+  const std::string& session = plan.session;
   const bool noise = profile.noise;
   put(dir, "dataset.json", dump(ident), files);
   // What a calibration is given: the cameras, the prisms' CAD positions, the instruments.
@@ -146,12 +152,21 @@ void write_static_files(const fs::path& dir, const scenes::Scene& scene, const j
   // The error profile's sources beyond the default noise, as drawn for this seed (docs/errors.md).
   if (profile.mechanics.active() || profile.prism_centring_m > 0 || profile.tape_aim_m > 0) {
     const rover::MastMechanics& m = profile.mechanics;
-    // The prisms' centring offsets for this session (site frame), in the prisms' order.
-    const CounterRng centring(stream_key(ident["seed"].get<uint64_t>(), 0, "rocky8/prism-centring/" + ident["plan"]["name"].get<std::string>()));
-    json offsets = json::array();
-    for (uint64_t pi = 0; pi < rig.prisms_in_rover.size(); ++pi)
-      offsets.push_back(vec_json(geometry::Vec3d(
-          profile.prism_centring_m * geometry::Vec3d(centring.normal(pi, 0), centring.normal(pi, 1), centring.normal(pi, 2)))));
+    // The prisms' centring offsets of a survey (site frame), in the prisms' order.
+    const auto centring_offsets = [&](const std::string& survey) {
+      const CounterRng centring(stream_key(ident["seed"].get<uint64_t>(), 0, centring_stream(plan.name, survey)));
+      json offsets = json::array();
+      for (uint64_t pi = 0; pi < rig.prisms_in_rover.size(); ++pi)
+        offsets.push_back(vec_json(geometry::Vec3d(
+            profile.prism_centring_m * geometry::Vec3d(centring.normal(pi, 0), centring.normal(pi, 1), centring.normal(pi, 2)))));
+      return offsets;
+    };
+    json survey = {{"prism_centring_sigma_m", profile.prism_centring_m}, {"prism_centring_offsets_site_m", centring_offsets("")},
+                   {"tape_aim_sigma_m", profile.tape_aim_m}};
+    // Items with their own prism survey (the plan's "survey" fields): each survey's offsets.
+    for (const scenes::PlanItem& it : plan.items)
+      if (!it.survey.empty() && !survey["prism_centring_offsets_by_survey_site_m"].contains(it.survey))
+        survey["prism_centring_offsets_by_survey_site_m"][it.survey] = centring_offsets(it.survey);
     auto te = [](const rover::Transmission& t) {
       return json{{"once_per_rev_rad", t.once_amp}, {"once_phase_rad", t.once_phase}, {"mesh_rad", t.mesh_amp},
                   {"mesh_phase_rad", t.mesh_phase}, {"mesh_per_rev", t.mesh_per_rev}};
@@ -163,8 +178,7 @@ void write_static_files(const fs::path& dir, const scenes::Scene& scene, const j
                 {"pan_backlash_rad", m.pan_backlash}, {"tilt_preload_rad", m.tilt_preload}, {"sag_rad", m.sag},
                 {"pan_wobble_rad", m.pan_wobble}, {"pan_wobble_phase_rad", m.pan_wobble_phase},
                 {"tilt_wobble_rad", m.tilt_wobble}, {"tilt_wobble_phase_rad", m.tilt_wobble_phase}}},
-              {"survey", {{"prism_centring_sigma_m", profile.prism_centring_m}, {"prism_centring_offsets_site_m", offsets},
-                          {"tape_aim_sigma_m", profile.tape_aim_m}}},
+              {"survey", survey},
               {"click_aim_sigma_px", profile.click_aim_px},
               // The cameras' true mount-frame models (truth/models/) carry the shift in sessions
               // after the camera calibration's.
@@ -298,7 +312,7 @@ int write_item(const fs::path& dir, const scenes::Scene& scene, const scenes::Pl
   uint64_t counter = 0;
   // The error profile's target centring: a prism's offset is the session's (this dataset's plan),
   // the same in every item; a tape's aim is new at every shot.
-  const CounterRng centring(stream_key(seed, 0, "rocky8/prism-centring/" + plan.name));
+  const CounterRng centring(stream_key(seed, 0, centring_stream(plan.name, item.survey)));
   const CounterRng aiming(stream_key(seed, index, "rocky8/tape-aim"));
   uint64_t prism_index = 0;
   for (const auto& f : features) {
@@ -347,6 +361,7 @@ int write_item(const fs::path& dir, const scenes::Scene& scene, const scenes::Pl
                  {"boards", boards},    {"files", files},       {"dataset_hash", dataset_hash}};
   if (plan.handoff) record["targets"] = handoff_targets;
   if (item.repoint) record["repoint"] = std::move(repoint_record);
+  if (!item.survey.empty()) record["survey"] = item.survey;
   fs::create_directories(dir / "items");
   write_file_atomic(dir / "items" / (item.id + ".json"), dump(record));
   return static_cast<int>(item.cameras.size());
@@ -513,7 +528,7 @@ DatasetSummary generate_dataset(const DatasetRequest& req) {
   }
   fs::create_directories(req.out);
   json static_files = json::object();
-  write_static_files(req.out, truth_scene, ident, profile, plan.session, static_files);
+  write_static_files(req.out, truth_scene, ident, profile, plan, static_files);
   const bool tty = req.progress && ::isatty(STDERR_FILENO);
   for (size_t k = 0; k < todo.size(); ++k) {
     if (tty) {

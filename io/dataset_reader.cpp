@@ -172,6 +172,10 @@ Dataset read_dataset(const fs::path& dir) {
           if (it.boards[e].name == it.boards.back().name) b.at(k).at("name").fail("board '" + it.boards.back().name + "' appears twice");
       }
     }
+    if (o.has("survey")) {
+      it.survey = o.at("survey").string();
+      if (!plain_name(it.survey)) o.at("survey").fail("must be a name of letters, digits, '_' and '-'");
+    }
     if (o.has("repoint")) {
       const JsonNode rp = o.at("repoint").at("cameras");
       rp.require_array();

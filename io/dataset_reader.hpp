@@ -54,6 +54,9 @@ struct DatasetItem {
   double repoint_pan = 0, repoint_tilt = 0;
   std::vector<StationShot> shots;
   std::vector<BoardDrawing> boards;
+  // The prism survey its rover frame comes from (the record's "survey"; empty: the dataset's one
+  // survey). Items of different surveys never share a rover frame.
+  std::string survey;
 
   bool is_repointed(const std::string& camera) const;
   // The joint readings `camera` was exposed at.

@@ -74,13 +74,17 @@ Plan parse_plan(const std::string& text, const std::string& source, const Scene&
   std::set<std::string> ids;
   for (size_t i = 0; i < items.size(); ++i) {
     const Node n = items.at(i);
-    n.allow_only({"id", "cameras", "pan_rad", "tilt_rad", "rover", "boards", "targets_m", "repoint"});
+    n.allow_only({"id", "cameras", "pan_rad", "tilt_rad", "rover", "boards", "targets_m", "repoint", "survey"});
     PlanItem it;
     it.id = n.string("id", "");
     if (!io::plain_name(it.id)) {
       n.at("id").fail("must be a non-empty name of letters, digits, '_' and '-'");
     }
     if (!ids.insert(it.id).second) n.at("id").fail("item '" + it.id + "' appears twice");
+    if (n.has("survey")) {
+      it.survey = n.string("survey", "");
+      if (!io::plain_name(it.survey)) n.at("survey").fail("must be a non-empty name of letters, digits, '_' and '-'");
+    }
     // A list of camera names, each passed to `check` with the names before it.
     const auto camera_names = [](const Node& list, const char* if_empty, const auto& check) {
       list.require_array();

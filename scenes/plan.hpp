@@ -27,6 +27,11 @@ struct PlanItem {
   Rigid3 site_from_rover;                 // the rover's pose for this item
   std::optional<std::vector<Board>> boards;  // replaces the scene's boards when given
   std::vector<Vec3d> targets;             // pointing targets, site frame (on the ground)
+  // The prism survey the item's rover frame comes from (`"survey"`, docs/dataset.md). Items with
+  // different surveys had the rover's prisms set up and measured anew (the paper's separate
+  // camera calibrations, its Table II): their prisms' centring is drawn anew, and the calibration
+  // fits each survey its own rover frame. Empty: the plan's one survey.
+  std::string survey;
 
   bool repointed(const std::string& camera) const;
   // The true joints `camera` is exposed at: the repoint's for its cameras, the item's otherwise.

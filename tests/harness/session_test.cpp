@@ -4,11 +4,17 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
 
 #include <Eigen/Geometry>
+#include <nlohmann/json.hpp>
 
+#include "calib/frames.hpp"
 #include "core/error.hpp"
 #include "harness/dataset.hpp"
+#include "io/dataset_reader.hpp"
 #include "rover/error_profile.hpp"
 #include "scenes/plan.hpp"
 #include "scenes/scene.hpp"
@@ -31,6 +37,79 @@ TEST(Session, FromThePlanOrItsName) {
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find("session"), std::string::npos) << e.what();
   }
+}
+
+// An item's prism survey ("survey"): a plain name, recorded in its record and read back.
+TEST(Session, ItemSurveysAreNamedAndChecked) {
+  const scenes::Scene scene = scenes::default_scene();
+  const auto plan = [&](const std::string& survey) {
+    return scenes::parse_plan(R"({"mastsim_plan": 1, "items": [{"id": "a", "cameras": ["navcam_left"]},
+                                 {"id": "b", "cameras": ["navcam_left"], "survey": )" + survey + "}]}",
+                              "p.json", scene);
+  };
+  const scenes::Plan p = plan(R"("navcam")");
+  EXPECT_EQ(p.items[0].survey, "");
+  EXPECT_EQ(p.items[1].survey, "navcam");
+  for (const std::string bad : {R"("")", R"("../x")", "3"}) {
+    try {
+      plan(bad);
+      FAIL() << "accepted survey " << bad;
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("items[1].survey"), std::string::npos) << e.what();
+    }
+  }
+  // The built-in plan of the paper's separate camera calibrations: one survey per stereo pair, no
+  // item with cameras of two pairs, every mast item at one mast pose.
+  const scenes::Plan sep = scenes::load_plan("camera-cal-separate", scene);
+  EXPECT_EQ(sep.session, "camera-cal");
+  for (const scenes::PlanItem& it : sep.items) {
+    ASSERT_EQ(it.cameras.size(), 2u) << it.id;
+    EXPECT_EQ(it.cameras[0], it.survey + "_left") << it.id;
+    EXPECT_EQ(it.cameras[1], it.survey + "_right") << it.id;
+  }
+}
+
+// A dataset whose items name surveys: every survey draws its own prism centring (recorded per
+// survey in truth/errors.json, apart from the plan's own), the records carry the survey, and the
+// calibration's rover frames follow the surveys, not the shots' agreement (the shots of one rover
+// pose differ by the station's 2 mm and the centring's 1 mm, well within the 14 mm that pools them).
+TEST(Session, EachSurveyDrawsItsOwnCentringAndFrame) {
+  namespace fs = std::filesystem;
+  std::string tmpl = (fs::temp_directory_path() / "mastsim_surveys_XXXXXX").string();
+  ASSERT_NE(::mkdtemp(tmpl.data()), nullptr);
+  const fs::path plan = fs::path(tmpl) / "plan.json";
+  std::ofstream(plan) << R"({"mastsim_plan": 1, "name": "surveys", "spp": 1, "items": [
+    {"id": "a", "cameras": ["hazcam_left"]}, {"id": "b", "cameras": ["hazcam_left"], "survey": "s1"},
+    {"id": "c", "cameras": ["hazcam_left"], "survey": "s2"}, {"id": "d", "cameras": ["hazcam_left"], "survey": "s1"}]})";
+  DatasetRequest r;
+  r.plan = plan.string();
+  r.out = fs::path(tmpl) / "D";
+  r.profile = "rocky8:only=centring";
+  generate_dataset(r);
+  const auto json_of = [&](const std::string& rel) { return nlohmann::json::parse(std::ifstream(r.out / rel)); };
+  EXPECT_FALSE(json_of("items/a.json").contains("survey"));
+  EXPECT_EQ(json_of("items/b.json")["survey"], "s1");
+  const nlohmann::json survey = json_of("truth/errors.json")["survey"];
+  const nlohmann::json& by = survey["prism_centring_offsets_by_survey_site_m"];
+  ASSERT_EQ(by.size(), 2u);
+  const auto offsets = [](const nlohmann::json& list) {
+    std::vector<geometry::Vec3d> out;
+    for (const auto& v : list) out.emplace_back(v[0].get<double>(), v[1].get<double>(), v[2].get<double>());
+    return out;
+  };
+  const auto o0 = offsets(survey["prism_centring_offsets_site_m"]), o1 = offsets(by["s1"]), o2 = offsets(by["s2"]);
+  ASSERT_EQ(o1.size(), o0.size());
+  for (size_t k = 0; k < o0.size(); ++k) {
+    // Independent draws of σ = 1 mm per axis: apart by more than a micrometre (a chance of ~1e-9).
+    EXPECT_GT((o1[k] - o0[k]).norm(), 1e-6) << k;
+    EXPECT_GT((o2[k] - o1[k]).norm(), 1e-6) << k;
+    EXPECT_LT(o1[k].norm(), 6e-3) << k;
+  }
+  const io::Dataset ds = io::read_dataset(r.out);
+  EXPECT_EQ(ds.items[3].survey, "s1");
+  const calib::RoverFrames frames = calib::rover_frames(ds);
+  EXPECT_EQ(frames.item_frame, (std::vector<int>{0, 1, 2, 1}));
+  fs::remove_all(tmpl);
 }
 
 // After the camera calibration every camera has turned about its own optical centre: the centre
