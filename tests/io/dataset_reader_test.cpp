@@ -67,6 +67,8 @@ const Defect kBad[] = {
     {"no_item_record", [](Files& f) { f.erase("items/a.json"); }, "items/a.json", 0, "a.json", "cannot be read (missing?)"},
     {"record_camera_not_in_rig", [](Files& f) { replace(f, "items/a.json", "[\"cam\"]", "[\"other\"]"); }, "items/a.json", 0,
      "cameras[0]", "'other' is not a camera of rig.json"},
+    {"record_survey_leaves_the_folder", [](Files& f) { replace(f, "items/a.json", "\"cameras\": [\"cam\"]", "\"cameras\": [\"cam\"], \"survey\": \"a/b\""); },
+     "items/a.json", 0, "survey", "must be a name of letters, digits, '_' and '-'"},
     {"missing_image", [](Files& f) { f.erase("images/a/cam.png"); }, "images/a/cam.png", 0, "image", "missing (item 'a', camera 'cam')"},
     {"board_one_row", [](Files& f) { replace(f, "items/a.json", "\"rows\": 3", "\"rows\": 1"); }, "items/a.json", 0,
      "boards[0].rows", "must be from 2 to 1000"},
