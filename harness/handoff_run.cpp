@@ -664,9 +664,10 @@ json experiment(const HandoffExperimentRequest& req, bool merge) {
     for (const auto& m : budget["methods_order"]) {
       for (auto it = budget["methods"][m.get<std::string>()].begin(); it != budget["methods"][m.get<std::string>()].end(); ++it) {
         const json& c = it.value();
+        // n_scored says why a statistic is null: no target within the scorer's failure bound.
         summary[m.get<std::string>()][it.key()] = {{"median_px", c["median_px"]}, {"p95_px", c["p95_px"]}, {"max_px", c["max_px"]},
                                                    {"bias_px", c["bias_px"]}, {"sigma_px", c["sigma_px"]},
-                                                   {"tape", nullptr}};
+                                                   {"n", c["n"]}, {"n_scored", c["n_scored"]}, {"tape", nullptr}};
         for (const auto& bin : c["by"]["kind"])
           if (bin.value("kind", "") == "tape") summary[m.get<std::string>()][it.key()]["tape"] = bin;
       }

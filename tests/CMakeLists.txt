@@ -80,6 +80,11 @@ add_test(NAME outside_paths
 add_test(NAME outside_paths_self_test
   COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/scripts/check-outside-paths.py --self-test)
 
+# The scan `make demo` ends with (scripts/check-finite.py): no NaN, infinity or unexplained null
+# in an output's JSON or CSV; its self-test shows it catching each kind and passing finite files.
+add_test(NAME finite_outputs_self_test
+  COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/scripts/check-finite.py --self-test)
+
 # The layer rule: solvers never include the renderer, the scenes or the harness
 # (scripts/check-layers.py); its self-test shows it catching a deliberate violation.
 add_test(NAME layers

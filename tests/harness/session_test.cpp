@@ -58,14 +58,16 @@ TEST(Session, ItemSurveysAreNamedAndChecked) {
       EXPECT_NE(std::string(e.what()).find("items[1].survey"), std::string::npos) << e.what();
     }
   }
-  // The built-in plan of the paper's separate camera calibrations: one survey per stereo pair, no
-  // item with cameras of two pairs, every mast item at one mast pose.
+  // The built-in plan of the paper's separate camera calibrations: every item shows one stereo
+  // pair (no board ties two pairs), the mast pairs share the "mast" survey, the Hazcams have theirs.
   const scenes::Plan sep = scenes::load_plan("camera-cal-separate", scene);
   EXPECT_EQ(sep.session, "camera-cal");
   for (const scenes::PlanItem& it : sep.items) {
     ASSERT_EQ(it.cameras.size(), 2u) << it.id;
-    EXPECT_EQ(it.cameras[0], it.survey + "_left") << it.id;
-    EXPECT_EQ(it.cameras[1], it.survey + "_right") << it.id;
+    const std::string pair = it.cameras[0].substr(0, it.cameras[0].find('_'));
+    EXPECT_EQ(it.cameras[0], pair + "_left") << it.id;
+    EXPECT_EQ(it.cameras[1], pair + "_right") << it.id;
+    EXPECT_EQ(it.survey, pair == "hazcam" ? "hazcam" : "mast") << it.id;
   }
 }
 
