@@ -37,7 +37,7 @@ void register_dataset(CLI::App& app, std::function<int()>& run) {
       "  scripts/slurm/submit.sh dataset --plan mast-cal --out /shared/mc --shards 3   (Slurm: docs/scale-out.md)\n"
       "  mastsim dataset --plan handoff-pancam-navcam --clicks exact --out out/hpn   (docs/handoff.md)");
   ds->add_option("SCENE", a.scene, "scene file; default: the embedded default scene");
-  ds->add_option("--plan", a.plan, "camera-cal, mast-cal, pointing, handoff-pancam-navcam, handoff-pancam-navcam-repointed, handoff-navcam-hazcam, or a plan file");
+  ds->add_option("--plan", a.plan, "camera-cal, camera-cal-separate, mast-cal, pointing, handoff-pancam-navcam, handoff-pancam-navcam-repointed, handoff-navcam-hazcam, or a plan file");
   ds->add_option("--out", a.out, "dataset folder");
   ds->add_option("--seed", a.seed, "master seed");
   ds->add_option("--noise", a.noise,
@@ -65,7 +65,7 @@ void register_dataset(CLI::App& app, std::function<int()>& run) {
     if (ds->got_subcommand("merge")) return;
     run = [args] {
       const DatasetArgs& d = *args;
-      if (d.plan.empty()) throw InputError("--plan", 0, "", "required (camera-cal, mast-cal, pointing, handoff-pancam-navcam, handoff-pancam-navcam-repointed, handoff-navcam-hazcam, or a plan file)");
+      if (d.plan.empty()) throw InputError("--plan", 0, "", "required (camera-cal, camera-cal-separate, mast-cal, pointing, handoff-pancam-navcam, handoff-pancam-navcam-repointed, handoff-navcam-hazcam, or a plan file)");
       if (d.out.empty()) throw InputError("--out", 0, "", "required");
       harness::DatasetRequest r;
       if (!d.scene.empty()) r.scene = d.scene;
