@@ -111,17 +111,17 @@ std::map<std::string, std::string> mast_calibration_files(const CalibratedMast& 
     for (int j = 0; j < 6; ++j) row.push_back(m.covariance(i, j));
     cov.push_back(row);
   }
-  files["mast.json"] = json{{"mastsim_mast", kFormat},
-                            {"params", m.params},
-                            {"translation_m", vec_json(m.mast.translation)},
-                            {"rotation_rad", vec_json(m.mast.rotation)},
-                            {"pan_offset_rad", m.mast.pan_offset},
-                            {"tilt_offset_rad", m.mast.tilt_offset},
-                            {"covariance", cov},
-                            {"covariance_order", {"t_xm", "t_ym", "t_zm", "theta_xm", "theta_ym", "theta_zm"}},
-                            {"cameras", cams}}
-                           .dump(1) +
-                       "\n";
+  json mast = {{"mastsim_mast", kFormat},
+               {"params", m.params},
+               {"translation_m", vec_json(m.mast.translation)},
+               {"rotation_rad", vec_json(m.mast.rotation)},
+               {"pan_offset_rad", m.mast.pan_offset},
+               {"tilt_offset_rad", m.mast.tilt_offset},
+               {"covariance", cov},
+               {"covariance_order", {"t_xm", "t_ym", "t_zm", "theta_xm", "theta_ym", "theta_zm"}},
+               {"cameras", cams}};
+  if (m.pan_backlash != 0) mast["pan_backlash_rad"] = m.pan_backlash;
+  files["mast.json"] = mast.dump(1) + "\n";
   return files;
 }
 
@@ -194,6 +194,11 @@ CalibratedMast read_mast_calibration(const fs::path& dir) {
   m.mast.rotation = root.at("rotation_rad").vec3();
   m.mast.pan_offset = root.at("pan_offset_rad").number();
   m.mast.tilt_offset = root.at("tilt_offset_rad").number();
+  if (root.has("pan_backlash_rad")) {
+    m.pan_backlash = root.at("pan_backlash_rad").number();
+    // A drive's lost motion is a few milliradians at most; a tenth of a radian is no backlash.
+    if (std::abs(m.pan_backlash) > 0.1) root.at("pan_backlash_rad").fail("must be within ±0.1 rad (a drive's lost motion)");
+  }
   const JsonNode cov = root.at("covariance");
   cov.require_array();
   if (cov.size() != 6) cov.fail("must be 6x6");
@@ -219,6 +224,10 @@ rover::Rig load_calibration(const fs::path& dir, const rover::Rig& nominal) {
     mast = read_mast_calibration(dir);
     rig.mast = mast.mast;
   }
+  // The rover's belief: its kinematic model, with the pan's lost motion when the calibration
+  // fitted one, and none of the true rover's other mechanics.
+  rig.mechanics = {};
+  rig.mechanics.pan_backlash = mast.pan_backlash;
   auto find = [&](const std::string& name) -> rover::RigCamera* {
     for (auto& c : rig.cameras) {
       if (c.name == name) return &c;

@@ -40,6 +40,10 @@ struct CalibratedMast {
   int params = 6;
   Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Zero();
   std::map<std::string, camera::CameraModel> model_in_masthead;
+  // The pan drive's lost motion as `calibrate mast --joints backlash` fitted it (radians; 0: the
+  // plain joint model). As the mechanics define it (rover/mechanics.hpp): after a move of sign s
+  // the pan is the reading + pan_offset − s·pan_backlash/2. mast.json's "pan_backlash_rad".
+  double pan_backlash = 0;
 };
 
 // The files (relative path -> contents) of a camera calibration: cameras.json and the models.

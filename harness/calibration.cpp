@@ -666,6 +666,14 @@ json calibrate_mast(const CalibrateMastRequest& req) {
   result.params = req.params;
   result.covariance = fit->covariance_total;  // what ψ is known to: image noise and the models' own errors
   for (size_t c = 0; c < cams.size(); ++c) result.model_in_masthead[cams[c].name] = fit->model_in_masthead[c];
+  if (req.backlash && fit->joint_correction.size() == 2) {
+    // The rig carries the backlash model (mast.json's pan_backlash_rad): the pan offset takes the
+    // two corrections' mean, and after a move of sign s the pan is reading + offset − s·b/2, so
+    // b is the correction after negative moves minus the one after positive moves.
+    const double plus = fit->joint_correction[0].x(), minus = fit->joint_correction[1].x();
+    result.mast.pan_offset += (plus + minus) / 2;
+    result.pan_backlash = minus - plus;
+  }
 
   json report = {{"mastsim_report", "mast"},
                  {"dataset", ds.dir.string()},
@@ -698,7 +706,8 @@ json calibrate_mast(const CalibrateMastRequest& req) {
     const auto& jc = fit->joint_correction;
     const double plus = jc.size() > 0 ? jc[0].x() : 0, minus = jc.size() > 1 ? jc[1].x() : 0;
     report["joints"]["pan_correction_mrad"] = {{"after_positive_moves", plus * 1e3}, {"after_negative_moves", minus * 1e3}};
-    report["joints"]["pan_lost_motion_mrad"] = (plus - minus) * 1e3;
+    // As the mechanics define it: positive for a drive whose output trails the motor.
+    report["joints"]["pan_lost_motion_mrad"] = (minus - plus) * 1e3;
   }
   if (refine_joints) {
     // The corrections of the items' readings, rms and largest per axis.

@@ -429,9 +429,10 @@ class Experiment {
     return o;
   }
 
-  // The rover's belief of a camera's model in the rover frame at the joints.
-  CameraModel belief_model(const std::string& cam, const pointing::Joints& j) const {
-    return belief_.model_in_rover(belief_.camera(cam), j.pan, j.tilt);
+  // The rover's belief of a camera's model in the rover frame at the joints, reached by a pan move
+  // of sign `approach` (it matters when the calibrated rig carries the pan's backlash).
+  CameraModel belief_model(const std::string& cam, const pointing::Joints& j, int approach) const {
+    return belief_.model_in_rover(belief_.camera(cam), j.pan, j.tilt, approach);
   }
   CameraModel true_site(const std::string& cam, const pointing::Joints& j, int approach) const {
     return scene_.camera_in_site(cam, j.pan, j.tilt, approach);
@@ -451,7 +452,7 @@ class Experiment {
   pointing::Joints look_pose(double range) const {
     const Vec3d ahead_site = to_site(Vec3d(range, 0, 0));
     const Vec3d ground = to_rover(Vec3d(ahead_site.x(), ahead_site.y(), scene_.ground_z(ahead_site.x(), ahead_site.y())));
-    const pointing::Result r = pointing::solve(belief_, left_, ground, aim_, scene_.rover.joints, {});
+    const pointing::Result r = pointing::solve_with_backlash(belief_, left_, ground, aim_, scene_.rover.joints, {}, 1).result;
     if (!r.ok()) throw InputError("--ranges", 0, "", "the mast cannot look at the ground " + range_key(range) + " m ahead: " + r.reason);
     return {r.best().pan, r.best().tilt};
   }
@@ -521,9 +522,9 @@ class Experiment {
 
   // The epipolar polyline in the right image of a left pixel, from the rover's belief: the left
   // ray's points from r0 to r1 metres projected into the right camera.
-  std::vector<Vec2d> epipolar(const pointing::Joints& j, const Vec2d& left_px, double r0, double r1) const {
+  std::vector<Vec2d> epipolar(const pointing::Joints& j, int approach, const Vec2d& left_px, double r0, double r1) const {
     std::vector<Vec2d> line;
-    const CameraModel l = belief_model(left_, j), r = belief_model(right_, j);
+    const CameraModel l = belief_model(left_, j, approach), r = belief_model(right_, j, approach);
     const auto ray = camera::unproject(l, left_px);
     if (!ray) return line;
     const int n = 64;
@@ -535,9 +536,9 @@ class Experiment {
     return line;
   }
 
-  std::optional<Vec3d> triangulate(const pointing::Joints& j, const Vec2d& lpx, const Vec2d& rpx) const {
-    const auto a = camera::unproject(belief_model(left_, j), lpx);
-    const auto b = camera::unproject(belief_model(right_, j), rpx);
+  std::optional<Vec3d> triangulate(const pointing::Joints& j, int approach, const Vec2d& lpx, const Vec2d& rpx) const {
+    const auto a = camera::unproject(belief_model(left_, j, approach), lpx);
+    const auto b = camera::unproject(belief_model(right_, j, approach), rpx);
     if (!a || !b) return std::nullopt;
     const auto t = geometry::triangulate_midpoint(a->origin, a->direction, b->origin, b->direction);
     if (!t) return std::nullopt;
@@ -546,9 +547,9 @@ class Experiment {
 
   // The local affine map, in the rover's belief, from left pixels at `from` near `px` to left
   // pixels at `to`, for points at the estimated target's distance along each ray.
-  Eigen::Matrix2d predicted_warp(const pointing::Joints& from, const pointing::Joints& to, const Vec2d& px,
-                                 const Vec3d& estimate, Vec2d& centre) const {
-    const CameraModel a = belief_model(left_, from), b = belief_model(left_, to);
+  Eigen::Matrix2d predicted_warp(const pointing::Joints& from, int from_approach, const pointing::Joints& to, int to_approach,
+                                 const Vec2d& px, const Vec3d& estimate, Vec2d& centre) const {
+    const CameraModel a = belief_model(left_, from, from_approach), b = belief_model(left_, to, to_approach);
     const auto ray = camera::unproject(a, px);
     Eigen::Matrix2d m = Eigen::Matrix2d::Identity();
     centre = Vec2d(aim_);
@@ -591,7 +592,7 @@ class Experiment {
     const Rect r = window_around(aim_, aim_, req_.window / 2.0, width_, height_);
     GreyWindow win = render_window(left_, st.joints, st.approach, r, item(ri, tr.index, stage));
     Vec2d centre;
-    const Eigen::Matrix2d warp = predicted_warp(initial_, st.joints, tr.click, st.estimate, centre);
+    const Eigen::Matrix2d warp = predicted_warp(initial_, initial_approach_, st.joints, st.approach, tr.click, st.estimate, centre);
     const double search = std::max(2.0, req_.window / 2.0 - mopt_.half - 5);
     const MatchResult m = match_patch(left0_, tr.click, win, warp, {centre}, search, detect_opt_);
     st.detected = m.ok;
@@ -609,13 +610,15 @@ class Experiment {
   void point_and_measure(Stage& st, const Trial& tr, int ri, int stage, const pointing::Joints& from, int from_approach,
                          const Vec2d& click_px, const Vec2d& right_px, GreyWindow* view) const {
     st.right_px = right_px;
-    const auto p = triangulate(from, click_px, right_px);
+    const auto p = triangulate(from, from_approach, click_px, right_px);
     if (!p) {
       st.failure = "the rays do not meet in front of the cameras";
       return;
     }
     st.estimate = *p;
-    const pointing::Result r = pointing::solve(belief_, left_, *p, aim_, scene_.rover.joints, from);
+    // The rover's own solver; with a calibrated backlash it picks the side of the lost motion its
+    // move will end on.
+    const pointing::Result r = pointing::solve_with_backlash(belief_, left_, *p, aim_, scene_.rover.joints, from, from_approach).result;
     if (!r.ok()) {
       st.failure = "pointing: " + r.reason;
       return;
@@ -641,7 +644,7 @@ class Experiment {
     Vec2d right_px = tr.right_truth;
     if (!truth) {
       const MatchResult m = match_patch(left0_, tr.click, right0_, Eigen::Matrix2d::Identity(),
-                                        epipolar(initial_, tr.click, 0.8, 200), 3.0, mopt_);
+                                        epipolar(initial_, initial_approach_, tr.click, 0.8, 200), 3.0, mopt_);
       if (!m.ok) {
         tr.first.failure = "stereo match: " + m.reason;
         return tr;
@@ -668,8 +671,8 @@ class Experiment {
         return tr;
       }
       click2 = tr.first.detected_px;
-      const double est = (tr.first.estimate - belief_model(left_, tr.first.joints).c()).norm();
-      const std::vector<Vec2d> band = epipolar(tr.first.joints, click2, 0.5 * est, 3 * est);
+      const double est = (tr.first.estimate - belief_model(left_, tr.first.joints, tr.first.approach).c()).norm();
+      const std::vector<Vec2d> band = epipolar(tr.first.joints, tr.first.approach, click2, 0.5 * est, 3 * est);
       if (band.empty()) {
         tr.second.failure = "no epipolar band in the right image";
         return tr;
@@ -843,7 +846,9 @@ json run_pointing_experiment(const PointingExperimentRequest& req) {
   rig_camera(scene.rover.rig, left, "--camera");
   rig_camera(scene.rover.rig, right, "--camera");
   rover::Rig belief = belief_rig(scene, req.cal);
-  belief.mechanics = {};  // a rover's kinematic model has no mechanics, even the true rig's
+  // A rover's kinematic model has no mechanics, even the true rig's; a calibrated rig keeps only
+  // the pan backlash its calibration fitted (calib::load_calibration).
+  if (!req.cal) belief.mechanics = {};
   rig_camera(belief, left, "--cal");
   rig_camera(belief, right, "--cal");
   if (!scene.rover.rig.camera(left).model.has_size()) throw InputError("--camera", 0, "", "the left camera has no image size");

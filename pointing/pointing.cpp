@@ -217,4 +217,31 @@ Result solve(const rover::Rig& rig, const std::string& camera, const Vec3d& targ
   return solve(rig.mast, cam.model, aim, target_in_rover, limits, current);
 }
 
+BacklashAwareResult solve_with_backlash(const rover::Rig& rig, const std::string& camera, const Vec3d& target_in_rover,
+                                        const std::optional<Vec2d>& aim_pixel, const rover::PanTiltModel& limits,
+                                        const Joints& current, int current_approach) {
+  if (current_approach != 1 && current_approach != -1) throw std::invalid_argument("the current pan approach must be +1 or -1");
+  const double b = rig.mechanics.pan_backlash;
+  const auto side = [&](const Result& r, int keep) {
+    const int d = rover::move_direction(current.pan, r.best().pan);
+    return d != 0 ? d : keep;
+  };
+  if (b == 0) {
+    BacklashAwareResult out{solve(rig, camera, target_in_rover, aim_pixel, limits, current), current_approach, true};
+    if (out.result.ok()) out.approach = side(out.result, current_approach);
+    return out;
+  }
+  std::optional<BacklashAwareResult> first;
+  for (const int s : {current_approach, -current_approach}) {
+    rover::Rig r = rig;
+    r.mast.pan_offset -= s * b / 2;
+    BacklashAwareResult out{solve(r, camera, target_in_rover, aim_pixel, limits, current), s, false};
+    // Reported joints are the commands: the solve with this side's offset already removed it.
+    out.consistent = out.result.ok() && side(out.result, current_approach) == s;
+    if (out.consistent) return out;
+    if (!first) first = std::move(out);
+  }
+  return *first;
+}
+
 }  // namespace mastsim::pointing

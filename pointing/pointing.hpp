@@ -106,6 +106,25 @@ Result solve(const rover::Rig& rig, const std::string& camera, const Vec3d& targ
              const std::optional<Vec2d>& aim_pixel = std::nullopt, const rover::PanTiltModel& limits = {},
              const Joints& current = {});
 
+// For a rig whose belief carries the pan drive's lost motion b (rig.mechanics.pan_backlash, as
+// `calibrate mast --joints backlash` fits it): after a move of sign s the pan is the commanded
+// pan + pan_offset − s·b/2, so each direction of the move has its own pan offset. Solves for both
+// and keeps the one whose move from `current` has the sign it assumed (a move of zero keeps
+// `current_approach`, ±1). A target ahead of the current pan (in the last move's direction) is
+// reached by going on; one behind it by a reversal that also takes up the lost motion. Within the
+// lost motion ahead, both sides are consistent (going on, or reversing by more than b): the
+// current approach's is kept, the smaller move without a reversal. Only when a side has no
+// solution (the joint limits) can neither be; then the current approach's result is returned,
+// with `consistent` false. Without backlash it is solve() and the move's sign.
+struct BacklashAwareResult {
+  Result result;
+  int approach = 1;        // the sign of the pan move to the chosen joints (its backlash side)
+  bool consistent = true;  // the chosen solution's move has the sign its offset assumed
+};
+BacklashAwareResult solve_with_backlash(const rover::Rig& rig, const std::string& camera, const Vec3d& target_in_rover,
+                                        const std::optional<Vec2d>& aim_pixel, const rover::PanTiltModel& limits,
+                                        const Joints& current, int current_approach);
+
 // The target's image in the masthead camera at the given joints (no value when it has none).
 std::optional<Vec2d> image_at(const rover::MastParams& mast, const camera::CameraModel& masthead_model,
                               const Vec3d& target_in_rover, double pan, double tilt);

@@ -29,8 +29,9 @@ import tempfile
 # Where a null means "no value" in the project's outputs, and only there. A statistic over no
 # sample is null when its object says it counted none (n_scored or n is 0); the share of flagged
 # failures when there was no failure; a truth feature's uv when it is not in the frame (behind the
-# camera or outside the image); an input that was not given (a campaign without --cal or --scene);
-# the stereo time of a method that runs no stereo. A null anywhere else fails.
+# camera or outside the image); an input that was not given (a campaign without --cal or --scene,
+# and so without a hash of it; an approach given --target ID has no --target-xyz); the stereo time
+# of a method that runs no stereo. A null anywhere else fails.
 def _counted_none(obj):
     n = obj.get("n_scored", obj.get("n"))
     return n == 0
@@ -42,6 +43,8 @@ DOCUMENTED_NULLS = {
     "uv": lambda obj: obj.get("in_frame") is False,
     "cal": lambda obj: True,
     "scene": lambda obj: True,
+    "cal_hash": lambda obj: obj.get("cal") is None,
+    "target_xyz": lambda obj: isinstance(obj.get("target"), str),
     "stereo_ms": lambda obj: True,
 }
 

@@ -5,6 +5,8 @@
 
 #include <gtest/gtest.h>
 
+#include <fstream>
+
 #include <filesystem>
 #include <string>
 
@@ -78,6 +80,8 @@ const Defect kBad[] = {
     {"covariance_overflows", [](Files& f) { replace(f, "cameras_covariance.json", "[0.000000, ", "[1e999, "); },
      "cameras_covariance.json", 2, "json", "'1e999' is out of range for a double"},
     {"mast_five_params", [](Files& f) { replace(f, "mast.json", "\"params\": 6", "\"params\": 5"); }, "mast.json", 0, "params", "must be 6 or 4"},
+    {"mast_backlash_absurd", [](Files& f) { replace(f, "mast.json", "\"params\": 6", "\"params\": 6, \"pan_backlash_rad\": 0.5"); }, "mast.json", 0,
+     "pan_backlash_rad", "must be within ±0.1 rad"},
     {"mast_covariance_not_6x6", [](Files& f) { replace(f, "mast.json", matrix(6, 6, 1e-6), matrix(5, 6, 1e-6)); }, "mast.json", 0,
      "covariance", "must be 6x6"},
     {"mast_model_outside", [](Files& f) { replace(f, "mast.json", "\"masthead/navcam_left.cahvor\"", "\"/etc/navcam_left.cahvor\""); },
@@ -100,8 +104,29 @@ TEST_F(CalibrationFolder, LoadsTheValidBase) {
   const auto cams = read_camera_calibration(dir_);
   ASSERT_EQ(cams.size(), 2u);
   EXPECT_EQ(cams[0].cross_covariance.at("navcam_left").rows(), 21);
-  const rover::Rig rig = load_calibration(dir_, rover::default_rig());
+  // The rover's belief has none of the nominal rig's mechanics, and no backlash without one.
+  rover::Rig nominal = rover::default_rig();
+  nominal.mechanics.sag = 3e-4;
+  const rover::Rig rig = load_calibration(dir_, nominal);
   EXPECT_EQ(rig.mast.translation.x(), 0.1);
+  EXPECT_FALSE(rig.mechanics.active());
+}
+
+// A fitted backlash goes into mast.json and comes back as the belief's only mechanics; without one
+// mast.json has no such field (the plain joint model's files keep their bytes).
+TEST_F(CalibrationFolder, TheFittedBacklashRoundTrips) {
+  write(valid_folder());
+  CalibratedMast m = read_mast_calibration(dir_);
+  EXPECT_EQ(mast_calibration_files(m).at("mast.json").find("pan_backlash_rad"), std::string::npos);
+  m.pan_backlash = 2.9e-4;
+  for (const auto& [rel, text] : mast_calibration_files(m)) std::ofstream(dir_ / rel) << text;
+  EXPECT_DOUBLE_EQ(read_mast_calibration(dir_).pan_backlash, 2.9e-4);
+  const rover::Rig rig = load_calibration(dir_, rover::default_rig());
+  EXPECT_DOUBLE_EQ(rig.mechanics.pan_backlash, 2.9e-4);
+  rover::MastMechanics only;
+  only.pan_backlash = 2.9e-4;
+  EXPECT_EQ(rig.mechanics.physical(0.1, 0.2, 1).pan, only.physical(0.1, 0.2, 1).pan);
+  EXPECT_EQ(rig.mechanics.physical(0.1, 0.2, 1).tilt, 0.2);
 }
 
 TEST_F(CalibrationFolder, RefusesEachDefectNamingFileAndField) {

@@ -4,6 +4,8 @@
 // unreachable case reports its reason.
 #include <gtest/gtest.h>
 
+#include <Eigen/Geometry>
+
 #include <cmath>
 #include <cstdio>
 #include <map>
@@ -280,6 +282,62 @@ TEST(Pointing, RigCamerasAndInputErrors) {
   EXPECT_THROW(solve(rig, "hazcam_left", Vec3d(3, 0, 0)), std::invalid_argument);
   EXPECT_THROW(solve(rig, "no_such_camera", Vec3d(3, 0, 0)), std::invalid_argument);
   EXPECT_THROW(solve(rig, "navcam_left", Vec3d(NAN, 0, 0)), std::invalid_argument);
+}
+
+// With the pan's lost motion in the rig (a calibrated backlash), the command lands the target on
+// the aim pixel through the mechanics' own law (rover::Rig::model_in_rover with the move's sign,
+// a path the solver does not use), to kLandingTolPx, on both sides of a reversal. The plain
+// solve, blind to the backlash, misses by half the lost motion: at the Navcam's 0.78 mrad per
+// pixel, 0.3 mrad of lost motion is about 0.2 px, far beyond kLandingTolPx.
+TEST(Pointing, BacklashAwareCommandsLandOnBothSidesOfAReversal) {
+  rover::Rig rig = rover::default_rig();
+  const double b = 0.3e-3;
+  rig.mechanics.pan_backlash = b;
+  const std::string cam = "navcam_left";
+  const Vec2d aim = rig.camera(cam).model.image_centre();
+  const auto lands = [&](const Joints& j, int approach, const Vec3d& target) {
+    return camera::project(rig.model_in_rover(rig.camera(cam), j.pan, j.tilt, approach), target);
+  };
+  const Joints current{0.2, -0.3};
+  for (const int from_approach : {1, -1}) {
+    for (const double y : {-3.0, 3.0}) {  // a target to the right (pan down) and to the left (pan up)
+      const Vec3d target(8.0, y, -1.0);
+      const BacklashAwareResult r = solve_with_backlash(rig, cam, target, aim, {}, current, from_approach);
+      ASSERT_TRUE(r.result.ok()) << r.result.reason;
+      EXPECT_TRUE(r.consistent);
+      const Joints j{r.result.best().pan, r.result.best().tilt};
+      EXPECT_EQ(r.approach, rover::move_direction(current.pan, j.pan));
+      const auto q = lands(j, r.approach, target);
+      ASSERT_TRUE(q);
+      EXPECT_LE((*q - aim).norm(), kLandingTolPx) << from_approach << " " << y;
+      const Result plain = solve(rig, cam, target, aim, {}, current);
+      const auto q0 = lands({plain.best().pan, plain.best().tilt}, r.approach, target);
+      ASSERT_TRUE(q0);
+      EXPECT_GT((*q0 - aim).norm(), 0.1) << "the plain solve should miss by half the lost motion";
+    }
+  }
+  // Targets a tenth of the lost motion either way of where the last (positive) move left the aim
+  // ray. Ahead: going on by 0.1 b (reversing by 0.9 b would do too; no reversal is kept). Behind:
+  // a reversal by 1.1 b, the lost motion taken up first.
+  const int keep = 1;
+  const auto ray = camera::unproject(rig.model_in_rover(rig.camera(cam), current.pan, current.tilt, keep), aim);
+  ASSERT_TRUE(ray);
+  const Vec3d here = ray->origin + 6.0 * ray->direction;
+  const Vec3d axis_origin = rig.mast.rover_from_mast().translation;
+  const Vec3d axis = rig.mast.rover_from_mast().rotation * Vec3d::UnitZ();
+  for (const double k : {0.1, -0.1}) {
+    const Vec3d target = axis_origin + Eigen::AngleAxisd(k * b, axis) * (here - axis_origin);
+    const BacklashAwareResult r = solve_with_backlash(rig, cam, target, aim, {}, current, keep);
+    ASSERT_TRUE(r.result.ok());
+    EXPECT_TRUE(r.consistent);
+    const double move = r.result.best().pan - current.pan;
+    EXPECT_NEAR(move, k > 0 ? k * b : k * b - b, 1e-9) << k;
+    EXPECT_EQ(r.approach, k > 0 ? 1 : -1);
+    const auto q = lands({r.result.best().pan, r.result.best().tilt}, r.approach, target);
+    ASSERT_TRUE(q);
+    EXPECT_LE((*q - aim).norm(), kLandingTolPx) << k;
+  }
+  EXPECT_THROW(solve_with_backlash(rig, cam, here, aim, {}, current, 0), std::invalid_argument);
 }
 
 // Each unreachable case reports its reason, with no chosen solution.
