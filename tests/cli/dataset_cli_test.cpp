@@ -147,7 +147,7 @@ TEST_F(DatasetCli, BadInputsChangeNothing) {
   EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.err.find("items[0].boards[1].name: name 'b' is also items[0].boards[0]'s"), std::string::npos) << r.err;
   // A prism survey that is not a plain name.
-  write_text(dir_ / "plan5.json", R"({"mastsim_plan": 1, "items": [{"id": "a", "cameras": ["navcam_left"], "survey": "../s"}]})");
+  write_text(dir_ / "plan5.json", R"({"mastsim_plan": 1, "items": [{"id": "a", "cameras": ["navcam_left"], "survey": "s/t"}]})");
   r = run({"dataset", "--plan", (dir_ / "plan5.json").string(), "--out", out.string()});
   EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.err.find("items[0].survey: must be a non-empty name"), std::string::npos) << r.err;

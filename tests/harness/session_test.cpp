@@ -50,7 +50,7 @@ TEST(Session, ItemSurveysAreNamedAndChecked) {
   const scenes::Plan p = plan(R"("navcam")");
   EXPECT_EQ(p.items[0].survey, "");
   EXPECT_EQ(p.items[1].survey, "navcam");
-  for (const std::string bad : {R"("")", R"("../x")", "3"}) {
+  for (const std::string bad : {R"("")", R"("a b")", "3"}) {
     try {
       plan(bad);
       FAIL() << "accepted survey " << bad;
