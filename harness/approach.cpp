@@ -419,8 +419,10 @@ class Simulation {
   CameraModel true_model(const std::string& cam) const {
     return scene_now_.camera_in_site(cam, joints_.pan, joints_.tilt, approach_sign_);
   }
+  // The rover knows the sign of its last pan move: with a calibrated backlash its belief takes
+  // that side of the lost motion (without one the sign changes nothing).
   CameraModel belief_model(const std::string& cam) const {
-    return belief_.model_in_rover(belief_.camera(cam), joints_.pan, joints_.tilt);
+    return belief_.model_in_rover(belief_.camera(cam), joints_.pan, joints_.tilt, approach_sign_);
   }
   static Vec2d centre(const CameraModel& m) { return {(m.width - 1) / 2.0, (m.height - 1) / 2.0}; }
 
@@ -437,7 +439,8 @@ class Simulation {
   }
   std::string point_mast_soft(const std::string& cam, const Vec3d& target_rover) {
     if (belief_.camera(cam).mount != rover::Mount::masthead) return "";
-    const pointing::Result r = pointing::solve(belief_, cam, target_rover, std::nullopt, base_.rover.joints, joints_);
+    const pointing::Result r =
+        pointing::solve_with_backlash(belief_, cam, target_rover, std::nullopt, base_.rover.joints, joints_, approach_sign_).result;
     if (!r.ok()) return r.reason;
     set_joints({r.best().pan, r.best().tilt});
     return "";
