@@ -168,6 +168,29 @@ set_target_properties(mastsim PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINA
 
 include(cmake/package.cmake)
 
+# The `mastsim` Python module (python/, docs/python.md) for Debian's python3 (numpy and mrcal are
+# its packages), into <build>/python. On by default when pybind11 and the Python headers are found.
+if(NOT DEFINED Python3_EXECUTABLE AND EXISTS /usr/bin/python3)
+  set(Python3_EXECUTABLE /usr/bin/python3)
+endif()
+find_package(Python3 COMPONENTS Interpreter Development.Module)
+if(Python3_FOUND)
+  find_package(pybind11 CONFIG)
+endif()
+if(Python3_FOUND AND pybind11_FOUND)
+  set(_python_default ON)
+else()
+  set(_python_default OFF)
+endif()
+option(MASTSIM_BUILD_PYTHON "Build the mastsim Python module (pybind11)" ${_python_default})
+if(MASTSIM_BUILD_PYTHON)
+  if(NOT (Python3_FOUND AND pybind11_FOUND))
+    message(FATAL_ERROR "MASTSIM_BUILD_PYTHON needs Python 3 development files and pybind11 "
+                        "(Debian: python3-dev pybind11-dev; scripts/install-deps.sh)")
+  endif()
+  add_subdirectory(python)
+endif()
+
 if(MASTSIM_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
