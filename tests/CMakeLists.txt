@@ -65,6 +65,16 @@ add_test(NAME mrcal_crosscheck
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/camera/mrcal_crosscheck.py
           --mastsim $<TARGET_FILE:mastsim>)
 
+# The Python module (python/, docs/python.md) from Debian's python3 with pytest: its vectorised
+# projection against the CLI's scalar path, round trips, Jacobians, model files through mrcal's
+# reader, errors (tests/python/).
+if(TARGET mastsim_python)
+  add_test(NAME python
+    COMMAND /usr/bin/python3 -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python)
+  set_tests_properties(python PROPERTIES TIMEOUT 300
+    ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;MASTSIM_EXE=${PROJECT_BINARY_DIR}/mastsim;PYTHONDONTWRITEBYTECODE=1")
+endif()
+
 # The demo's one-page report (scripts/demo_report.py) made from small real outputs and opened in
 # headless Chromium: its tables and embedded PNGs in the rendered DOM, no console errors; its
 # self-test shows the checks catching a deliberate console error and an undecodable image.
