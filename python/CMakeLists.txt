@@ -8,5 +8,5 @@ pybind11_add_module(mastsim_python NO_EXTRAS ${python_sources})
 set_target_properties(mastsim_python PROPERTIES
   OUTPUT_NAME mastsim
   LIBRARY_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/python)
-target_link_libraries(mastsim_python PRIVATE mastsim_camera TBB::tbb)
+target_link_libraries(mastsim_python PRIVATE mastsim_harness mastsim_testing TBB::tbb)
 target_compile_options(mastsim_python PRIVATE ${MASTSIM_WARNINGS})

@@ -22,5 +22,6 @@ py::ssize_t rows_of(const DoubleArray& a, py::ssize_t last, const char* what);
 std::vector<py::ssize_t> leading_shape(const DoubleArray& a, std::initializer_list<py::ssize_t> tail);
 
 void bind_camera(py::module_& m);
+void bind_scene(py::module_& m);
 
 }  // namespace mastsim::python

@@ -7,7 +7,8 @@
 
 PYBIND11_MODULE(mastsim, m) {
   namespace py = pybind11;
-  m.doc() = "mastsim: JPL camera models (CAHV, CAHVOR, CAHVORE) over numpy arrays. See docs/python.md.";
+  m.doc() = "mastsim: JPL camera models (CAHV, CAHVOR, CAHVORE) over numpy arrays, the rig and rendered views. "
+            "See docs/python.md.";
   m.attr("__version__") = mastsim::kVersion;
 
   // mastsim::InputError -> mastsim.InputError, a ValueError whose str() is the one-line message
@@ -34,4 +35,5 @@ PYBIND11_MODULE(mastsim, m) {
   // RuntimeError, by pybind11's own translation, with the same message.
 
   mastsim::python::bind_camera(m);
+  mastsim::python::bind_scene(m);
 }

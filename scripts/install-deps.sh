@@ -23,7 +23,7 @@ BUILD_PACKAGES=(
   libcli11-dev
   libbenchmark-dev
   python3 python3-numpy python3-mrcal mrcal
-  python3-dev pybind11-dev python3-pytest   # the mastsim Python module and its tests (python/, tests/python/)
+  python3-dev pybind11-dev python3-pytest python3-opencv   # the mastsim Python module, its tests and examples (python/, tests/python/)
   chromium
   slurm-wlm munge
   clang-14 libfuzzer-14-dev   # make fuzz (libFuzzer targets, docs/fuzzing.md)
