@@ -13,6 +13,7 @@
 #include "camera/move.hpp"
 #include "core/error.hpp"
 #include "harness/rig_tools.hpp"
+#include "pointing/pointing.hpp"
 #include "python/bindings.hpp"
 #include "testing/view.hpp"
 
@@ -150,6 +151,86 @@ py::dict render_view(const Scene& s, const std::string& camera, double pan, doub
   return out;
 }
 
+// Scene.point: the closed-form pointing solve (pointing/pointing.hpp) for each target, with the
+// scene's true rig and joint limits, as `mastsim point solve` (whose InputErrors it shares, with
+// the argument names for the flags).
+py::dict point(const Scene& s, const std::string& camera, const DoubleArray& targets,
+               const std::optional<std::pair<double, double>>& aim_pixel, const std::pair<double, double>& current) {
+  const scenes::Scene& scene = s.renderer->scene();
+  const rover::Rig& rig = scene.rover.rig;
+  const rover::RigCamera* cam = nullptr;
+  try {
+    cam = &rig.camera(camera);
+  } catch (const std::invalid_argument& e) {
+    throw InputError("camera", 0, "", e.what());
+  }
+  if (cam->mount != rover::Mount::masthead) {
+    throw InputError("camera", 0, "", "camera '" + camera + "' is on the body, not the masthead: the mast cannot point it");
+  }
+  if (!std::isfinite(current.first) || !std::isfinite(current.second)) {
+    throw InputError("current", 0, "", "not finite joint angles");
+  }
+  const CameraModel& m = cam->model;
+  camera::Vec2d aim;
+  if (aim_pixel) {
+    aim = {aim_pixel->first, aim_pixel->second};
+    if (!aim.allFinite()) throw InputError("aim_pixel", 0, "", "not a finite pixel");
+    if (m.has_size() && (aim.x() < -0.5 || aim.y() < -0.5 || aim.x() > m.width - 0.5 || aim.y() > m.height - 0.5)) {
+      throw InputError("aim_pixel", 0, "", "outside the " + std::to_string(m.width) + "x" + std::to_string(m.height) + " image");
+    }
+  } else {
+    if (!m.has_size()) throw InputError("aim_pixel", 0, "", "the camera model has no image size: give aim_pixel");
+    aim = m.image_centre();
+  }
+  const py::ssize_t n = rows_of(targets, 3, "targets");
+  const std::vector<py::ssize_t> shape = leading_shape(targets, {});
+  py::array_t<double> pan(shape), tilt(shape), range(shape), residual(shape);
+  py::array_t<bool> ok(shape);
+  std::vector<std::string> failures(static_cast<size_t>(n)), reasons(static_cast<size_t>(n));
+  {
+    const double* t = targets.data();
+    double *pp = pan.mutable_data(), *tp = tilt.mutable_data(), *rp = range.mutable_data(), *ep = residual.mutable_data();
+    bool* op = ok.mutable_data();
+    const pointing::Joints from{current.first, current.second};
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    py::gil_scoped_release release;
+    for (py::ssize_t i = 0; i < n; ++i) {
+      const geometry::Vec3d target(t[3 * i], t[3 * i + 1], t[3 * i + 2]);
+      const auto k = static_cast<size_t>(i);
+      if (!target.allFinite()) {
+        op[i] = false;
+        pp[i] = tp[i] = rp[i] = ep[i] = nan;
+        failures[k] = "not_finite";
+        reasons[k] = "the target is not a finite point";
+        continue;
+      }
+      const pointing::Result r = pointing::solve(rig.mast, m, aim, target, scene.rover.joints, from);
+      op[i] = r.ok();
+      failures[k] = pointing::failure_name(r.failure);
+      reasons[k] = r.reason;
+      if (r.ok()) {
+        const pointing::Solution& b = r.best();
+        pp[i] = b.pan;
+        tp[i] = b.tilt;
+        rp[i] = b.range_m;
+        ep[i] = b.residual_px;
+      } else {
+        pp[i] = tp[i] = rp[i] = ep[i] = nan;
+      }
+    }
+  }
+  py::dict out;
+  out["pan"] = pan;
+  out["tilt"] = tilt;
+  out["range_m"] = range;
+  out["residual_px"] = residual;
+  out["ok"] = ok;
+  out["failure"] = failures;
+  out["reason"] = reasons;
+  out["aim_pixel"] = aim;
+  return out;
+}
+
 }  // namespace
 
 void bind_scene(py::module_& mod) {
@@ -188,6 +269,14 @@ A camera's true model at mast joint angles pan and tilt (radians; as `mastsim ri
 site frame (default; the model `mastsim render` renders through), the rover frame, or the masthead
 frame (mast cameras only; pan and tilt ignored). site_from_rover=(rotation, translation) puts the
 rover at another pose instead of the scene's: rotation a quaternion (w, x, y, z) or 3x3 matrix.)doc");
+  cls.def("point", &point, py::arg("camera"), py::arg("targets"), py::arg("aim_pixel") = py::none(),
+          py::arg("current") = std::pair<double, double>{0.0, 0.0}, R"doc(
+The mast pan and tilt that put each target (rover frame, metres; (N, 3) or (3,)) exactly on a mast
+camera's aim pixel (default: the image centre), as `mastsim point solve`: closed form, the solution
+in front of the camera, within the joint limits and nearest the current joints (pan, tilt). Returns
+a dict of arrays over the targets: pan, tilt (radians; NaN where unreachable), range_m,
+residual_px, ok; lists failure (a word: none, too_close, out_of_limits, ...) and reason (the
+sentence the CLI prints after "cannot be reached: "); and aim_pixel. The GIL is released.)doc");
   cls.def("render", &render_view, py::arg("camera") = "navcam_left", py::arg("pan") = 0.0,
           py::arg("tilt") = 0.0, py::arg("window") = py::none(), py::arg("spp") = 4, py::arg("seed") = 1,
           py::arg("item") = 0, py::arg("noise") = true, R"doc(

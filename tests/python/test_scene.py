@@ -187,3 +187,33 @@ def test_render_detect_example():
     rms = float(re.search(r'RMS ([0-9.]+) px', r.stdout).group(1))
     mx, my = map(float, re.search(r'mean residual \(x, y\): \(([-+0-9.]+), ([-+0-9.]+)\)', r.stdout).groups())
     assert rms < 0.25 and abs(mx) < 0.1 and abs(my) < 0.1, r.stdout
+
+
+TARGETS = [[10.0, -2.0, 0.0], [6.0, 1.0, 0.1], [3.0, 2.5, 1.2], [0.0, 0.0, -5.0]]
+
+
+@pytest.mark.parametrize('camera,aim', [('navcam_left', None), ('pancam_right', (400.0, 300.0))])
+def test_point_matches_cli(mastsim_exe, scene, camera, aim):
+    r = scene.point(camera, np.array(TARGETS), aim_pixel=aim, current=(0.1, -0.2))
+    assert r['pan'].shape == (len(TARGETS),)
+    for i, target in enumerate(TARGETS):
+        args = ['point', 'solve', '--camera', camera, '--target'] + [repr(x) for x in target] + ['--from', '0.1', '-0.2']
+        if aim:
+            args += ['--aim'] + [repr(x) for x in aim]
+        status, out, err = cli(mastsim_exe, args)
+        if status != 0:
+            # Unreachable: the CLI's one-line message carries the same reason.
+            assert not r['ok'][i] and np.isnan(r['pan'][i])
+            assert err == 'mastsim: --target: cannot be reached: ' + r['reason'][i] + '\n'
+            continue
+        ref = json.loads(out)
+        assert r['ok'][i] and r['failure'][i] == 'none'
+        # The same closed-form solve in double precision, printed in shortest round-trip digits.
+        assert (r['pan'][i], r['tilt'][i], r['range_m'][i]) == (ref['pan_rad'], ref['tilt_rad'], ref['range_m'])
+        # And it is a pointing: at those joints the target lands on the aim pixel of the camera's
+        # true rover-frame model (the pointing solve's own bound, 1e-3 px; observed ~1e-12 px).
+        at = scene.model(camera, r['pan'][i], r['tilt'][i], frame='rover')
+        np.testing.assert_allclose(at.project(np.array(target)), r['aim_pixel'], rtol=0, atol=1e-3)
+    assert r['ok'].sum() >= 2 and (~r['ok']).sum() >= 1
+    with pytest.raises(mastsim.InputError, match="camera: camera 'hazcam_left' is on the body"):
+        scene.point('hazcam_left', TARGETS[0])
