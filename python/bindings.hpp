@@ -24,5 +24,6 @@ std::vector<py::ssize_t> leading_shape(const DoubleArray& a, std::initializer_li
 void bind_camera(py::module_& m);
 void bind_scene(py::module_& m);
 void bind_handoff(py::module_& m);
+void bind_dataset(py::module_& m);
 
 }  // namespace mastsim::python
