@@ -29,7 +29,9 @@ case $mode in
 esac
 
 bash scripts/install-deps.sh
-cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release -DMASTSIM_BUILD_BENCH=OFF \
+# No Python module (python/): an instrumented extension cannot be loaded into the uninstrumented
+# /usr/bin/python3 (the sanitizer's runtime must come first), so its test could only fail here.
+cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release -DMASTSIM_BUILD_BENCH=OFF -DMASTSIM_BUILD_PYTHON=OFF \
   -DCMAKE_CXX_FLAGS="$flags" -DCMAKE_EXE_LINKER_FLAGS="$flags" -DCMAKE_SHARED_LINKER_FLAGS="$flags" \
   -DCMAKE_MODULE_LINKER_FLAGS="$flags" > "$build.configure.log" 2>&1 || { cat "$build.configure.log"; exit 1; }
 rm -f "$build.configure.log"
