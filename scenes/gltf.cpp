@@ -483,6 +483,27 @@ bool checked_image_loader(tinygltf::Image* image, const int index, std::string* 
       return false;
     }
   }
+  // A PNG whose first IDAT chunk is empty makes stb_image 2.27 (through tinygltf) copy zero bytes
+  // into a null buffer, undefined behaviour that UBSan reports (found by the gltf fuzzer). The
+  // chunks are walked first and such a file refused; truncated chunks are left to stb_image,
+  // which checks its bounds.
+  static const unsigned char kPng[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
+  if (size >= 8 && std::equal(kPng, kPng + 8, bytes)) {
+    for (long pos = 8; pos + 8 <= size;) {
+      const unsigned long len = (static_cast<unsigned long>(bytes[pos]) << 24) | (static_cast<unsigned long>(bytes[pos + 1]) << 16) |
+                                (static_cast<unsigned long>(bytes[pos + 2]) << 8) | bytes[pos + 3];
+      const std::string type(reinterpret_cast<const char*>(bytes + pos + 4), 4);
+      if (type == "IDAT") {
+        if (len == 0) {
+          if (err) *err += idx("images", static_cast<size_t>(index)) + ": its PNG's first IDAT chunk is empty\n";
+          return false;
+        }
+        break;  // the image data begins: stb_image reads the rest
+      }
+      if (type == "IEND") break;
+      pos += 12 + static_cast<long>(len);
+    }
+  }
   tinygltf::LoadImageDataOption option;
   option.preserve_channels = true;
   return tinygltf::LoadImageData(image, index, err, warn, width, height, bytes, size, &option);

@@ -397,5 +397,14 @@ TEST(GltfBad, MissingExternalBuffer) {
   EXPECT_EQ(error_field(dir / "ext.gltf"), "");
 }
 
+// The gltf fuzzer's finding: a .glb whose PNG begins its data with an empty IDAT chunk, on which
+// stb_image copies zero bytes into a null buffer (undefined behaviour, reported by UBSan only).
+// It is refused before stb_image sees it, naming the image; the old path refused it too, but as
+// "Unknown image format", after the undefined copy.
+TEST(GltfBad, PngWithAnEmptyFirstIdatIsRefusedBeforeDecoding) {
+  const std::filesystem::path glb = MASTSIM_SOURCE_DIR "/tests/data/fuzz-regressions/gltf/png_first_idat_chunk_empty.glb";
+  error_field(glb, "images[0]: its PNG's first IDAT chunk is empty");
+}
+
 }  // namespace
 }  // namespace mastsim::scenes
