@@ -427,7 +427,7 @@ class Simulation {
   static Vec2d centre(const CameraModel& m) { return {(m.width - 1) / 2.0, (m.height - 1) / 2.0}; }
 
   void set_joints(const pointing::Joints& j) {
-    if (j.pan != joints_.pan) approach_sign_ = j.pan > joints_.pan ? 1 : -1;
+    approach_sign_ = rover::approach_after(approach_sign_, joints_.pan, j.pan);
     joints_ = j;
   }
 

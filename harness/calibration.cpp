@@ -587,7 +587,7 @@ json calibrate_mast(const CalibrateMastRequest& req) {
     int approach = 1;
     double last = 0;
     for (size_t i = 0; i < ds.items.size(); ++i) {
-      if (const int d = rover::move_direction(last, ds.items[i].pan); d != 0) approach = d;
+      approach = rover::approach_after(approach, last, ds.items[i].pan);
       last = ds.items[i].pan;
       approach_state[i] = approach > 0 ? 0 : 1;
     }

@@ -89,9 +89,12 @@ std::string item_problem(const fs::path& dir, const std::string& id, const std::
   return "";
 }
 
-// The stream of a prism survey's centring offsets: the plan's one survey, or an item's own.
-std::string centring_stream(const std::string& plan_name, const std::string& survey) {
-  return "rocky8/prism-centring/" + plan_name + (survey.empty() ? "" : "/" + survey);
+// Prism `pi`'s centring offset (site frame) in a prism survey: the plan's one survey, or an
+// item's own. The same in every item of the survey; truth/errors.json records it.
+geometry::Vec3d prism_centring(uint64_t seed, const std::string& plan_name, const std::string& survey, uint64_t pi,
+                               double sigma_m) {
+  const CounterRng c(stream_key(seed, 0, "rocky8/prism-centring/" + plan_name + (survey.empty() ? "" : "/" + survey)));
+  return sigma_m * geometry::Vec3d(c.normal(pi, 0), c.normal(pi, 1), c.normal(pi, 2));
 }
 
 // Files that do not depend on the items (every shard writes the same bytes).
@@ -154,11 +157,9 @@ void write_static_files(const fs::path& dir, const scenes::Scene& scene, const j
     const rover::MastMechanics& m = profile.mechanics;
     // The prisms' centring offsets of a survey (site frame), in the prisms' order.
     const auto centring_offsets = [&](const std::string& survey) {
-      const CounterRng centring(stream_key(ident["seed"].get<uint64_t>(), 0, centring_stream(plan.name, survey)));
       json offsets = json::array();
       for (uint64_t pi = 0; pi < rig.prisms_in_rover.size(); ++pi)
-        offsets.push_back(vec_json(geometry::Vec3d(
-            profile.prism_centring_m * geometry::Vec3d(centring.normal(pi, 0), centring.normal(pi, 1), centring.normal(pi, 2)))));
+        offsets.push_back(vec_json(prism_centring(ident["seed"].get<uint64_t>(), plan.name, survey, pi, profile.prism_centring_m)));
       return offsets;
     };
     json survey = {{"prism_centring_sigma_m", profile.prism_centring_m}, {"prism_centring_offsets_site_m", centring_offsets("")},
@@ -210,7 +211,7 @@ int pan_approach(const scenes::Plan& plan, size_t index, const std::string& came
   int approach = 1;
   double last = 0;
   const auto move_to = [&](double pan) {
-    if (const int d = rover::move_direction(last, pan); d != 0) approach = d;
+    approach = rover::approach_after(approach, last, pan);
     last = pan;
   };
   for (size_t i = 0; i <= index && i < plan.items.size(); ++i) {
@@ -312,7 +313,6 @@ int write_item(const fs::path& dir, const scenes::Scene& scene, const scenes::Pl
   uint64_t counter = 0;
   // The error profile's target centring: a prism's offset is the session's (this dataset's plan),
   // the same in every item; a tape's aim is new at every shot.
-  const CounterRng centring(stream_key(seed, 0, centring_stream(plan.name, item.survey)));
   const CounterRng aiming(stream_key(seed, index, "rocky8/tape-aim"));
   uint64_t prism_index = 0;
   for (const auto& f : features) {
@@ -323,7 +323,7 @@ int write_item(const fs::path& dir, const scenes::Scene& scene, const scenes::Pl
     if (!facing || render::occluded(world, eye, f.xyz, render::sight_margin(f))) continue;
     geometry::Vec3d target = f.xyz;
     if (f.kind == "prism" && profile.prism_centring_m > 0)
-      target += profile.prism_centring_m * geometry::Vec3d(centring.normal(pi, 0), centring.normal(pi, 1), centring.normal(pi, 2));
+      target += prism_centring(seed, plan.name, item.survey, pi, profile.prism_centring_m);
     if (f.kind == "tape" && profile.tape_aim_m > 0)
       target += profile.tape_aim_m * geometry::Vec3d(aiming.normal(counter, 0), aiming.normal(counter, 1), aiming.normal(counter, 2));
     shots.push_back({{"target", f.id}, {"kind", f.kind}, {"xyz_m", vec_json(station.measure(target, ts, counter))}});

@@ -4,7 +4,6 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <fstream>
 #include <limits>
 #include <map>
 
@@ -16,6 +15,7 @@
 #include "harness/plot.hpp"
 #include "harness/pointing_experiment.hpp"
 #include "harness/render_job.hpp"
+#include "io/json.hpp"
 #include "rover/error_profile.hpp"
 
 namespace mastsim::harness {
@@ -46,12 +46,6 @@ const std::vector<Figure>& figures() {
       {"handoff_nh_bias_px", "Navcam to Hazcam handoff, geometric: |bias|", 2.0, 1.0, 3.0},
   };
   return f;
-}
-
-json read_json(const fs::path& p) {
-  std::ifstream in(p);
-  if (!in) throw std::runtime_error("cannot read " + p.string());
-  return json::parse(in);
 }
 
 double max_rms(const json& report) {
@@ -161,12 +155,12 @@ json run_profile(const ErrorBudgetRequest& req, const std::string& profile, cons
     h.out = out;
     run_handoff_experiment(h);
   }
-  const auto pn = handoff_figures(read_json(dir / "handoff-pn" / "report.json"));
-  const auto nh = handoff_figures(read_json(dir / "handoff-nh" / "report.json"));
-  const json pointing = read_json(dir / "pointing" / "report.json");
+  const auto pn = handoff_figures(io::read_json_file(dir / "handoff-pn" / "report.json"));
+  const auto nh = handoff_figures(io::read_json_file(dir / "handoff-nh" / "report.json"));
+  const json pointing = io::read_json_file(dir / "pointing" / "report.json");
   return json{{"profile", profile},
-              {"table5_six_rms_px", max_rms(read_json(cal / "mast_report.json"))},
-              {"table5_four_rms_px", max_rms(read_json(cal4 / "mast_report.json"))},
+              {"table5_six_rms_px", max_rms(io::read_json_file(cal / "mast_report.json"))},
+              {"table5_four_rms_px", max_rms(io::read_json_file(cal4 / "mast_report.json"))},
               {"table6_first_clicked_rms_px", max_pointing(pointing, "clicked")},
               {"table6_first_exact_rms_px", max_pointing(pointing, "")},
               {"handoff_pn_max_px", pn.first},
@@ -201,16 +195,11 @@ std::string error_budget_folder(const std::string& profile) {
 
 json run_error_budget(const ErrorBudgetRequest& req) {
   if (req.out.empty()) throw InputError("--out", 0, "", "no output folder");
-  const auto& known = rover::rocky8_sources();
-  std::vector<std::string> sources = req.sources.empty() ? known : req.sources;
-  for (size_t i = 0; i < sources.size(); ++i) {
-    if (std::find(known.begin(), known.end(), sources[i]) == known.end()) {
-      std::string names;
-      for (const std::string& k : known) names += (names.empty() ? "" : ", ") + k;
-      throw InputError("--sources", 0, "", "'" + sources[i] + "' is not a rocky8 source (" + names + ")");
-    }
-    if (std::find(sources.begin(), sources.begin() + static_cast<long>(i), sources[i]) != sources.begin() + static_cast<long>(i))
-      throw InputError("--sources", 0, "", "'" + sources[i] + "' is named twice");
+  const std::vector<std::string> sources = req.sources.empty() ? rover::rocky8_sources() : req.sources;
+  try {
+    rover::check_rocky8_sources(sources);
+  } catch (const std::invalid_argument& e) {
+    throw InputError("--sources", 0, "", e.what());
   }
   if (fs::exists(req.out) && !fs::is_directory(req.out)) throw InputError("--out", 0, "", req.out.string() + " is not a folder");
   // A bad scene is refused before any profile's folder exists.
@@ -229,7 +218,7 @@ json run_error_budget(const ErrorBudgetRequest& req) {
       write_file_atomic(done, f.dump(1) + "\n");
       say(req, profiles[i] + ": done in " + fmt3(f["seconds"].get<double>()) + " s");
     }
-    if (fs::exists(done)) got[profiles[i]] = read_json(done);
+    if (fs::exists(done)) got[profiles[i]] = io::read_json_file(done);
     else missing.push_back(profiles[i]);
   }
   if (!missing.empty()) return json{{"complete", false}, {"missing", missing}};

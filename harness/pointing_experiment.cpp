@@ -624,8 +624,7 @@ class Experiment {
       return;
     }
     st.joints = {r.best().pan, r.best().tilt};
-    const int d = rover::move_direction(from.pan, st.joints.pan);
-    st.approach = d != 0 ? d : from_approach;
+    st.approach = rover::approach_after(from_approach, from.pan, st.joints.pan);
     GreyWindow w = measure(st, tr, ri, stage);
     if (view) *view = std::move(w);
   }

@@ -222,13 +222,10 @@ BacklashAwareResult solve_with_backlash(const rover::Rig& rig, const std::string
                                         const Joints& current, int current_approach) {
   if (current_approach != 1 && current_approach != -1) throw std::invalid_argument("the current pan approach must be +1 or -1");
   const double b = rig.mechanics.pan_backlash;
-  const auto side = [&](const Result& r, int keep) {
-    const int d = rover::move_direction(current.pan, r.best().pan);
-    return d != 0 ? d : keep;
-  };
+  const auto side = [&](const Result& r) { return rover::approach_after(current_approach, current.pan, r.best().pan); };
   if (b == 0) {
     BacklashAwareResult out{solve(rig, camera, target_in_rover, aim_pixel, limits, current), current_approach, true};
-    if (out.result.ok()) out.approach = side(out.result, current_approach);
+    if (out.result.ok()) out.approach = side(out.result);
     return out;
   }
   std::optional<BacklashAwareResult> first;
@@ -237,7 +234,7 @@ BacklashAwareResult solve_with_backlash(const rover::Rig& rig, const std::string
     r.mast.pan_offset -= s * b / 2;
     BacklashAwareResult out{solve(r, camera, target_in_rover, aim_pixel, limits, current), s, false};
     // Reported joints are the commands: the solve with this side's offset already removed it.
-    out.consistent = out.result.ok() && side(out.result, current_approach) == s;
+    out.consistent = out.result.ok() && side(out.result) == s;
     if (out.consistent) return out;
     if (!first) first = std::move(out);
   }

@@ -19,6 +19,19 @@ const std::vector<std::string>& rocky8_sources() {
   return names;
 }
 
+void check_rocky8_sources(const std::vector<std::string>& names) {
+  const auto& all = rocky8_sources();
+  for (size_t i = 0; i < names.size(); ++i) {
+    if (std::find(all.begin(), all.end(), names[i]) == all.end()) {
+      std::string known;
+      for (const std::string& a : all) known += (known.empty() ? "" : ", ") + a;
+      throw std::invalid_argument("'" + names[i] + "' is not a rocky8 source (" + known + ")");
+    }
+    if (std::find(names.begin(), names.begin() + static_cast<long>(i), names[i]) != names.begin() + static_cast<long>(i))
+      throw std::invalid_argument("'" + names[i] + "' is named twice");
+  }
+}
+
 namespace {
 
 ErrorProfile make_rocky8(uint64_t seed);
@@ -52,21 +65,16 @@ ErrorProfile make_error_profile(const std::string& name, uint64_t seed) {
     throw std::invalid_argument("'" + name + "' is not off, default, rocky8, rocky8:only=SOURCES or rocky8:without=SOURCES");
   const std::string list = name.substr(is_only ? only.size() : without.size());
   std::vector<std::string> chosen;
-  size_t at = 0;
-  while (true) {
+  for (size_t at = 0;;) {
     const size_t comma = list.find(',', at);
-    const std::string s = list.substr(at, comma == std::string::npos ? std::string::npos : comma - at);
-    const auto& all = rocky8_sources();
-    if (std::find(all.begin(), all.end(), s) == all.end()) {
-      std::string names;
-      for (const std::string& a : all) names += (names.empty() ? "" : ", ") + a;
-      throw std::invalid_argument("'" + name + "': '" + s + "' is not a rocky8 source (" + names + ")");
-    }
-    if (std::find(chosen.begin(), chosen.end(), s) != chosen.end())
-      throw std::invalid_argument("'" + name + "': '" + s + "' is named twice");
-    chosen.push_back(s);
+    chosen.push_back(list.substr(at, comma == std::string::npos ? std::string::npos : comma - at));
     if (comma == std::string::npos) break;
     at = comma + 1;
+  }
+  try {
+    check_rocky8_sources(chosen);
+  } catch (const std::invalid_argument& e) {
+    throw std::invalid_argument("'" + name + "': " + e.what());
   }
   p = make_rocky8(seed);
   p.name = name;

@@ -48,6 +48,9 @@ const std::vector<std::string>& error_profile_names();
 // (the pan's lost motion and the tilt's preload), sag, wobble, centring (prisms and tapes),
 // mount-shift and aim.
 const std::vector<std::string>& rocky8_sources();
+// std::invalid_argument ("'x' is not a rocky8 source (…)", "'x' is named twice") unless every
+// name is one of rocky8_sources(), each once.
+void check_rocky8_sources(const std::vector<std::string>& names);
 
 // The profile `name` for `seed`; std::invalid_argument naming the profiles for another name.
 // An error budget runs rocky8 with some of its sources: `rocky8:only=a,b` keeps only those

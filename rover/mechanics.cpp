@@ -37,6 +37,6 @@ Mat3d MastMechanics::mast_from_masthead(double pan, double tilt, int pan_approac
   return w_pan * geometry::rot_z(a.pan + pan_offset) * w_tilt * geometry::rot_y(a.tilt + tilt_offset);
 }
 
-int move_direction(double from, double to) { return to > from ? 1 : to < from ? -1 : 0; }
+int approach_after(int approach, double from, double to) { return to > from ? 1 : to < from ? -1 : approach; }
 
 }  // namespace mastsim::rover

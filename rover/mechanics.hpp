@@ -53,7 +53,8 @@ struct MastMechanics {
   geometry::Mat3d mast_from_masthead(double pan, double tilt, int pan_approach, double pan_offset, double tilt_offset) const;
 };
 
-// The sign of a move from `from` to `to` (0 when equal: the caller keeps the previous one).
-int move_direction(double from, double to);
+// The pan approach (the sign of the last pan move, which side of the backlash the drive rests on)
+// after a move from `from` to `to`: +1 or -1 by the move's sign, `approach` for no move.
+int approach_after(int approach, double from, double to);
 
 }  // namespace mastsim::rover

@@ -306,7 +306,7 @@ TEST(Pointing, BacklashAwareCommandsLandOnBothSidesOfAReversal) {
       ASSERT_TRUE(r.result.ok()) << r.result.reason;
       EXPECT_TRUE(r.consistent);
       const Joints j{r.result.best().pan, r.result.best().tilt};
-      EXPECT_EQ(r.approach, rover::move_direction(current.pan, j.pan));
+      EXPECT_EQ(r.approach, j.pan > current.pan ? 1 : -1);
       const auto q = lands(j, r.approach, target);
       ASSERT_TRUE(q);
       EXPECT_LE((*q - aim).norm(), kLandingTolPx) << from_approach << " " << y;

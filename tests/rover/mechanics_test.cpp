@@ -58,9 +58,10 @@ TEST(Mechanics, BacklashMovesThePanByItsSizeOnAReversal) {
     EXPECT_NEAR(d.angle(), m.pan_backlash, 1e-12);
     EXPECT_NEAR(std::abs(d.axis().z()), 1.0, 1e-9);
   }
-  EXPECT_EQ(move_direction(0.1, 0.2), 1);
-  EXPECT_EQ(move_direction(0.2, 0.1), -1);
-  EXPECT_EQ(move_direction(0.2, 0.2), 0);
+  EXPECT_EQ(approach_after(-1, 0.1, 0.2), 1);
+  EXPECT_EQ(approach_after(1, 0.2, 0.1), -1);
+  EXPECT_EQ(approach_after(-1, 0.2, 0.2), -1);  // no move: the drive stays on its side
+  EXPECT_EQ(approach_after(1, 0.2, 0.2), 1);
 }
 
 // e(θ) = a1 sin(θ + φ1) + a2 sin(200 θ + φ2), evaluated by hand; periodic in 2π, its ripple in
