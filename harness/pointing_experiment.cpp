@@ -52,7 +52,14 @@ std::string fmt(const char* f, double x) {
   return buf;
 }
 
-const rover::RigCamera& rig_camera(const rover::Rig& rig, const std::string& name, const std::string& flag) {
+rover::Rig belief_rig(const scenes::Scene& scene, const std::optional<std::filesystem::path>& cal) {
+  if (!cal) return scene.rover.rig;
+  return calib::load_calibration(*cal, scene.rover.rig);
+}
+
+}  // namespace
+
+const rover::RigCamera& pointing_camera(const rover::Rig& rig, const std::string& name, const std::string& flag) {
   try {
     const rover::RigCamera& c = rig.camera(name);
     if (c.mount != rover::Mount::masthead)
@@ -63,12 +70,18 @@ const rover::RigCamera& rig_camera(const rover::Rig& rig, const std::string& nam
   }
 }
 
-rover::Rig belief_rig(const scenes::Scene& scene, const std::optional<std::filesystem::path>& cal) {
-  if (!cal) return scene.rover.rig;
-  return calib::load_calibration(*cal, scene.rover.rig);
+Vec2d aim_pixel(const CameraModel& model, const std::optional<Vec2d>& aim, const std::string& flag) {
+  if (!aim) {
+    if (!model.has_size()) throw InputError(flag, 0, "", "the camera model has no image size: give " + flag);
+    return model.image_centre();
+  }
+  if (!aim->allFinite()) throw InputError(flag, 0, "", "not a finite pixel");
+  if (model.has_size() && (aim->x() < -0.5 || aim->y() < -0.5 || aim->x() > model.width - 0.5 || aim->y() > model.height - 0.5))
+    throw InputError(flag, 0, "",
+                     "(" + fmt("%g", aim->x()) + ", " + fmt("%g", aim->y()) + ") is outside the " + std::to_string(model.width) +
+                         "x" + std::to_string(model.height) + " image");
+  return *aim;
 }
-
-}  // namespace
 
 // ---- point solve ----------------------------------------------------------------------------
 
@@ -90,19 +103,8 @@ json point_solve(const PointSolveRequest& req) {
     throw InputError("--from", 0, "", "not finite joint angles");
   const scenes::Scene scene = load_scene_or_default(req.scene);
   const rover::Rig rig = belief_rig(scene, req.cal);
-  const rover::RigCamera& cam = rig_camera(rig, req.camera, "--camera");
-  Vec2d aim;
-  if (req.aim) {
-    aim = *req.aim;
-    if (cam.model.has_size() && (aim.x() < -0.5 || aim.y() < -0.5 || aim.x() > cam.model.width - 0.5 ||
-                                 aim.y() > cam.model.height - 0.5))
-      throw InputError("--aim", 0, "",
-                       "(" + fmt("%g", aim.x()) + ", " + fmt("%g", aim.y()) + ") is outside the " +
-                           std::to_string(cam.model.width) + "x" + std::to_string(cam.model.height) + " image");
-  } else {
-    if (!cam.model.has_size()) throw InputError("--aim", 0, "", "the camera model has no image size: give --aim");
-    aim = cam.model.image_centre();
-  }
+  const rover::RigCamera& cam = pointing_camera(rig, req.camera, "--camera");
+  const Vec2d aim = aim_pixel(cam.model, req.aim, "--aim");
   const rover::PanTiltModel& limits = scene.rover.joints;
   const pointing::Result r = pointing::solve(rig.mast, cam.model, aim, req.target_in_rover, limits, req.current);
   if (!r.ok()) throw InputError("--target", 0, "", "cannot be reached: " + r.reason);
@@ -842,14 +844,14 @@ json run_pointing_experiment(const PointingExperimentRequest& req) {
   std::string base = req.camera;
   if (base.size() > 5 && base.compare(base.size() - 5, 5, "_left") == 0) base.resize(base.size() - 5);
   const std::string left = base + "_left", right = base + "_right";
-  rig_camera(scene.rover.rig, left, "--camera");
-  rig_camera(scene.rover.rig, right, "--camera");
+  pointing_camera(scene.rover.rig, left, "--camera");
+  pointing_camera(scene.rover.rig, right, "--camera");
   rover::Rig belief = belief_rig(scene, req.cal);
   // A rover's kinematic model has no mechanics, even the true rig's; a calibrated rig keeps only
   // the pan backlash its calibration fitted (calib::load_calibration).
   if (!req.cal) belief.mechanics = {};
-  rig_camera(belief, left, "--cal");
-  rig_camera(belief, right, "--cal");
+  pointing_camera(belief, left, "--cal");
+  pointing_camera(belief, right, "--cal");
   if (!scene.rover.rig.camera(left).model.has_size()) throw InputError("--camera", 0, "", "the left camera has no image size");
   if (fs::exists(req.out) && !fs::is_directory(req.out)) throw InputError("--out", 0, "", req.out.string() + " exists and is not a folder");
   Experiment e(req, scene, belief, profile, left, right);

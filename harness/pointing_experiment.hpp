@@ -38,6 +38,13 @@ namespace mastsim::harness {
 
 // ---- point solve ----------------------------------------------------------------------------
 
+// The masthead camera `name` of the rig; InputError(flag) for an unknown or a body camera.
+const rover::RigCamera& pointing_camera(const rover::Rig& rig, const std::string& name, const std::string& flag);
+
+// The aim pixel of a pointing: `aim`, checked to be finite and inside the model's image, or the
+// image centre; InputError(flag) otherwise. `mastsim point solve` and the Python module share it.
+camera::Vec2d aim_pixel(const camera::CameraModel& model, const std::optional<camera::Vec2d>& aim, const std::string& flag);
+
 struct PointSolveRequest {
   std::optional<std::filesystem::path> scene;
   std::string camera;

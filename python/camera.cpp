@@ -178,6 +178,13 @@ camera::WarpOptions warp_options(int width, int height, bool max_fov) {
   return o;
 }
 
+// model.linearize and mastsim.linearize (as `mastsim cmod linearize`), the GIL released.
+CameraModel linearize_model(const CameraModel& m, int width, int height, bool max_fov) {
+  const auto o = warp_options(width, height, max_fov);
+  py::gil_scoped_release release;
+  return camera::linearize(m, o);
+}
+
 std::optional<Vec3d> vector_or_none(const CameraModel& m, char which) {
   return std::visit(
       [&](const auto& p) -> std::optional<Vec3d> {
@@ -313,12 +320,7 @@ mask follows. For CAHVORE with E != 0 the origin moves with the pixel (non-centr
 The model in another frame, x_new = R x_old + t (as `mastsim cmod move`): rotation is a
 scalar-first quaternion (w, x, y, z), normalised, or a 3x3 rotation matrix; translation (3,).)doc");
   cls.def(
-      "linearize",
-      [](const CameraModel& m, int width, int height, bool max_fov) {
-        const auto o = warp_options(width, height, max_fov);
-        py::gil_scoped_release release;
-        return camera::linearize(m, o);
-      },
+      "linearize", &linearize_model,
       py::arg("width") = 0, py::arg("height") = 0, py::arg("max_fov") = false, R"doc(
 A CAHV model with this model's centre and image plane (as `mastsim cmod linearize`): by default
 every output pixel sees through the input image; max_fov=True covers every input pixel. width and
@@ -353,12 +355,7 @@ height 0 keep the input's size.)doc");
   mod.def("move_model", &move, py::arg("model"), py::arg("rotation"), py::arg("translation"),
           "model.move(rotation, translation)");
   mod.def(
-      "linearize",
-      [](const CameraModel& m, int width, int height, bool max_fov) {
-        const auto o = warp_options(width, height, max_fov);
-        py::gil_scoped_release release;
-        return camera::linearize(m, o);
-      },
+      "linearize", &linearize_model,
       py::arg("model"), py::arg("width") = 0, py::arg("height") = 0, py::arg("max_fov") = false,
       "model.linearize(...)");
   mod.def(

@@ -2,6 +2,7 @@
 // targets from the current pair's image points, and predict their pixels in the next pair.
 #include <pybind11/stl.h>
 
+#include <algorithm>
 #include <limits>
 
 #include "core/error.hpp"
@@ -29,7 +30,8 @@ py::dict triangulate(const CameraModel& left, const CameraModel& right, const Do
   const Method method = method_arg(method_name);
   if (!(sigma_px > 0) || !std::isfinite(sigma_px)) throw InputError("sigma_px", 0, "", "must be positive and finite");
   const py::ssize_t n = rows_of(pl, 2, "left_pixels");
-  if (rows_of(pr, 2, "right_pixels") != n || pl.ndim() != pr.ndim()) {
+  rows_of(pr, 2, "right_pixels");
+  if (pl.ndim() != pr.ndim() || !std::equal(pl.shape(), pl.shape() + pl.ndim(), pr.shape())) {
     throw py::value_error("left_pixels and right_pixels must have the same shape");
   }
   py::array_t<double> points(leading_shape(pl, {3})), cov(leading_shape(pl, {3, 3}));

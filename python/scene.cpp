@@ -12,6 +12,7 @@
 
 #include "camera/move.hpp"
 #include "core/error.hpp"
+#include "harness/pointing_experiment.hpp"
 #include "harness/rig_tools.hpp"
 #include "pointing/pointing.hpp"
 #include "python/bindings.hpp"
@@ -158,30 +159,15 @@ py::dict point(const Scene& s, const std::string& camera, const DoubleArray& tar
                const std::optional<std::pair<double, double>>& aim_pixel, const std::pair<double, double>& current) {
   const scenes::Scene& scene = s.renderer->scene();
   const rover::Rig& rig = scene.rover.rig;
-  const rover::RigCamera* cam = nullptr;
-  try {
-    cam = &rig.camera(camera);
-  } catch (const std::invalid_argument& e) {
-    throw InputError("camera", 0, "", e.what());
-  }
-  if (cam->mount != rover::Mount::masthead) {
-    throw InputError("camera", 0, "", "camera '" + camera + "' is on the body, not the masthead: the mast cannot point it");
-  }
+  const CameraModel& m = harness::pointing_camera(rig, camera, "camera").model;
   if (!std::isfinite(current.first) || !std::isfinite(current.second)) {
     throw InputError("current", 0, "", "not finite joint angles");
   }
-  const CameraModel& m = cam->model;
-  camera::Vec2d aim;
-  if (aim_pixel) {
-    aim = {aim_pixel->first, aim_pixel->second};
-    if (!aim.allFinite()) throw InputError("aim_pixel", 0, "", "not a finite pixel");
-    if (m.has_size() && (aim.x() < -0.5 || aim.y() < -0.5 || aim.x() > m.width - 0.5 || aim.y() > m.height - 0.5)) {
-      throw InputError("aim_pixel", 0, "", "outside the " + std::to_string(m.width) + "x" + std::to_string(m.height) + " image");
-    }
-  } else {
-    if (!m.has_size()) throw InputError("aim_pixel", 0, "", "the camera model has no image size: give aim_pixel");
-    aim = m.image_centre();
-  }
+  const camera::Vec2d aim =
+      harness::aim_pixel(m, aim_pixel ? std::optional<camera::Vec2d>(camera::Vec2d(aim_pixel->first, aim_pixel->second)) : std::nullopt,
+                         "aim_pixel");
+  // The aim ray once for every target (for CAHVORE an unprojection is a Newton solve).
+  const std::optional<pointing::AimRay> aim_ray = pointing::aim_ray(m, aim);
   const py::ssize_t n = rows_of(targets, 3, "targets");
   const std::vector<py::ssize_t> shape = leading_shape(targets, {});
   py::array_t<double> pan(shape), tilt(shape), range(shape), residual(shape);
@@ -204,7 +190,8 @@ py::dict point(const Scene& s, const std::string& camera, const DoubleArray& tar
         reasons[k] = "the target is not a finite point";
         continue;
       }
-      const pointing::Result r = pointing::solve(rig.mast, m, aim, target, scene.rover.joints, from);
+      const pointing::Result r = aim_ray ? pointing::solve(rig.mast, m, *aim_ray, target, scene.rover.joints, from)
+                                         : pointing::solve(rig.mast, m, aim, target, scene.rover.joints, from);
       op[i] = r.ok();
       failures[k] = pointing::failure_name(r.failure);
       reasons[k] = r.reason;

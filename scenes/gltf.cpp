@@ -65,6 +65,11 @@ using Matrix4 = Eigen::Matrix4d;
 
 std::string idx(const char* array, size_t i) { return std::string(array) + "[" + std::to_string(i) + "]"; }
 
+// Whether a bufferView's bytes lie inside its buffer (the buffer itself known to exist).
+bool view_in_buffer(const tinygltf::BufferView& bv, const std::vector<unsigned char>& data) {
+  return bv.byteOffset <= data.size() && bv.byteLength <= data.size() - bv.byteOffset;
+}
+
 // A typed, bounds-checked view of an accessor's elements.
 struct AccessorView {
   const unsigned char* data = nullptr;  // null: all zeros (accessor without bufferView)
@@ -263,9 +268,7 @@ class Loader {
       fail(field, bvname + ": no buffer " + std::to_string(bv.buffer));
     }
     const std::vector<unsigned char>& data = m_.buffers[bv.buffer].data;
-    if (bv.byteOffset > data.size() || bv.byteLength > data.size() - bv.byteOffset) {
-      fail(field, bvname + " lies outside " + idx("buffers", bv.buffer));
-    }
+    if (!view_in_buffer(bv, data)) fail(field, bvname + " lies outside " + idx("buffers", bv.buffer));
     v.stride = bv.byteStride != 0 ? bv.byteStride : element;
     if (v.stride < element) fail(field, bvname + " has a byteStride smaller than an element");
     if (v.count > 0) {
@@ -474,8 +477,7 @@ bool checked_image_loader(tinygltf::Image* image, const int index, std::string* 
   if (image->bufferView >= 0) {
     const auto* m = static_cast<const tinygltf::Model*>(model);
     const tinygltf::BufferView& bv = m->bufferViews.at(static_cast<size_t>(image->bufferView));
-    const size_t data = m->buffers.at(static_cast<size_t>(bv.buffer)).data.size();
-    if (bv.byteOffset > data || bv.byteLength > data - bv.byteOffset) {
+    if (!view_in_buffer(bv, m->buffers.at(static_cast<size_t>(bv.buffer)).data)) {
       if (err) {
         *err += idx("images", static_cast<size_t>(index)) + ": " + idx("bufferViews", static_cast<size_t>(image->bufferView)) +
                 " lies outside " + idx("buffers", static_cast<size_t>(bv.buffer)) + "\n";

@@ -31,6 +31,8 @@ found=0
 for t in $targets; do
   corpus=$build/corpus/$t
   findings=$build/findings/$t
+  # This run's findings only: an earlier run's crash (already copied or fixed) is not counted again.
+  rm -rf "$findings"
   mkdir -p "$corpus" "$findings"
   seeds=()
   for d in "fuzz/corpus/$t" "tests/data/fuzz-regressions/$t"; do

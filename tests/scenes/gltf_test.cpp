@@ -397,6 +397,15 @@ TEST(GltfBad, MissingExternalBuffer) {
   EXPECT_EQ(error_field(dir / "ext.gltf"), "");
 }
 
+// The gltf fuzzer's first finding: a .glb whose image's bufferView runs past its buffer, which
+// tinygltf 2.7 hands to stb_image unchecked (a heap over-read that only ASan sees). It is refused
+// before decoding, naming the view; tinygltf alone refuses it too, as "Unknown image format", so
+// only the message shows the check.
+TEST(GltfBad, ImageBufferViewBeyondItsBufferIsRefusedBeforeDecoding) {
+  const std::filesystem::path glb = MASTSIM_SOURCE_DIR "/tests/data/fuzz-regressions/gltf/image_buffer_view_beyond_its_buffer.glb";
+  error_field(glb, "images[0]: bufferViews[3] lies outside buffers[0]");
+}
+
 // The gltf fuzzer's finding: a .glb whose PNG begins its data with an empty IDAT chunk, on which
 // stb_image copies zero bytes into a null buffer (undefined behaviour, reported by UBSan only).
 // It is refused before stb_image sees it, naming the image; the old path refused it too, but as
