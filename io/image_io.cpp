@@ -4,7 +4,9 @@
 #include <dlfcn.h>
 #include <unistd.h>
 
+#include <filesystem>
 #include <mutex>
+#include <vector>
 #include <stdexcept>
 #include <string>
 
@@ -13,10 +15,30 @@
 namespace mastsim::io {
 namespace {
 
+// The directories the dynamic loader searches for the program's own dependencies: LD_LIBRARY_PATH,
+// its run path, the system's. Asked of the loader (RTLD_DI_SERINFO), not taken from dlopen's
+// caller: under AddressSanitizer, dlopen is called from the sanitizer's runtime, whose empty run
+// path would hide the program's (google/sanitizers#1219).
+std::vector<std::filesystem::path> program_search_path() {
+  std::vector<std::filesystem::path> out;
+  void* self = ::dlopen(nullptr, RTLD_NOW);
+  if (!self) return out;
+  Dl_serinfo size;
+  if (::dlinfo(self, RTLD_DI_SERINFOSIZE, &size) == 0 && size.dls_size >= sizeof(Dl_serinfo)) {
+    std::vector<unsigned char> buffer(size.dls_size);
+    auto* info = reinterpret_cast<Dl_serinfo*>(buffer.data());
+    *info = size;  // dls_size and dls_cnt, as RTLD_DI_SERINFO requires
+    if (::dlinfo(self, RTLD_DI_SERINFO, info) == 0)
+      for (unsigned k = 0; k < info->dls_cnt; ++k) out.emplace_back(info->dls_serpath[k].dls_name);
+  }
+  ::dlclose(self);
+  return out;
+}
+
 // Beside the executable first (a copied build), in <prefix>/lib/mastsim for <prefix>/bin/mastsim
-// (the installed `mastsim` binary, any prefix), then by bare name: dlopen searches the program's
-// run path, to which mastsimConfig.cmake adds <prefix>/lib/mastsim for a user's program linking
-// the installed package; last, where this build tree put it.
+// (the installed `mastsim` binary, any prefix), then on the program's search path, to which
+// mastsimConfig.cmake adds <prefix>/lib/mastsim for a user's program linking the installed
+// package; then by bare name; last, where this build tree put it.
 std::vector<std::string> candidates() {
   std::vector<std::string> out;
   char exe[4096];
@@ -27,6 +49,10 @@ std::vector<std::string> candidates() {
     out.push_back((dir / "libmastsim_oiio.so").string());
     out.push_back((dir.parent_path() / "libmastsim_oiio.so").string());
     out.push_back((dir.parent_path() / MASTSIM_OIIO_MODULE_DIR / "libmastsim_oiio.so").string());
+  }
+  for (const std::filesystem::path& dir : program_search_path()) {
+    std::error_code ec;
+    if (std::filesystem::is_regular_file(dir / "libmastsim_oiio.so", ec)) out.push_back((dir / "libmastsim_oiio.so").string());
   }
   out.push_back("libmastsim_oiio.so");
   out.push_back(MASTSIM_OIIO_MODULE);
