@@ -16,6 +16,7 @@
 #include "camera/ray_table.hpp"
 #include "core/random.hpp"
 #include "scenes/apriltag.hpp"
+#include "scenes/pattern.hpp"
 #include "scenes/procedural.hpp"
 
 namespace mastsim::render {
@@ -175,7 +176,10 @@ class Shader {
         ng = f.front_normal;
         if (dir.dot(ng) < 0) {  // the front: the pattern
           const Vec3d p = o + s.t * d;
-          board_pattern(scene_.boards[static_cast<size_t>(obj.index)], tags_[static_cast<size_t>(obj.index)], p.x(), p.y(), s);
+          const size_t k = static_cast<size_t>(obj.index);
+          const scenes::PatternPoint pp = scenes::board_pattern(scene_.boards[k], tags_[k], p.x(), p.y());
+          s.albedo = pp.albedo;
+          s.retro = pp.retro;
         }
         break;
       }
@@ -185,15 +189,9 @@ class Shader {
           const Vec3d o = f.rt * org + f.offset, d = f.rt * dir;
           if (std::abs(d.z()) > 1e-12) s.t = -o.z() / d.z();
           const Vec3d p = o + s.t * d;
-          const scenes::Brick& b = scene_.bricks[static_cast<size_t>(obj.index)];
-          const double r2 = b.tape_diameter * b.tape_diameter / 4;
-          for (int i = 0; i < 4; ++i) {
-            const Vec3d c = b.tape_in_brick(i);
-            if ((p.x() - c.x()) * (p.x() - c.x()) + (p.y() - c.y()) * (p.y() - c.y()) < r2) {
-              s.albedo = static_cast<float>(b.tape_albedo);
-              s.retro = true;
-            }
-          }
+          const scenes::PatternPoint pp = scenes::brick_front_pattern(scene_.bricks[static_cast<size_t>(obj.index)], p.x(), p.y());
+          s.albedo = pp.albedo;
+          s.retro = pp.retro;
           ng = f.front_normal;
         }
         break;
@@ -224,32 +222,6 @@ class Shader {
   double footprint(double t, double c) const {
     if (fixed_footprint_ >= 0) return fixed_footprint_;
     return t * pixel_angle_ / std::sqrt(std::max(c, kMinFootprintCos));
-  }
-
-  static void board_pattern(const scenes::Board& b, const scenes::TagPattern& tag, double x, double y, Surface& s) {
-    // Dots: the nearest grid dot.
-    const double fc = x / b.spacing + (b.cols - 1) / 2.0, fr = y / b.spacing + (b.rows - 1) / 2.0;
-    const double c = std::round(fc), r = std::round(fr);
-    if (c >= 0 && c < b.cols && r >= 0 && r < b.rows) {
-      const double dx = (fc - c) * b.spacing, dy = (fr - r) * b.spacing;
-      if (dx * dx + dy * dy < b.dot_diameter * b.dot_diameter / 4) {
-        s.albedo = static_cast<float>(b.dot_albedo);
-        return;
-      }
-    }
-    for (int i = 0; i < 3; ++i) {
-      const Vec3d t = b.tape_in_board(i);
-      if ((x - t.x()) * (x - t.x()) + (y - t.y()) * (y - t.y()) < b.tape_diameter * b.tape_diameter / 4) {
-        s.albedo = static_cast<float>(b.tape_albedo);
-        s.retro = true;
-        return;
-      }
-    }
-    const Vec3d tc = b.tag_centre_in_board();
-    const double ts = (x - tc.x()) / b.tag_size + 0.5, tt = (y - tc.y()) / b.tag_size + 0.5;
-    if (ts >= 0 && ts <= 1 && tt >= 0 && tt <= 1) {
-      s.albedo = tag.black(ts, tt) ? static_cast<float>(b.dot_albedo) : static_cast<float>(b.albedo);
-    }
   }
 
   const World& world_;

@@ -26,6 +26,19 @@ struct Object {
   float albedo = 0.4f;
 };
 
+// One object of a scene as triangles in the site frame: what World gives Embree, and what the glTF
+// export (render/scene_export.hpp) writes, so both hold the same surfaces.
+struct Part {
+  Object object;  // its id is 0 until World attaches it
+  std::vector<Vec3d> vertices_in_site;
+  std::vector<uint32_t> indices;  // three per triangle
+};
+
+// The scene's objects, in World's order (terrain, boards, bricks, rocks, prisms, then the rover's
+// body, mast pole and prism poles): a part's index is its World geometry id. A brick's first two
+// triangles are its front face (z = 0 of its frame).
+std::vector<Part> tessellate(const scenes::Scene& scene);
+
 class World {
  public:
   World(const scenes::Scene& scene, const Vec3d& origin);
@@ -43,10 +56,7 @@ class World {
   size_t triangle_count() const { return triangles_; }
 
  private:
-  void add_mesh(const std::vector<Vec3d>& vertices_in_site, const std::vector<uint32_t>& indices, Object obj);
-  void add_box(const geometry::Rigid3& site_from_box, const Vec3d& lo, const Vec3d& hi, Object obj);
-  void add_cylinder(const Vec3d& a, const Vec3d& b, double radius, Object obj);
-  void add_sphere(const Vec3d& centre, double radius, Object obj);
+  void add(Part part);
 
   const scenes::Scene& scene_ref_;
   Vec3d origin_;
