@@ -585,6 +585,114 @@ void png_sink(void* context, void* data, int size) {
 
 }  // namespace
 
+GlbBuilder::GlbBuilder() {
+  doc_ = nlohmann::json::object();
+  doc_["asset"] = {{"version", "2.0"}, {"generator", "mastsim"}};
+}
+
+size_t GlbBuilder::add_view(const void* data, size_t bytes, int target) {
+  pad4(bin_, '\0');
+  nlohmann::json v = {{"buffer", 0}, {"byteOffset", bin_.size()}, {"byteLength", bytes}};
+  if (target != 0) v["target"] = target;
+  append_bytes(bin_, data, bytes);
+  views_.push_back(v);
+  return views_.size() - 1;
+}
+
+size_t GlbBuilder::add_vec3(const std::vector<Eigen::Vector3f>& values, bool with_bounds) {
+  if (values.empty()) throw std::invalid_argument("glb: an empty accessor");
+  std::vector<float> flat(3 * values.size());
+  Eigen::Vector3f lo = values[0], hi = values[0];
+  for (size_t k = 0; k < values.size(); ++k) {
+    if (!values[k].allFinite()) throw std::invalid_argument("glb: a non-finite vector");
+    lo = lo.cwiseMin(values[k]);
+    hi = hi.cwiseMax(values[k]);
+    for (int c = 0; c < 3; ++c) flat[3 * k + static_cast<size_t>(c)] = values[k][c];
+  }
+  const size_t view = add_view(flat.data(), flat.size() * 4, 34962);
+  nlohmann::json a = {{"bufferView", view}, {"componentType", 5126}, {"count", values.size()}, {"type", "VEC3"}};
+  if (with_bounds) {
+    a["min"] = nlohmann::json::array({lo.x(), lo.y(), lo.z()});
+    a["max"] = nlohmann::json::array({hi.x(), hi.y(), hi.z()});
+  }
+  accessors_.push_back(a);
+  return accessors_.size() - 1;
+}
+
+size_t GlbBuilder::add_vec2(const std::vector<Eigen::Vector2f>& values) {
+  if (values.empty()) throw std::invalid_argument("glb: an empty accessor");
+  std::vector<float> flat(2 * values.size());
+  for (size_t k = 0; k < values.size(); ++k) {
+    if (!values[k].allFinite()) throw std::invalid_argument("glb: a non-finite vector");
+    flat[2 * k] = values[k].x();
+    flat[2 * k + 1] = values[k].y();
+  }
+  const size_t view = add_view(flat.data(), flat.size() * 4, 34962);
+  accessors_.push_back({{"bufferView", view}, {"componentType", 5126}, {"count", values.size()}, {"type", "VEC2"}});
+  return accessors_.size() - 1;
+}
+
+size_t GlbBuilder::add_indices(const std::vector<uint32_t>& indices) {
+  if (indices.empty()) throw std::invalid_argument("glb: an empty accessor");
+  size_t view;
+  int type;
+  if (*std::max_element(indices.begin(), indices.end()) < 65536) {
+    const std::vector<uint16_t> small(indices.begin(), indices.end());
+    view = add_view(small.data(), small.size() * 2, 34963);
+    type = 5123;
+  } else {
+    view = add_view(indices.data(), indices.size() * 4, 34963);
+    type = 5125;
+  }
+  accessors_.push_back({{"bufferView", view}, {"componentType", type}, {"count", indices.size()}, {"type", "SCALAR"}});
+  return accessors_.size() - 1;
+}
+
+size_t GlbBuilder::add_grey_texture(int width, int height, const std::vector<float>& albedo, bool repeat, const std::string& name) {
+  if (width <= 0 || height <= 0 || albedo.size() != static_cast<size_t>(width) * static_cast<size_t>(height)) {
+    throw std::invalid_argument("glb: texture size mismatch");
+  }
+  std::vector<unsigned char> grey(albedo.size());
+  for (size_t k = 0; k < grey.size(); ++k) grey[k] = linear_to_srgb8(albedo[k]);
+  std::string png;
+  if (stbi_write_png_to_func(png_sink, &png, width, height, 1, grey.data(), width) == 0) {
+    throw std::runtime_error("glb: PNG encoding failed");
+  }
+  const size_t view = add_view(png.data(), png.size(), 0);
+  auto append = [&](const char* key, nlohmann::json value) {
+    if (!doc_.contains(key)) doc_[key] = nlohmann::json::array();
+    doc_[key].push_back(std::move(value));
+    return doc_[key].size() - 1;
+  };
+  nlohmann::json image = {{"bufferView", view}, {"mimeType", "image/png"}};
+  if (!name.empty()) image["name"] = name;
+  const size_t image_index = append("images", image);
+  const int wrap = repeat ? 10497 : 33071;
+  const size_t sampler = append("samplers", {{"magFilter", 9729}, {"minFilter", 9729}, {"wrapS", wrap}, {"wrapT", wrap}});
+  return append("textures", {{"sampler", sampler}, {"source", image_index}});
+}
+
+std::string GlbBuilder::finish() {
+  pad4(bin_, '\0');
+  doc_["bufferViews"] = views_;
+  doc_["accessors"] = accessors_;
+  doc_["buffers"] = nlohmann::json::array({{{"byteLength", bin_.size()}}});
+  std::string text = doc_.dump();
+  pad4(text, ' ');
+  std::string out;
+  out.reserve(28 + text.size() + bin_.size());
+  out += "glTF";
+  put_u32(out, 2);
+  put_u32(out, static_cast<uint32_t>(12 + 8 + text.size() + 8 + bin_.size()));
+  put_u32(out, static_cast<uint32_t>(text.size()));
+  put_u32(out, 0x4E4F534A);  // JSON
+  out += text;
+  put_u32(out, static_cast<uint32_t>(bin_.size()));
+  put_u32(out, 0x004E4942);  // BIN
+  out += bin_;
+  return out;
+}
+
 std::string encode_glb(const Mesh& mesh) {
   const size_t n = mesh.positions.size();
   if (mesh.indices.empty() || mesh.indices.size() % 3 != 0) {
@@ -601,12 +709,11 @@ std::string encode_glb(const Mesh& mesh) {
     throw std::invalid_argument("encode_glb: texture size mismatch");
   }
   if (!std::isfinite(mesh.base_albedo)) throw std::invalid_argument("encode_glb: base_albedo is not finite");
-
-  Eigen::Vector3f lo = mesh.positions[0], hi = mesh.positions[0];
   for (const Eigen::Vector3f& p : mesh.positions) {
     if (!p.allFinite()) throw std::invalid_argument("encode_glb: non-finite position");
-    lo = lo.cwiseMin(p);
-    hi = hi.cwiseMax(p);
+  }
+  for (const Eigen::Vector2f& uv : mesh.uvs) {
+    if (!uv.allFinite()) throw std::invalid_argument("encode_glb: non-finite uv");
   }
   // Area-weighted vertex normals.
   std::vector<Eigen::Vector3d> acc(n, Eigen::Vector3d::Zero());
@@ -625,105 +732,25 @@ std::string encode_glb(const Mesh& mesh) {
   }
 
   using nlohmann::json;
-  std::string bin;
-  json views = json::array(), accessors = json::array();
-  auto add_view = [&](const void* p, size_t bytes, int target) {
-    pad4(bin, '\0');
-    json v = {{"buffer", 0}, {"byteOffset", bin.size()}, {"byteLength", bytes}};
-    if (target != 0) v["target"] = target;
-    append_bytes(bin, p, bytes);
-    views.push_back(v);
-    return views.size() - 1;
-  };
-  auto add_accessor = [&](size_t view_index, int component_type, size_t count, const char* type) {
-    accessors.push_back({{"bufferView", view_index}, {"componentType", component_type}, {"count", count}, {"type", type}});
-    return accessors.size() - 1;
-  };
-
-  std::vector<float> flat(3 * n);
-  for (size_t k = 0; k < n; ++k) {
-    for (int c = 0; c < 3; ++c) flat[3 * k + c] = mesh.positions[k][c];
-  }
-  const size_t pos_acc = add_accessor(add_view(flat.data(), flat.size() * 4, 34962), 5126, n, "VEC3");
-  accessors[pos_acc]["min"] = json::array({lo.x(), lo.y(), lo.z()});
-  accessors[pos_acc]["max"] = json::array({hi.x(), hi.y(), hi.z()});
-  for (size_t k = 0; k < n; ++k) {
-    for (int c = 0; c < 3; ++c) flat[3 * k + c] = normals[k][c];
-  }
-  const size_t nrm_acc = add_accessor(add_view(flat.data(), flat.size() * 4, 34962), 5126, n, "VEC3");
-  json attributes = {{"POSITION", pos_acc}, {"NORMAL", nrm_acc}};
-  if (!mesh.uvs.empty()) {
-    std::vector<float> uv(2 * n);
-    for (size_t k = 0; k < n; ++k) {
-      if (!mesh.uvs[k].allFinite()) throw std::invalid_argument("encode_glb: non-finite uv");
-      uv[2 * k] = mesh.uvs[k].x();
-      uv[2 * k + 1] = mesh.uvs[k].y();
-    }
-    attributes["TEXCOORD_0"] = add_accessor(add_view(uv.data(), uv.size() * 4, 34962), 5126, n, "VEC2");
-  }
-  size_t idx_acc;
-  if (n <= 65536) {
-    std::vector<uint16_t> small(mesh.indices.begin(), mesh.indices.end());
-    idx_acc = add_accessor(add_view(small.data(), small.size() * 2, 34963), 5123, small.size(), "SCALAR");
-  } else {
-    idx_acc = add_accessor(add_view(mesh.indices.data(), mesh.indices.size() * 4, 34963), 5125,
-                           mesh.indices.size(), "SCALAR");
-  }
+  GlbBuilder glb;
+  json attributes = {{"POSITION", glb.add_vec3(mesh.positions, true)}, {"NORMAL", glb.add_vec3(normals, false)}};
+  if (!mesh.uvs.empty()) attributes["TEXCOORD_0"] = glb.add_vec2(mesh.uvs);
+  const size_t idx_acc = glb.add_indices(mesh.indices);
 
   const double b = mesh.base_albedo;
   json pbr = json::object();
   pbr["baseColorFactor"] = json::array({b, b, b, 1.0});
   pbr["metallicFactor"] = 0.0;
   pbr["roughnessFactor"] = 1.0;
-  auto array_of = [](json element) {
-    json a = json::array();
-    a.push_back(std::move(element));
-    return a;
-  };
-  json primitive = json::object();
-  primitive["attributes"] = attributes;
-  primitive["indices"] = idx_acc;
-  primitive["material"] = 0;
-  primitive["mode"] = 4;
-  json doc = json::object();
-  doc["asset"] = {{"version", "2.0"}, {"generator", "mastsim"}};
+  if (textured) pbr["baseColorTexture"] = {{"index", glb.add_grey_texture(tex.width, tex.height, tex.albedo, true, "")}};
+  json primitive = {{"attributes", attributes}, {"indices", idx_acc}, {"material", 0}, {"mode", 4}};
+  json& doc = glb.doc();
   doc["scene"] = 0;
-  doc["scenes"] = array_of({{"nodes", array_of(0)}});
-  doc["nodes"] = array_of({{"mesh", 0}});
-  doc["meshes"] = array_of({{"primitives", array_of(primitive)}});
-  if (textured) {
-    std::vector<unsigned char> grey(tex.albedo.size());
-    for (size_t k = 0; k < grey.size(); ++k) grey[k] = linear_to_srgb8(tex.albedo[k]);
-    std::string png;
-    if (stbi_write_png_to_func(png_sink, &png, tex.width, tex.height, 1, grey.data(), tex.width) == 0) {
-      throw std::runtime_error("encode_glb: PNG encoding failed");
-    }
-    const size_t png_view = add_view(png.data(), png.size(), 0);
-    doc["images"] = array_of({{"bufferView", png_view}, {"mimeType", "image/png"}});
-    doc["samplers"] = array_of({{"magFilter", 9729}, {"minFilter", 9729}, {"wrapS", 10497}, {"wrapT", 10497}});
-    doc["textures"] = array_of({{"sampler", 0}, {"source", 0}});
-    pbr["baseColorTexture"] = {{"index", 0}};
-  }
-  doc["materials"] = array_of({{"pbrMetallicRoughness", pbr}});
-  pad4(bin, '\0');
-  doc["bufferViews"] = views;
-  doc["accessors"] = accessors;
-  doc["buffers"] = array_of({{"byteLength", bin.size()}});
-
-  std::string text = doc.dump();
-  pad4(text, ' ');
-  std::string out;
-  out.reserve(28 + text.size() + bin.size());
-  out += "glTF";
-  put_u32(out, 2);
-  put_u32(out, static_cast<uint32_t>(12 + 8 + text.size() + 8 + bin.size()));
-  put_u32(out, static_cast<uint32_t>(text.size()));
-  put_u32(out, 0x4E4F534A);  // JSON
-  out += text;
-  put_u32(out, static_cast<uint32_t>(bin.size()));
-  put_u32(out, 0x004E4942);  // BIN
-  out += bin;
-  return out;
+  doc["scenes"] = json::array({{{"nodes", json::array({0})}}});
+  doc["nodes"] = json::array({{{"mesh", 0}}});
+  doc["meshes"] = json::array({{{"primitives", json::array({primitive})}}});
+  doc["materials"] = json::array({{{"pbrMetallicRoughness", pbr}}});
+  return glb.finish();
 }
 
 void write_glb(const Mesh& mesh, const std::filesystem::path& path) { write_file_atomic(path, encode_glb(mesh)); }

@@ -14,9 +14,12 @@
 //    another primitive has texture coordinates.
 //  - Modes TRIANGLES, TRIANGLE_STRIP and TRIANGLE_FAN are read; points and lines are skipped.
 //    Node transforms with a negative determinant flip the winding back to counter-clockwise.
+#include <Eigen/Core>
 #include <cstdint>
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <string>
+#include <vector>
 
 #include "scenes/mesh.hpp"
 
@@ -41,6 +44,34 @@ std::string encode_glb(const Mesh& mesh);
 
 // Writes encode_glb(mesh) to `path` atomically (temporary file in the same folder, then rename).
 void write_glb(const Mesh& mesh, const std::filesystem::path& path);
+
+// Builds one self-contained .glb: binary data goes into buffer 0 (each bufferView 4-byte aligned),
+// everything else into doc() (nodes, meshes, materials, cameras, extensions), whose keys nlohmann
+// keeps sorted, so the same calls give the same bytes. encode_glb and the scene export
+// (render/scene_export.hpp) write through it.
+class GlbBuilder {
+ public:
+  GlbBuilder();
+  nlohmann::json& doc() { return doc_; }
+  // A bufferView of the bytes (target 34962: vertex attributes, 34963: indices, 0: none); its index.
+  size_t add_view(const void* data, size_t bytes, int target);
+  // Accessors of new views; their indices. Positions carry the min and max glTF requires; indices
+  // are 16-bit when every index is below 65536, else 32-bit. Throws std::invalid_argument for
+  // non-finite values.
+  size_t add_vec3(const std::vector<Eigen::Vector3f>& values, bool with_bounds);
+  size_t add_vec2(const std::vector<Eigen::Vector2f>& values);
+  size_t add_indices(const std::vector<uint32_t>& indices);
+  // An image (8-bit grey PNG of the sRGB-encoded linear albedo, row 0 at v = 0), its sampler
+  // (bilinear; REPEAT, or CLAMP_TO_EDGE) and its texture; the texture's index.
+  size_t add_grey_texture(int width, int height, const std::vector<float>& linear_albedo, bool repeat, const std::string& name);
+  // The .glb: the JSON chunk with bufferViews, accessors and the buffer added, then the BIN chunk.
+  std::string finish();
+
+ private:
+  nlohmann::json doc_;
+  nlohmann::json views_ = nlohmann::json::array(), accessors_ = nlohmann::json::array();
+  std::string bin_;
+};
 
 // The sRGB transfer function (IEC 61966-2-1) on [0, 1], and its 8-bit forms.
 double srgb_to_linear(double encoded);
