@@ -12,6 +12,7 @@ void register_commands(CLI::App& app, std::function<int()>& run) {
   register_calibrate(app, run);
   register_approach(app, run);
   register_budget(app, run);
+  register_scene(app, run);
 }
 
 }  // namespace mastsim::cli

@@ -66,5 +66,6 @@ void register_handoff(CLI::App& app, std::function<int()>& run);
 void register_calibrate(CLI::App& app, std::function<int()>& run);
 void register_approach(CLI::App& app, std::function<int()>& run);
 void register_budget(CLI::App& app, std::function<int()>& run);
+void register_scene(CLI::App& app, std::function<int()>& run);
 
 }  // namespace mastsim::cli

@@ -27,6 +27,7 @@ BUILD_PACKAGES=(
   chromium
   slurm-wlm munge
   clang-14 libfuzzer-14-dev   # make fuzz (libFuzzer targets, docs/fuzzing.md)
+  blender   # the scene export's import test and bench/cycles (docs/render.md, "Export to glTF")
 )
 PACKAGES=("${RUNTIME_PACKAGES[@]}" "${BUILD_PACKAGES[@]}")
 

@@ -34,6 +34,8 @@ mastsim_test(cli DEPS mastsim_camera mastsim_io mastsim_scenes)
 mastsim_test(e2e DEPS mastsim_io mastsim_render)
 mastsim_test(io DEPS mastsim_io)
 mastsim_test(render DEPS mastsim_render)
+# The scene export read back by tinygltf (compiled once, in mastsim_scenes).
+target_include_directories(test_render SYSTEM PRIVATE ${MASTSIM_TINYGLTF_INCLUDE_DIR} ${MASTSIM_STB_INCLUDE_DIR})
 mastsim_test(rover DEPS mastsim_rover)
 mastsim_test(calib DEPS mastsim_calib mastsim_render mastsim_harness)
 mastsim_test(pointing DEPS mastsim_pointing mastsim_harness Ceres::ceres)
@@ -73,6 +75,18 @@ if(TARGET mastsim_python)
     COMMAND /usr/bin/python3 -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python)
   set_tests_properties(python PROPERTIES TIMEOUT 300
     ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;MASTSIM_EXE=${PROJECT_BINARY_DIR}/mastsim;PYTHONDONTWRITEBYTECODE=1")
+endif()
+
+# The scene export opens in Blender: Debian's Blender imports the .glb with its own glTF importer
+# and renders it with Cycles (tests/blender/, docs/render.md "Export to glTF").
+find_program(MASTSIM_BLENDER blender)
+if(MASTSIM_BLENDER)
+  add_test(NAME blender_import
+    COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/blender/blender_import_test.py
+            --mastsim $<TARGET_FILE:mastsim> --blender ${MASTSIM_BLENDER})
+  set_tests_properties(blender_import PROPERTIES TIMEOUT 300)
+else()
+  message(WARNING "blender not found: the blender_import test is not registered (scripts/install-deps.sh installs it)")
 endif()
 
 # The demo's one-page report (scripts/demo_report.py) made from small real outputs and opened in
