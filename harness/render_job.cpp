@@ -101,7 +101,9 @@ nlohmann::json truth_json(const RenderRequest& req, const RenderResult& r, const
 nlohmann::json bench_render(const RenderRequest& req) {
   const scenes::Scene scene = load_scene_or_default(req.scene);
   const camera::CameraModel model = scene.camera_in_site(req.camera, req.pan, req.tilt);
+  const auto build_start = std::chrono::steady_clock::now();
   const render::World world(scene, model.c());
+  const double world_build_s = seconds_since(build_start);
   render::RenderOptions fixed = req.options;
   fixed.adaptive = false;
   fixed.shadows = true;
@@ -137,6 +139,8 @@ nlohmann::json bench_render(const RenderRequest& req) {
           {"embree_rays_per_s", static_cast<double>(bare_rays) / bare_s},
           {"renderer_fraction_of_embree", (renderer_rays / renderer_s) / (static_cast<double>(bare_rays) / bare_s)},
           {"frame_s", frame_s},
+          {"fixed_frame_s", renderer_s},  // spp samples a pixel, no adaptive refinement, shadows on
+          {"world_build_s", world_build_s},  // the Embree scene (BVH) of the frame's World
           {"width", model.width},
           {"height", model.height},
           {"spp", full.spp},
