@@ -33,6 +33,7 @@ InputError::InputError(std::string source, int line, std::string field, const st
     : std::runtime_error(compose(source, line, field, message)),
       source_(std::move(source)),
       line_(line),
-      field_(std::move(field)) {}
+      field_(std::move(field)),
+      message_(message) {}
 
 }  // namespace mastsim

@@ -14,11 +14,13 @@ class InputError : public std::runtime_error {
   const std::string& source() const { return source_; }
   int line() const { return line_; }
   const std::string& field() const { return field_; }
+  const std::string& message() const { return message_; }  // the part after source, line and field
 
  private:
   std::string source_;
   int line_;
   std::string field_;
+  std::string message_;
 };
 
 }  // namespace mastsim

@@ -25,5 +25,6 @@ void bind_camera(py::module_& m);
 void bind_scene(py::module_& m);
 void bind_handoff(py::module_& m);
 void bind_dataset(py::module_& m);
+void bind_workflow(py::module_& m);
 
 }  // namespace mastsim::python

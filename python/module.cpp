@@ -38,4 +38,5 @@ PYBIND11_MODULE(mastsim, m) {
   mastsim::python::bind_scene(m);
   mastsim::python::bind_handoff(m);
   mastsim::python::bind_dataset(m);
+  mastsim::python::bind_workflow(m);
 }
