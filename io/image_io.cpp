@@ -6,6 +6,7 @@
 
 #include <filesystem>
 #include <mutex>
+#include <optional>
 #include <vector>
 #include <stdexcept>
 #include <string>
@@ -35,10 +36,21 @@ std::vector<std::filesystem::path> program_search_path() {
   return out;
 }
 
+// The folder of the shared object that holds this code, when it is not the executable: the Python
+// extension (python/), which a wheel installs with the module beside it (setup.py).
+std::optional<std::filesystem::path> own_object_dir() {
+  Dl_info info;
+  if (::dladdr(reinterpret_cast<void*>(&own_object_dir), &info) == 0 || !info.dli_fname) return std::nullopt;
+  const std::filesystem::path p(info.dli_fname);
+  if (!p.is_absolute()) return std::nullopt;  // the main program ("" or its argv[0])
+  return p.parent_path();
+}
+
 // Beside the executable first (a copied build), in <prefix>/lib/mastsim for <prefix>/bin/mastsim
-// (the installed `mastsim` binary, any prefix), then on the program's search path, to which
-// mastsimConfig.cmake adds <prefix>/lib/mastsim for a user's program linking the installed
-// package; then by bare name; last, where this build tree put it.
+// (the installed `mastsim` binary, any prefix), beside the shared object holding this code (an
+// installed Python wheel), then on the program's search path, to which mastsimConfig.cmake adds
+// <prefix>/lib/mastsim for a user's program linking the installed package; then by bare name;
+// last, where this build tree put it.
 std::vector<std::string> candidates() {
   std::vector<std::string> out;
   char exe[4096];
@@ -50,6 +62,7 @@ std::vector<std::string> candidates() {
     out.push_back((dir.parent_path() / "libmastsim_oiio.so").string());
     out.push_back((dir.parent_path() / MASTSIM_OIIO_MODULE_DIR / "libmastsim_oiio.so").string());
   }
+  if (const auto dir = own_object_dir()) out.push_back((*dir / "libmastsim_oiio.so").string());
   for (const std::filesystem::path& dir : program_search_path()) {
     std::error_code ec;
     if (std::filesystem::is_regular_file(dir / "libmastsim_oiio.so", ec)) out.push_back((dir / "libmastsim_oiio.so").string());

@@ -24,6 +24,7 @@ BUILD_PACKAGES=(
   libbenchmark-dev
   python3 python3-numpy python3-mrcal mrcal
   python3-dev pybind11-dev python3-pytest python3-opencv   # the mastsim Python module, its tests and examples (python/, tests/python/)
+  python3-venv python3-pip python3-setuptools python3-wheel   # `pip install .` (pyproject.toml, setup.py; test pip_install)
   chromium
   slurm-wlm munge
   clang-14 libfuzzer-14-dev   # make fuzz (libFuzzer targets, docs/fuzzing.md)

@@ -89,6 +89,15 @@ else()
   message(WARNING "blender not found: the blender_import test is not registered (scripts/install-deps.sh installs it)")
 endif()
 
+# `pip install .` into a virtual environment with Debian's tools (pyproject.toml, setup.py,
+# docs/python.md "Installing with pip"), reusing this build folder.
+if(TARGET mastsim_python)
+  add_test(NAME pip_install
+    COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/python/pip_install_test.py
+            --source ${PROJECT_SOURCE_DIR} --build ${PROJECT_BINARY_DIR})
+  set_tests_properties(pip_install PROPERTIES TIMEOUT 300)
+endif()
+
 # The demo's one-page report (scripts/demo_report.py) made from small real outputs and opened in
 # headless Chromium: its tables and embedded PNGs in the rendered DOM, no console errors; its
 # self-test shows the checks catching a deliberate console error and an undecodable image.
