@@ -48,13 +48,26 @@ fi
 # libraries: CMake takes these flags from the environment for that fresh project.
 export CXXFLAGS="$flags" LDFLAGS="$flags"
 if [[ $mode == address ]]; then
-  if [[ -n ${SANITIZE_TARGETS:-} ]]; then
-    # The tests of the programs built: not the placeholders of the others, nor the tests that
-    # run the CLI or install the package.
-    ctest --test-dir "$build" --output-on-failure -j "$jobs" --timeout 3000 \
-      -E '_NOT_BUILT$|^(downstream_package|mrcal_crosscheck|report_html)$'
-  else
-    ctest --test-dir "$build" --output-on-failure -j "$jobs" --timeout 3000
+  select=()
+  # The tests of the programs built: not the placeholders of the others, nor the tests that
+  # run the CLI or install the package.
+  [[ -n ${SANITIZE_TARGETS:-} ]] && select=(-E '_NOT_BUILT$|^(downstream_package|mrcal_crosscheck|report_html|blender_import)$')
+  log=$build/sanitize_ctest.log
+  set +e
+  ctest --test-dir "$build" --output-on-failure -j "$jobs" --timeout 3000 "${select[@]}" 2>&1 | tee "$log"
+  rc=${PIPESTATUS[0]}
+  set -e
+  if ((rc != 0)); then
+    # LeakSanitizer's own stop-the-world tracer sometimes crashes at a process's exit ("Tracer
+    # caught signal 11 ... LeakSanitizer has encountered a fatal error"), after the test passed:
+    # not a report (google/sanitizers#1353). Only when every failure is that crash are the failed
+    # tests run once more; any other failure fails the run.
+    if python3 scripts/sanitizers/only_tracer_crashes.py "$log"; then
+      echo "sanitize: every failure was LeakSanitizer's tracer crash at exit; running those tests again" >&2
+      ctest --test-dir "$build" --output-on-failure --timeout 3000 --rerun-failed
+    else
+      exit "$rc"
+    fi
   fi
 else
   # TSAN_TESTS: the tests whose code runs threads: the renderer's TBB loops and the sensor, the
