@@ -11,7 +11,10 @@ FILE:WHERE: WHAT,
     string that spells a non-finite number ("nan", "-inf", "Infinity"), and a null: the
     project's JSON writer (nlohmann::json) silently writes a NaN as null, so a null counts too,
     unless it is where a null means "no value" (the rules below, or --allow-null KEY);
-  * in CSV: a field that reads as a non-finite number ("nan", "inf", "-Infinity", "1e999").
+  * in CSV: a field that reads as a non-finite number ("nan", "inf", "-Infinity", "1e999"), and an
+    empty field where its row needs a number (the project's CSV writers write a NaN as an empty
+    field): u, v of a prediction whose status is ok or of a visible truth row, a target's left
+    point (_required_fields).
 
 Exit 0 when there are none, 1 when there are, 2 on bad usage.
   python3 scripts/check-finite.py DIR... [--allow-null KEY ...]
@@ -83,9 +86,37 @@ def scan_json(path, allow_null, out):
     walk(doc, "", None)
 
 
+# Empty CSV fields mean "no value", and the project's CSV writers write a non-finite number as an
+# empty field: so an empty field where the row says there must be a value is a NaN that leaked.
+# Per header column: the columns that must hold a number when the row's condition holds.
+def _required_fields(header):
+    h = {name.strip(): k for k, name in enumerate(header)}
+    rules = []
+    if "status" in h and "u" in h and "v" in h:  # a handoff method's predictions: ok rows have u, v
+        rules.append((lambda row: row[h["status"]].strip() == "ok", ("u", "v"), "status ok"))
+    if "visible" in h and "u" in h and "v" in h:  # the handoff truth: visible rows have u, v
+        rules.append((lambda row: row[h["visible"]].strip() == "1", ("u", "v"), "visible 1"))
+    if "left_u" in h and "left_v" in h:  # the handoff inputs: the current left point, always
+        rules.append((lambda row: True, ("left_u", "left_v"), "every target"))
+    return h, rules
+
+
 def scan_csv(path, out):
     with open(path, newline="", encoding="utf-8", errors="replace") as f:
+        header, rules = None, []
         for line, row in enumerate(csv.reader(f), start=1):
+            if header is None:
+                header = row
+                cols, rules = _required_fields(header)
+            else:
+                for cond, names, why in rules:
+                    try:
+                        if cond(row):
+                            for name in names:
+                                if row[cols[name]].strip() == "":
+                                    out.append(f"{path}:{line}: {name}: empty where {why} needs a number")
+                    except IndexError:
+                        pass  # a short row: the readers refuse it; not this check's business
             for col, field in enumerate(row, start=1):
                 text = field.strip()
                 bad = bool(NON_FINITE_TEXT.match(text))
@@ -128,6 +159,11 @@ def self_test():
         "huge.csv": ("item,x\na,1e999\n", True),
         "fine.json": ('{"a": 1.5, "name": "infinite loop", "b": [0, -1e300]}', False),
         "fine.csv": ("item,x\ninformation,1e-300\n", False),
+        "ok_without_u.csv": ("target,camera,u,v,status,score,time_us\na,navcam_left,,1,ok,0.9,\n", True),
+        "failed_without_u.csv": ("target,camera,u,v,status,score,time_us\na,navcam_left,,,low_score,,\n", False),
+        "visible_without_v.csv": ("target,camera,u,v,visible\na,navcam_left,1,,1\n", True),
+        "hidden_without_uv.csv": ("target,camera,u,v,visible\na,navcam_left,,,0\n", False),
+        "target_without_left.csv": ("target,kind,left_u,left_v,right_u,right_v\na,rock,,2,,\n", True),
     }
     ok = True
     with tempfile.TemporaryDirectory() as tmp:
