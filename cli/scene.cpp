@@ -5,9 +5,7 @@
 #include <nlohmann/json.hpp>
 
 #include "cli/commands.hpp"
-#include "core/atomic_file.hpp"
 #include "harness/render_job.hpp"
-#include "render/scene_export.hpp"
 
 namespace mastsim::cli {
 namespace {
@@ -42,18 +40,8 @@ void register_scene(CLI::App& app, std::function<int()>& run) {
   ex->callback([&run, args] {
     run = [args] {
       const SceneArgs& s = *args;
-      const std::filesystem::path out(s.out);
-      if (out.extension() != ".glb") throw InputError("--out", 0, "", "'" + s.out + "' must end in .glb (binary glTF)");
       const scenes::Scene scene = harness::load_scene_or_default(optional_path(s.scene));
-      render::ExportSummary summary;
-      const std::string bytes = render::export_glb(scene, s.options, &summary);
-      if (out.has_parent_path()) std::filesystem::create_directories(out.parent_path());
-      write_file_atomic(out, bytes);
-      nlohmann::json j = {{"out", out.string()},   {"bytes", summary.bytes},         {"objects", summary.objects},
-                          {"triangles", summary.triangles}, {"cameras", summary.cameras}, {"textures", nlohmann::json::array()}};
-      for (const auto& t : summary.textures) {
-        j["textures"].push_back({{"object", t.object}, {"width", t.width}, {"height", t.height}, {"texel_x_m", t.texel_x_m}, {"texel_y_m", t.texel_y_m}});
-      }
+      const nlohmann::json j = harness::export_scene(scene, s.options, s.out, "--out");
       std::cout << j.dump(2) << "\n";
       return 0;
     };

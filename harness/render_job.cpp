@@ -7,6 +7,7 @@
 
 #include "camera/model_file.hpp"
 #include "core/atomic_file.hpp"
+#include "core/error.hpp"
 #include "core/version.hpp"
 #include "harness/progress.hpp"
 #include "harness/rig_tools.hpp"
@@ -162,6 +163,25 @@ match::GreyWindow grey_window(const render::Frame& f, int x0, int y0) {
   g.height = f.height;
   g.v.assign(f.image.dn.begin(), f.image.dn.end());
   return g;
+}
+
+}  // namespace mastsim::harness
+
+namespace mastsim::harness {
+
+nlohmann::json export_scene(const scenes::Scene& scene, const render::ExportOptions& options, const std::filesystem::path& out,
+                            const std::string& out_flag) {
+  if (out.extension() != ".glb") throw InputError(out_flag, 0, "", "'" + out.string() + "' must end in .glb (binary glTF)");
+  render::ExportSummary summary;
+  const std::string bytes = render::export_glb(scene, options, &summary);
+  if (out.has_parent_path()) std::filesystem::create_directories(out.parent_path());
+  write_file_atomic(out, bytes);
+  nlohmann::json j = {{"out", out.string()},           {"bytes", summary.bytes},     {"objects", summary.objects},
+                      {"triangles", summary.triangles}, {"cameras", summary.cameras}, {"textures", nlohmann::json::array()}};
+  for (const auto& t : summary.textures) {
+    j["textures"].push_back({{"object", t.object}, {"width", t.width}, {"height", t.height}, {"texel_x_m", t.texel_x_m}, {"texel_y_m", t.texel_y_m}});
+  }
+  return j;
 }
 
 }  // namespace mastsim::harness

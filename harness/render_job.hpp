@@ -8,6 +8,7 @@
 
 #include "match/match.hpp"
 #include "render/renderer.hpp"
+#include "render/scene_export.hpp"
 #include "render/truth.hpp"
 
 namespace mastsim::harness {
@@ -44,5 +45,12 @@ nlohmann::json truth_json(const RenderRequest& request, const RenderResult& resu
 
 // The JSON of `mastsim bench render`.
 nlohmann::json bench_render(const RenderRequest& request);
+
+// `mastsim scene export` and Python's Scene.export: the scene as a .glb at `out` (its parent
+// folders created, written atomically once the whole file is made), and the summary the CLI prints
+// (bytes, objects, triangles, cameras, textures). Throws InputError naming `out_flag` for a name
+// that does not end in .glb, and export_glb's errors.
+nlohmann::json export_scene(const scenes::Scene& scene, const render::ExportOptions& options, const std::filesystem::path& out,
+                            const std::string& out_flag);
 
 }  // namespace mastsim::harness

@@ -3,6 +3,7 @@
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -20,6 +21,9 @@ py::ssize_t rows_of(const DoubleArray& a, py::ssize_t last, const char* what);
 
 // a.shape[:-1] + tail.
 std::vector<py::ssize_t> leading_shape(const DoubleArray& a, std::initializer_list<py::ssize_t> tail);
+
+// A JSON document (a report) as Python objects: dicts, lists, numbers, strings, None.
+py::object to_python(const nlohmann::json& j);
 
 void bind_camera(py::module_& m);
 void bind_scene(py::module_& m);

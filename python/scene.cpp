@@ -15,8 +15,7 @@
 #include "harness/pointing_experiment.hpp"
 #include "harness/rig_tools.hpp"
 #include "pointing/pointing.hpp"
-#include "core/atomic_file.hpp"
-#include "render/scene_export.hpp"
+#include "harness/render_job.hpp"
 #include "python/bindings.hpp"
 #include "testing/view.hpp"
 
@@ -270,37 +269,18 @@ sentence the CLI prints after "cannot be reached: "); and aim_pixel. The GIL is 
       "export",
       [](const Scene& s, const std::filesystem::path& out, double pan, double tilt, double texel, double terrain_texel,
          int supersample) {
-        if (out.extension() != ".glb") throw InputError("out", 0, "", "'" + out.string() + "' must end in .glb (binary glTF)");
         render::ExportOptions o;
         o.pan = pan;
         o.tilt = tilt;
         o.texel_m = texel;
         o.terrain_texel_m = terrain_texel;
         o.supersample = supersample;
-        render::ExportSummary summary;
+        nlohmann::json summary;
         {
           py::gil_scoped_release release;
-          const std::string bytes = render::export_glb(s.renderer->scene(), o, &summary);
-          if (out.has_parent_path()) std::filesystem::create_directories(out.parent_path());
-          write_file_atomic(out, bytes);
+          summary = harness::export_scene(s.renderer->scene(), o, out, "out");
         }
-        py::dict d;
-        d["bytes"] = summary.bytes;
-        d["objects"] = summary.objects;
-        d["triangles"] = summary.triangles;
-        d["cameras"] = summary.cameras;
-        py::list textures;
-        for (const auto& t : summary.textures) {
-          py::dict td;
-          td["object"] = t.object;
-          td["width"] = t.width;
-          td["height"] = t.height;
-          td["texel_x_m"] = t.texel_x_m;
-          td["texel_y_m"] = t.texel_y_m;
-          textures.append(td);
-        }
-        d["textures"] = textures;
-        return d;
+        return to_python(summary);
       },
       py::arg("out"), py::arg("pan") = 0.0, py::arg("tilt") = 0.0, py::arg("texel") = 0.001, py::arg("terrain_texel") = 0.01,
       py::arg("supersample") = 4, R"doc(

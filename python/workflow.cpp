@@ -25,8 +25,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-py::object to_python(const nlohmann::json& j) { return py::module_::import("json").attr("loads")(j.dump()); }
-
 py::array_t<double> matrix4(const geometry::Rigid3& t) {
   Eigen::Matrix4d m = Eigen::Matrix4d::Identity();
   m.topLeftCorner<3, 3>() = t.rotation;
@@ -217,6 +215,8 @@ py::object score(const fs::path& dataset, const std::vector<fs::path>& predictio
 }
 
 }  // namespace
+
+py::object to_python(const nlohmann::json& j) { return py::module_::import("json").attr("loads")(j.dump()); }
 
 void bind_workflow(py::module_& mod) {
   mod.def("make_dataset", &make_dataset, py::arg("out"), py::arg("plan"), py::arg("scene") = py::none(), py::arg("seed") = 1,
