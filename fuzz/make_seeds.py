@@ -8,6 +8,8 @@ Usage: make_seeds.py [--dataset DIR]... [--calibration DIR]... [--handoff DIR]..
                       empty files (the reader only checks that they exist), manifest.json as {}
   --calibration DIR   a calibration folder (mastsim calibrate cameras|mast)
   --handoff DIR       a handoff dataset with prediction CSVs in DIR/predictions/
+The dataset, calibration and handoff_csv corpora (and dictionaries) come from such folders: run
+without the folder's flag, the target's corpus is left as it is.
 """
 import argparse
 import base64
@@ -256,7 +258,15 @@ def gltf_seeds():
                           "\x89PNG\r\n\x1a\n", "IHDR", "IDAT", "IEND"])
 
 
+def kept(target, flag):
+    """A corpus made from folders is left as it is when no folder is given (its seeds came from
+    folders this run does not have)."""
+    print("%-12s kept: no %s given" % (target, flag))
+
+
 def dataset_seeds(dirs):
+    if not dirs:
+        return kept("dataset", "--dataset")
     c = Corpus("dataset")
     for k, d in enumerate(dirs):
         # The first three items only: an input of at most 64 KiB.
@@ -287,6 +297,8 @@ def dataset_seeds(dirs):
 
 
 def calibration_seeds(dirs):
+    if not dirs:
+        return kept("calibration", "--calibration")
     c = Corpus("calibration")
     for k, d in enumerate(dirs):
         files = folder_files(d, empty_suffixes=(), empty_names=())
@@ -332,6 +344,8 @@ i1/terrain/0,navcam_left,11,9,degraded,0.5,
 
 
 def handoff_seeds(dirs):
+    if not dirs:
+        return kept("handoff_csv", "--handoff")
     c = Corpus("handoff_csv")
     c.add("synthetic.txt", files_input([("targets.csv", HANDOFF_TARGETS), ("truth/targets.csv", HANDOFF_TRUTH),
                                         ("predictions/geometric.csv", HANDOFF_PRED),
