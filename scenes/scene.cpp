@@ -1,5 +1,7 @@
 #include "scenes/scene.hpp"
 
+#include "scenes/apriltag.hpp"
+
 #include <cmath>
 #include <fstream>
 #include <limits>
@@ -119,8 +121,9 @@ Board detail::parse_board(const Node& n, const Vec3d& toward, int index) {
   b.dot_diameter = n.positive("dot_diameter_m", b.dot_diameter);
   b.margin = n.positive("margin_m", b.margin);
   b.tape_diameter = n.positive("tape_diameter_m", b.tape_diameter);
-  if (!n.has("tag_id") && index > 586) n.fail("only 587 tag36h11 tags: give this board's tag_id");
-  b.tag_id = n.integer("tag_id", index, 0, 586);
+  const int tags = TagPattern::family_size();
+  if (!n.has("tag_id") && index >= tags) n.fail("only " + std::to_string(tags) + " tag36h11 tags: give this board's tag_id");
+  b.tag_id = n.integer("tag_id", index, 0, tags - 1);
   b.tag_size = n.positive("tag_size_m", b.tag_size);
   b.albedo = n.number("albedo", b.albedo, 0, 1);
   b.dot_albedo = n.number("dot_albedo", b.dot_albedo, 0, 1);
