@@ -86,7 +86,12 @@ T cahvore_dchi(const T& theta, double L) {
 // depends on the pixel only through χ'. No value when Newton fails or θ(χ) is undefined.
 std::optional<double> cahvore_theta_from_chi(double chip, const Vec3d& r, double L);
 
-// Newton on f(θ) in double precision, JPL's loop. No value when it does not converge.
+// Newton on f(θ) in double precision, JPL's iteration, from the pupil-free angle atan2(λ, ζ).
+// It stops once a step is below kCahvoreProjectStep: Newton's error after such a step is of the
+// order of its square (1e-12), and project's own Newton step in T from this root then gives the
+// root to double precision. (JPL stops at 1e-8 and takes no further step; one more sine and
+// cosine per point, for the same root.) No value when it does not converge.
+inline constexpr double kCahvoreProjectStep = 1e-6;
 std::optional<double> cahvore_solve_theta(double zeta, double lambda, const Vec3d& e);
 
 }  // namespace detail

@@ -97,8 +97,11 @@ std::optional<double> cahvore_theta_from_chi(double chip, const Vec3d& r, double
 std::optional<double> cahvore_solve_theta(double zeta, double lambda, const Vec3d& e) {
   double theta = std::atan2(lambda, zeta);
   if (e.isZero(0.0)) return theta;  // exact first guess: no pupil shift
+  // The first step's sine and cosine are the pupil-free angle's own: λ/r and ζ/r, no trigonometry.
+  const double r = std::sqrt(zeta * zeta + lambda * lambda);
+  if (!(r > 0)) return std::nullopt;
+  double s = lambda / r, c = zeta / r;
   for (int i = 0; i < kCahvoreMaxNewton; ++i) {
-    const double s = std::sin(theta), c = std::cos(theta);
     const double t2 = theta * theta;
     const double ep = e[0] + (e[1] + e[2] * t2) * t2;
     const double dep = (2 * e[1] + 4 * e[2] * t2) * theta;
@@ -108,7 +111,9 @@ std::optional<double> cahvore_solve_theta(double zeta, double lambda, const Vec3
     if (std::abs(upsilon) > kEpsilon) dtheta = f / upsilon;
     theta -= dtheta;
     if (!std::isfinite(theta)) return std::nullopt;
-    if (std::abs(dtheta) < kCahvoreConv) return theta;
+    if (std::abs(dtheta) < kCahvoreProjectStep) return theta;
+    s = std::sin(theta);
+    c = std::cos(theta);
   }
   return std::nullopt;  // "too many iterations"
 }
