@@ -16,7 +16,8 @@ jobs=${3:-$(nproc)}
 src=$PWD
 
 bash scripts/install-deps.sh
-flags="-O1 -g -fno-omit-frame-pointer -fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined"
+# EIGEN_MALLOC_ALREADY_ALIGNED=1: Eigen allocates as Debian's uninstrumented Ceres does (scripts/sanitize.sh).
+flags="-O1 -g -fno-omit-frame-pointer -fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined -DEIGEN_MALLOC_ALREADY_ALIGNED=1"
 cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Debug -DCMAKE_CXX_COMPILER=clang++-14 \
   -DMASTSIM_BUILD_FUZZ=ON -DMASTSIM_BUILD_TESTS=OFF -DMASTSIM_BUILD_BENCH=OFF \
   -DCMAKE_CXX_FLAGS="$flags" > "$build.configure.log" 2>&1 || { cat "$build.configure.log"; exit 1; }

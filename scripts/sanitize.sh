@@ -15,7 +15,12 @@ case $mode in
   address)
     build=${2:-build-asan}
     # -fno-sanitize-recover: a UBSan report aborts the test that made it, so it cannot pass.
-    flags="-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer -g1"
+    # EIGEN_MALLOC_ALREADY_ALIGNED=1: under __SANITIZE_ADDRESS__ Eigen 3.4 stops trusting glibc's
+    # 16-byte malloc and allocates with its own offset ("handmade") blocks, while Debian's Ceres,
+    # built without ASan, frees Eigen storage with plain free(): the two halves of one Eigen
+    # template meet in ceres::Covariance and ASan reports a bad free (docs/fuzzing.md). Both
+    # sides then allocate as the uninstrumented library does.
+    flags="-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer -g1 -DEIGEN_MALLOC_ALREADY_ALIGNED=1"
     export ASAN_OPTIONS="detect_leaks=1:abort_on_error=1:strict_string_checks=1:detect_stack_use_after_return=1:check_initialization_order=1"
     export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1:suppressions=$supp/ubsan.supp"
     export LSAN_OPTIONS="suppressions=$supp/lsan.supp:print_suppressions=0"
