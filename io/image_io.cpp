@@ -7,9 +7,9 @@
 #include <filesystem>
 #include <mutex>
 #include <optional>
-#include <vector>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include "io/image_io_api.hpp"
 
