@@ -20,9 +20,9 @@ struct SceneArgs {
 void register_scene(CLI::App& app, std::function<int()>& run) {
   auto args = std::make_shared<SceneArgs>();
   SceneArgs& a = *args;
-  CLI::App* scene = app.add_subcommand("scene", "Scenes: export for other renderers.\nExample:\n  mastsim scene export --out scene.glb");
-  scene->require_subcommand(1);
-  CLI::App* ex = scene->add_subcommand(
+  CLI::App* scene_cmd = app.add_subcommand("scene", "Scenes: export for other renderers.\nExample:\n  mastsim scene export --out scene.glb");
+  scene_cmd->require_subcommand(1);
+  CLI::App* ex = scene_cmd->add_subcommand(
       "export",
       "Write the scene as one glTF 2.0 binary (.glb) that Blender and glTF viewers open: the renderer's own\n"
       "triangles, Lambertian materials with the boards', bricks' and terrain's albedo baked into textures at the\n"
