@@ -172,6 +172,74 @@ TEST(SceneExport, BoardTexturesHoldTheRenderersPattern) {
   }
 }
 
+// The node's material's base-colour texture image.
+const tinygltf::Image& base_texture(const tinygltf::Model& m, const tinygltf::Node& n) {
+  const tinygltf::Primitive& p = m.meshes[static_cast<size_t>(n.mesh)].primitives.at(0);
+  const int t = m.materials[static_cast<size_t>(p.material)].pbrMetallicRoughness.baseColorTexture.index;
+  EXPECT_GE(t, 0);
+  return m.images[static_cast<size_t>(m.textures[static_cast<size_t>(std::max(t, 0))].source)];
+}
+
+TEST(SceneExport, TerrainAndRocksCarryTheirProceduralAlbedo) {
+  const Loaded& l = exported();
+  const tinygltf::Model& m = l.model;
+  const scenes::Scene scene = scenes::default_scene();
+  // The terrain: texel (i, j) is the albedo at its centre, band-limited to the texel (0.05 m here).
+  const scenes::Terrain& t = *scene.terrain;
+  const tinygltf::Image& im = base_texture(m, m.nodes[static_cast<size_t>(l.node.at("terrain"))]);
+  const double tx = (t.max_x() - t.min_x()) / im.width, ty = (t.max_y() - t.min_y()) / im.height;
+  EXPECT_NEAR(tx, 0.05, 1e-3);
+  int checked = 0, mismatches = 0;
+  for (int j = 0; j < im.height; j += 37) {
+    for (int i = 0; i < im.width; i += 41) {
+      const double a = t.albedo->at(t.min_x() + (i + 0.5) * tx, t.min_y() + (j + 0.5) * ty, 0, std::max(tx, ty));
+      mismatches += im.image[static_cast<size_t>(j * im.width + i) * static_cast<size_t>(im.component)] !=
+                    scenes::linear_to_srgb8(static_cast<float>(a));
+      ++checked;
+    }
+  }
+  EXPECT_GT(checked, 200);
+  EXPECT_EQ(mismatches, 0);
+  // Rocks: COLOR_0 is the solid albedo at each vertex of the rock's own mesh, in its frame.
+  int rocks = 0;
+  for (const scenes::Rock& r : scene.rocks) {
+    SCOPED_TRACE(r.name);
+    if (!r.albedo) continue;
+    ++rocks;
+    const tinygltf::Node& n = m.nodes[static_cast<size_t>(l.node.at(r.name))];
+    const tinygltf::Primitive& p = m.meshes[static_cast<size_t>(n.mesh)].primitives.at(0);
+    ASSERT_TRUE(p.attributes.count("COLOR_0"));
+    const auto colour = read_accessor<float>(m, p.attributes.at("COLOR_0"), 3);
+    ASSERT_EQ(colour.size(), 3 * r.mesh->positions.size());
+    double lo = 1, hi = 0;
+    for (size_t k = 0; k < r.mesh->positions.size(); ++k) {
+      EXPECT_EQ(colour[3 * k], colour[3 * k + 1]);  // grey
+      lo = std::min(lo, static_cast<double>(colour[3 * k]));
+      hi = std::max(hi, static_cast<double>(colour[3 * k]));
+    }
+    // Within the albedo's clamp, and textured (not one flat value).
+    EXPECT_GE(lo, r.albedo->spec().min - 1e-6);
+    EXPECT_LE(hi, r.albedo->spec().max + 1e-6);
+    EXPECT_GT(hi - lo, 0.02);
+    // The first vertex against an evaluation at its position with the band limit of the mean edge.
+    // Dust on the faces turned up: the cosine of vertex 0's normal (its faces' area-weighted sum)
+    // with up (-z of the rock frame).
+    const scenes::Mesh& mesh = *r.mesh;
+    double edges = 0;
+    Vec3d normal0 = Vec3d::Zero();
+    for (size_t k = 0; k + 2 < mesh.indices.size(); k += 3) {
+      const Vec3d a = mesh.positions[mesh.indices[k]].cast<double>(), b = mesh.positions[mesh.indices[k + 1]].cast<double>(),
+                  c = mesh.positions[mesh.indices[k + 2]].cast<double>();
+      edges += (b - a).norm() + (c - b).norm() + (a - c).norm();
+      if (mesh.indices[k] == 0 || mesh.indices[k + 1] == 0 || mesh.indices[k + 2] == 0) normal0 += (b - a).cross(c - a);
+    }
+    const double footprint = edges / static_cast<double>(mesh.indices.size());
+    const Vec3d v0 = mesh.positions[0].cast<double>();
+    EXPECT_NEAR(colour[0], r.albedo->at(v0.x(), v0.y(), v0.z(), footprint, -normal0.normalized().z()), 1e-6);
+  }
+  EXPECT_GT(rocks, 0) << "the default scene's rocks have a procedural albedo";
+}
+
 TEST(SceneExport, CamerasAreTheLinearisedModelsAsGltfHoldsThem) {
   const Loaded& l = exported();
   const tinygltf::Model& m = l.model;
