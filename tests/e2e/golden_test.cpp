@@ -11,6 +11,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <nlohmann/json.hpp>
 #include <unistd.h>
 
@@ -52,10 +53,15 @@ TEST_P(Golden, MatchesTheReferenceRender) {
   const fs::path out = fs::temp_directory_path() /
                        (std::string("mastsim_golden_") + v.name + "_" + isa + "_" + std::to_string(::getpid()));
   fs::remove_all(out);
+  const fs::path err = out.string() + ".stderr";
   const std::string cmd = "MASTSIM_EMBREE_ISA=" + isa + " " + MASTSIM_BINARY + " render " + (golden / "scene.json").string() + " --camera " +
                           v.camera + " --pan " + v.pan + " --tilt " + v.tilt + " --spp 9 --seed 3 --out " +
-                          out.string() + " 2>/dev/null";
-  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+                          out.string() + " 2>" + err.string();
+  const int status = std::system(cmd.c_str());
+  std::ifstream err_in(err);
+  const std::string err_text((std::istreambuf_iterator<char>(err_in)), std::istreambuf_iterator<char>());
+  fs::remove(err);
+  ASSERT_EQ(status, 0) << cmd << "\n" << err_text;  // a sanitizer's report, for one
 
   const auto ref = mastsim::io::read_image_u16(golden / v.name / "image.png");
   const auto img = mastsim::io::read_image_u16(out / "image.png");
