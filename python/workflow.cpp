@@ -7,6 +7,7 @@
 #include <pybind11/stl/filesystem.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <fstream>
 #include <sstream>
 #include <unistd.h>
@@ -181,9 +182,11 @@ size_t write_predictions(const fs::path& path, const std::vector<std::string>& t
   }
   py::gil_scoped_release release;
   if (dataset) {
-    // The scorer reads the file by its stem: check a copy of that name in a scratch folder.
-    const fs::path scratch = fs::temp_directory_path() / ("mastsim-predictions-" + std::to_string(::getpid()));
-    fs::create_directories(scratch);
+    // The scorer reads the file by its stem: check a copy of that name in a scratch folder of its
+    // own (mkdtemp: calls from two Python threads do not share one).
+    std::string tmpl = (fs::temp_directory_path() / "mastsim-predictions-XXXXXX").string();
+    if (!::mkdtemp(tmpl.data())) throw std::runtime_error("cannot make a scratch folder in " + fs::temp_directory_path().string());
+    const fs::path scratch = tmpl;
     const fs::path copy = scratch / path.filename();
     struct Cleanup {
       fs::path dir;
