@@ -41,7 +41,10 @@ esac
 bash scripts/install-deps.sh
 # No Python module (python/): an instrumented extension cannot be loaded into the uninstrumented
 # /usr/bin/python3 (the sanitizer's runtime must come first), so its test could only fail here.
+# MASTSIM_TEST_TIME_SCALE: the instrumented programs run several times slower (an ASan
+# `mastsim approach --trials 1` takes minutes), so the script tests' time limits are scaled.
 cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release -DMASTSIM_BUILD_BENCH=OFF -DMASTSIM_BUILD_PYTHON=OFF \
+  -DMASTSIM_TEST_TIME_SCALE=10 \
   -DCMAKE_CXX_FLAGS="$flags" -DCMAKE_EXE_LINKER_FLAGS="$flags" -DCMAKE_SHARED_LINKER_FLAGS="$flags" \
   -DCMAKE_MODULE_LINKER_FLAGS="$flags" > "$build.configure.log" 2>&1 || { cat "$build.configure.log"; exit 1; }
 rm -f "$build.configure.log"

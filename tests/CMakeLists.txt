@@ -2,6 +2,19 @@ find_package(GTest REQUIRED)
 find_package(Ceres REQUIRED)
 include(GoogleTest)
 
+# Instrumented builds (scripts/sanitize.sh) run every program several times slower: the time
+# limits of the tests that run whole commands are multiplied by MASTSIM_TEST_TIME_SCALE, which
+# those tests' scripts also read from their environment for their own per-command limits.
+set(MASTSIM_TEST_TIME_SCALE 1 CACHE STRING "multiplier of the script tests' time limits (sanitizer builds)")
+if(NOT MASTSIM_TEST_TIME_SCALE MATCHES "^[1-9][0-9]*$")
+  message(FATAL_ERROR "MASTSIM_TEST_TIME_SCALE must be a positive integer, not '${MASTSIM_TEST_TIME_SCALE}'")
+endif()
+function(mastsim_test_timeout test seconds)
+  math(EXPR scaled "${seconds} * ${MASTSIM_TEST_TIME_SCALE}")
+  set_tests_properties(${test} PROPERTIES TIMEOUT ${scaled})
+  set_property(TEST ${test} APPEND PROPERTY ENVIRONMENT "MASTSIM_TEST_TIME_SCALE=${MASTSIM_TEST_TIME_SCALE}")
+endfunction()
+
 # One test program per folder (tests/<folder>/*_test.cpp), registered with CTest.
 function(mastsim_test folder)
   cmake_parse_arguments(ARG "" "" "DEPS" ${ARGN})
@@ -60,12 +73,14 @@ endforeach()
 add_test(NAME downstream_package
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/package/downstream_test.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
 # Started first (COST): two minutes on two cores, it overlaps the rest instead of ending last.
-set_tests_properties(downstream_package PROPERTIES TIMEOUT 600 COST 10000)
+set_tests_properties(downstream_package PROPERTIES COST 10000)
+mastsim_test_timeout(downstream_package 600)
 
 # Independent cross-check against mrcal (Debian's python3-mrcal, run by the system python).
 add_test(NAME mrcal_crosscheck
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/camera/mrcal_crosscheck.py
           --mastsim $<TARGET_FILE:mastsim>)
+set_property(TEST mrcal_crosscheck APPEND PROPERTY ENVIRONMENT "MASTSIM_TEST_TIME_SCALE=${MASTSIM_TEST_TIME_SCALE}")
 
 # The Python module (python/, docs/python.md) from Debian's python3 with pytest: its vectorised
 # projection against the CLI's scalar path, round trips, Jacobians, model files through mrcal's
@@ -73,8 +88,8 @@ add_test(NAME mrcal_crosscheck
 if(TARGET mastsim_python)
   add_test(NAME python
     COMMAND /usr/bin/python3 -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python)
-  set_tests_properties(python PROPERTIES TIMEOUT 300
-    ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;MASTSIM_EXE=${PROJECT_BINARY_DIR}/mastsim;PYTHONDONTWRITEBYTECODE=1")
+  set_tests_properties(python PROPERTIES ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;MASTSIM_EXE=${PROJECT_BINARY_DIR}/mastsim;PYTHONDONTWRITEBYTECODE=1")
+  mastsim_test_timeout(python 300)
 endif()
 
 # The scene export opens in Blender: Debian's Blender imports the .glb with its own glTF importer
@@ -84,7 +99,7 @@ if(MASTSIM_BLENDER)
   add_test(NAME blender_import
     COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/blender/blender_import_test.py
             --mastsim $<TARGET_FILE:mastsim> --blender ${MASTSIM_BLENDER})
-  set_tests_properties(blender_import PROPERTIES TIMEOUT 300)
+  mastsim_test_timeout(blender_import 300)
 else()
   message(WARNING "blender not found: the blender_import test is not registered (scripts/install-deps.sh installs it)")
 endif()
@@ -95,7 +110,7 @@ if(TARGET mastsim_python)
   add_test(NAME pip_install
     COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/python/pip_install_test.py
             --source ${PROJECT_SOURCE_DIR} --build ${PROJECT_BINARY_DIR})
-  set_tests_properties(pip_install PROPERTIES TIMEOUT 300)
+  mastsim_test_timeout(pip_install 300)
 endif()
 
 # The demo's one-page report (scripts/demo_report.py) made from small real outputs and opened in
@@ -104,7 +119,7 @@ endif()
 add_test(NAME report_html
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/e2e/report_html_test.py
           --mastsim $<TARGET_FILE:mastsim> --script ${PROJECT_SOURCE_DIR}/scripts/demo_report.py)
-set_tests_properties(report_html PROPERTIES TIMEOUT 300)
+mastsim_test_timeout(report_html 300)
 
 # A user's clone has only the repository: no tracked file may refer to a path outside it
 # (scripts/check-outside-paths.py); its self-test shows it catching a deliberate reference.

@@ -197,8 +197,10 @@ class Mastsim:
 
     def run(self, args, stdin=''):
         self.calls += 1
+        # 120 s a command, multiplied in instrumented builds (tests/CMakeLists.txt).
+        limit = 120 * int(os.environ.get('MASTSIM_TEST_TIME_SCALE', '1'))
         r = subprocess.run([self.exe, 'cmod'] + args, input=stdin, capture_output=True,
-                           text=True, timeout=120)
+                           text=True, timeout=limit)
         if r.returncode != 0:
             raise CheckError('mastsim cmod {} failed (exit {}): {}'.format(
                 ' '.join(args), r.returncode, r.stderr.strip()[:500]))

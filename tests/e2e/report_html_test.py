@@ -41,7 +41,9 @@ import zlib
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 BROWSER_TIMEOUT_S = 60
-COMMAND_TIMEOUT_S = 120
+# Each mastsim command's limit; instrumented builds multiply it (MASTSIM_TEST_TIME_SCALE,
+# tests/CMakeLists.txt). The browser's limit is Chromium's own and is not scaled.
+COMMAND_TIMEOUT_S = 120 * int(os.environ.get("MASTSIM_TEST_TIME_SCALE", "1"))
 
 # Tables the page has for T's outputs: the comparisons with the paper are always there.
 EXPECTED_TABLES = ["glance", "views", "datasets", "table-v", "table-iv", "table-vi", "handoff-pn",
