@@ -1,5 +1,6 @@
 // The shared matcher's pieces, one at a time, beside OpenCV's matchTemplate (the peer the handoff
-// refinement's time is quoted against): the affine Lucas–Kanade refinement of a 31 × 31 template,
+// refinement's time is quoted against): the affine Lucas–Kanade refinement of a 31 × 31 template
+// (alone and with its curvature stage),
 // the ±8 px NCC search, the destination's blurred crop and the source's scaled blur. The image is
 // a seeded band-limited noise field (a Gaussian of 2 px over uniform noise), like the rendered
 // terrain's texture at the template's scale; the template is a sample of it under a known affine
@@ -102,6 +103,32 @@ void refine_affine(benchmark::State& state) {
   peer.report(state);
 }
 BENCHMARK(refine_affine)->UseManualTime()->Unit(benchmark::kMicrosecond);
+
+// The same refinement with the curvature terms after it (RefineOptions::curvature_sigma_px, as
+// the handoff's warped template uses them: σ 0.3 px along the parallax), on the same template:
+// the second stage's cost.
+void refine_affine_curved(benchmark::State& state) {
+  const Template t = make_template(15);
+  mastsim::match::RefineOptions o;
+  o.photometric = true;
+  o.max_move_px = 3;
+  o.tolerance_px = 1e-3;
+  o.curvature_direction = Vec2d(0.3, 0.95);
+  o.curvature_sigma_px = 0.3;
+  int iterations = 0;
+  Peer peer;
+  for (auto _ : state) {
+    peer.time(state, [&] {
+      const auto r = mastsim::match::refine(t, image(), Vec2d(256.6, 251.2), Eigen::Matrix2d::Identity(), o);
+      if (!r.ok) state.SkipWithError("did not converge");
+      iterations = r.iterations;
+      benchmark::DoNotOptimize(r.pixel);
+    });
+  }
+  state.counters["iterations"] = iterations;
+  peer.report(state);
+}
+BENCHMARK(refine_affine_curved)->UseManualTime()->Unit(benchmark::kMicrosecond);
 
 void ncc_search_8px(benchmark::State& state) {
   const Template t = make_template(15);

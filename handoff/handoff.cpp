@@ -381,6 +381,9 @@ std::optional<Surface> fit_surface(const std::vector<Vec3d>& points) {
   }
   s.inliers = 0;
   for (const uint8_t u : use) s.inliers += u;
+  double ss = 0;
+  for (const Vec3d& l : local) ss += (l.z() - s.height(l.x(), l.y())) * (l.z() - s.height(l.x(), l.y()));
+  s.rms_m = std::sqrt(ss / static_cast<double>(local.size()));
   return s;
 }
 
@@ -395,8 +398,15 @@ GreyWindow destination(const GreyWindow& im, const Vec2d& predicted, const Refin
 }
 
 // Search, refine and judge a template in destination geometry.
+// `curvature`: the direction and prior σ of the warp's curvature terms (match::RefineOptions), or
+// none.
+struct Curvature {
+  Vec2d direction{0, 0};
+  double sigma_px = 0;
+};
+
 Refined search_and_refine(const match::Template& t, const GreyWindow& dst, const Vec2d& predicted,
-                          const RefineOptions& o, Evidence ev) {
+                          const RefineOptions& o, Evidence ev, const Curvature& curvature = {}) {
   Refined out;
   out.pixel = predicted;
   if (dst.empty()) {
@@ -421,6 +431,8 @@ Refined search_and_refine(const match::Template& t, const GreyWindow& dst, const
   ro.photometric = true;
   ro.max_move_px = 3;
   ro.tolerance_px = o.tolerance_px;
+  ro.curvature_direction = curvature.direction;
+  ro.curvature_sigma_px = curvature.sigma_px;
   // From the peak's parabola vertex (a step closer than the integer peak).
   const match::Refinement r = match::refine(t, dst, peak.subpixel, Eigen::Matrix2d::Identity(), ro);
   out.pixel = r.ok ? r.pixel : peak.pixel;
@@ -793,7 +805,36 @@ Refined refine_warped(const Source& src, const CameraModel& next, const GreyWind
     out.evidence = ev;
     return out;
   }
-  return search_and_refine(t, destination(next_image, predicted, o), predicted, o, ev);
+  // The curvature the surface's error can put into the warp (match::RefineOptions): a point's
+  // error δ along its next-camera ray moves its image in the current camera along the parallax
+  // between the two cameras, which maps (J⁻¹) to s·δ next pixels along a direction d of the
+  // template. The surface's error is the fit's rms height σ_h (per point, along the rays:
+  // σ_h / |cos| of the view's incidence), over N_eff independent points (the fit's inliers, of
+  // which SGBM's 5 × 5 blocks correlate neighbours a stride apart). A quadratic coefficient fitted
+  // to N_eff points spread evenly over a square is known to σ·√(45/4 / N_eff) at the square's edge
+  // (the variance of a least-squares coefficient of x² on [-1, 1] is 45/4 per point). So
+  // σ_q = s · σ_h/|cos| · √(11.25 / N_eff): measured 0.28 px in median for Navcam→Hazcam (the
+  // cameras 0.9 m apart, the Hazcam pair's baseline 10 cm) and 0.13 px for Pancam→Navcam (12 cm
+  // against 20 cm; there the fit's residual is mostly the relief itself) on the demo's sets.
+  Curvature curvature;
+  const std::optional<double> centre_range =
+      surface && o.curvature && ray_at(0, 0) ? surface->intersect(camera::Ray{origin[centre], dir[centre]}) : std::nullopt;
+  if (centre_range) {
+    const Vec3d x0 = origin[centre] + *centre_range * dir[centre];
+    const double eps = 1e-3 * std::max(*centre_range, 1e-3);
+    const auto at = proj(src.model, x0), moved = proj(src.model, x0 + eps * dir[centre]);
+    const double cosine = std::abs(dir[centre].dot(surface->normal));
+    if (at && moved && cosine > 0.05) {
+      const Vec2d s_vec = J.inverse() * ((*moved - *at) / eps);  // next px per metre along the ray
+      constexpr double kSgbmBlock = 5;
+      const double n_eff = surface->inliers * std::min(1.0, (stride * stride) / (kSgbmBlock * kSgbmBlock));
+      if (s_vec.allFinite() && s_vec.norm() > 0 && n_eff >= 6) {
+        curvature.direction = s_vec.normalized();
+        curvature.sigma_px = s_vec.norm() * (surface->rms_m / cosine) * std::sqrt(11.25 / n_eff);
+      }
+    }
+  }
+  return search_and_refine(t, destination(next_image, predicted, o), predicted, o, ev, curvature);
 }
 
 Refined refine_ncc(const Source& src, const GreyWindow& next_image, const Vec2d& predicted, const RefineOptions& o) {

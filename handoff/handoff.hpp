@@ -92,6 +92,10 @@ struct RefineOptions {
   // (cubic; a quarter of the geometry's cost). False: every pixel exactly (for tests).
   bool interpolate_warp = true;
   bool refine_affine = true;  // also refine the 2×2 part of an affine warp of the template
+  // Warped, on a fitted surface: after the affine refinement, the warp's curvature along the
+  // parallax, with the prior that the surface's error gives it (refine_warped;
+  // match::RefineOptions::curvature_sigma_px).
+  bool curvature = true;
   // The refinement stops when a step moves the template's centre by less than this (and its
   // corners by less than ten times this). 3e-3 px is a seventh of the refinement's floor (~0.02
   // px with exact depth): against 1e-3 px it saves one iteration of four in median and moves a
@@ -148,6 +152,7 @@ struct Surface {
   double scale = 1;
   Eigen::Matrix<double, 6, 1> coef = Eigen::Matrix<double, 6, 1>::Zero();  // 1, u, v, u², uv, v²
   int inliers = 0;  // points kept by the robust fit
+  double rms_m = 0;  // the kept points' rms height about the surface
   Vec3d local(const Vec3d& x) const;  // (u, v, height above the plane)
   double height(double u, double v) const;
   // The range along the ray to the surface (from the plane, Newton on the height); none when the

@@ -632,6 +632,7 @@ class Simulation {
       // less biased by a rock's relief).
       handoff::RefineOptions opt;
       opt.half = tracking::TrackOptions().warped_half;
+      opt.curvature = tracking::TrackOptions().warped_curvature;
       opt.tolerance_px = 1e-3;  // the tracker's: the handed-off pixel seeds its next step
       handoff::StereoPatch stereo(nl.model, nr.model, nl.image, nr.image, tri.point, opt.half + static_cast<int>(opt.search_px) + 4);
       handoff::Source src{&prev_l_.image, prev_l_.model, prev_l_.pixel};

@@ -545,9 +545,13 @@ Refinement refine_translation(const Template& tp, const GreyWindow& dst, const V
 // does not change with them; the step is divided by the current gain, because dst's gradient
 // is the gain times the template's. The fixed point is the forward-additive one to first order;
 // without noise both are the exact alignment.
-template <bool Photometric>
+template <bool Photometric, bool Curved>
 Refinement refine_inverse(const Template& tp, const GreyWindow& dst, const Vec2d& start, const Eigen::Matrix2d& warp,
                           const RefineOptions& opt) {
+  // The parameters: translation, the 2 × 2 part and, curved, the three curvature terms.
+  constexpr int P = Curved ? 9 : 6;
+  using VecP = Eigen::Matrix<double, P, 1>;
+  using MatP = Eigen::Matrix<double, P, P>;
   Refinement res;
   const int h = tp.half, n = tp.n();
   if (h < 1 || tp.v.size() != static_cast<size_t>(n) * n || tp.valid.size() != tp.v.size()) {
@@ -573,12 +577,14 @@ Refinement refine_inverse(const Template& tp, const GreyWindow& dst, const Vec2d
     return fwd ? at(i + di, j + dj) - at(i, j) : at(i, j) - at(i - di, j - dj);
   };
   // The fit's pixels: their offsets (as doubles, as the warp uses them), template values and
-  // steepest-descent images (6 × N, so the normal matrix is one matrix product).
+  // steepest-descent images (P × N, so the normal matrix is one matrix product).
+  const Vec2d dir = Curved ? opt.curvature_direction.normalized() : Vec2d::Zero();
+  const double inv_h2 = 1.0 / (static_cast<double>(h) * h);
   std::vector<double> pi, pj, tv;
   pi.reserve(tp.v.size());
   pj.reserve(tp.v.size());
   tv.reserve(tp.v.size());
-  Eigen::Matrix<double, 6, Eigen::Dynamic> SD(6, static_cast<Eigen::Index>(tp.v.size()));
+  Eigen::Matrix<double, P, Eigen::Dynamic> SD(P, static_cast<Eigen::Index>(tp.v.size()));
   Eigen::Index N = 0;
   for (int j = -h; j <= h; ++j)
     for (int i = -h; i <= h; ++i) {
@@ -588,7 +594,12 @@ Refinement refine_inverse(const Template& tp, const GreyWindow& dst, const Vec2d
       pi.push_back(i);
       pj.push_back(j);
       tv.push_back(at(i, j));
-      SD.col(N++) << gx, gy, gx * i, gx * j, gy * i, gy * j;
+      if constexpr (Curved) {
+        const double gd = (gx * dir.x() + gy * dir.y()) * inv_h2;
+        SD.col(N++) << gx, gy, gx * i, gx * j, gy * i, gy * j, gd * i * i, gd * i * j, gd * j * j;
+      } else {
+        SD.col(N++) << gx, gy, gx * i, gx * j, gy * i, gy * j;
+      }
     }
   if (N < 16) {
     res.reason = "the template has too few valid pixels";
@@ -606,56 +617,88 @@ Refinement refine_inverse(const Template& tp, const GreyWindow& dst, const Vec2d
       return res;
     }
     // Orthogonal to 1 and to T - mean(T) (which spans the same space as 1 and T).
-    const Eigen::Matrix<double, 6, 1> s1 = SD.rowwise().sum(), st = SD * Tc;
+    const VecP s1 = SD.rowwise().sum(), st = SD * Tc;
     SD -= (s1 / count) * Eigen::RowVectorXd::Ones(N) + (st / tnorm2) * Tc.transpose();
   }
-  const Eigen::Matrix<double, 6, 6> H = SD * SD.transpose();
-  const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(H);
+  const MatP H = SD * SD.transpose();
+  // The affine stage's normal matrix (the top-left 6 × 6 of the curved one).
+  const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(H.template topLeftCorner<6, 6>());
   if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().minCoeff() > 1e-9 * std::max(1.0, ldlt.vectorD().maxCoeff()))) {
     res.reason = "the refinement is singular (no texture?)";
     return res;
   }
   Vec2d t = start;
   Eigen::Matrix2d A = warp;
+  Eigen::Vector3d q = Eigen::Vector3d::Zero();  // the curvature (curved stage)
+  Vec2d Ad = Vec2d::Zero();                      // A·d: where the curvature moves a sample
   Eigen::VectorXd vals(N);  // dst at the fit's pixels
   // The template's corners under the warp bound every sample (an affine map keeps the square
   // convex): inside the window's bicubic margin (1 px left/top, 2 px right/bottom, less a hair for
   // rounding), no sample needs its own test.
+  // With the curvature, a sample is off the affine square by at most |A d| (|q0| + |q1| + |q2|)
+  // (each term's weight is at most 1 on the template).
   auto inside = [&] {
     double x0 = std::numeric_limits<double>::infinity(), x1 = -x0, y0 = x0, y1 = -x0;
+    const double bend = Curved ? Ad.norm() * q.template lpNorm<1>() : 0.0;
     for (const int si : {-h, h})
       for (const int sj : {-h, h}) {
-        const Vec2d q = t + A * Vec2d(si, sj) - Vec2d(dst.x0, dst.y0);
-        x0 = std::min(x0, q.x());
-        x1 = std::max(x1, q.x());
-        y0 = std::min(y0, q.y());
-        y1 = std::max(y1, q.y());
+        const Vec2d corner = t + A * Vec2d(si, sj) - Vec2d(dst.x0, dst.y0);
+        x0 = std::min(x0, corner.x());
+        x1 = std::max(x1, corner.x());
+        y0 = std::min(y0, corner.y());
+        y1 = std::max(y1, corner.y());
       }
-    constexpr double kHair = 1e-6;
-    return x0 >= 1 + kHair && y0 >= 1 + kHair && x1 <= dst.width - 2 - kHair && y1 <= dst.height - 2 - kHair;
+    const double m = 1e-6 + bend;  // a hair for rounding, and the curvature's reach
+    return x0 >= 1 + m && y0 >= 1 + m && x1 <= dst.width - 2 - m && y1 <= dst.height - 2 - m;
   };
   // dst at the current warp over the fit's pixels, and the step's right-hand side with it:
   // r = SD (vals - T), or SD vals when SD ⊥ T (photometric), summed pixel by pixel in order.
-  Eigen::Matrix<double, 6, 1> r;
+  VecP r = VecP::Zero();
+  int stage = 0;  // curved: 0 while the affine refinement runs, then 1 (below)
   auto sample = [&] {
     if (!inside()) return false;
     const double ox = t.x() - dst.x0, oy = t.y() - dst.y0;
     const double a00 = A(0, 0), a01 = A(0, 1), a10 = A(1, 0), a11 = A(1, 1);
     double r0 = 0, r1 = 0, r2 = 0, r3 = 0, r4 = 0, r5 = 0;
     const double* sd = SD.data();
-    for (Eigen::Index k = 0; k < N; ++k, sd += 6) {
-      const double i = pi[static_cast<size_t>(k)], j = pj[static_cast<size_t>(k)];
-      const double v = detail::bicubic_value_inside(dst, ox + (a00 * i + a01 * j), oy + (a10 * i + a11 * j));
-      vals[k] = v;
-      const double e = Photometric ? v : v - tv[static_cast<size_t>(k)];
-      r0 += sd[0] * e;
-      r1 += sd[1] * e;
-      r2 += sd[2] * e;
-      r3 += sd[3] * e;
-      r4 += sd[4] * e;
-      r5 += sd[5] * e;
+    // Without curvature (or before its stage), the affine samples and six sums: the curvature's
+    // rows are not needed until stage 1.
+    if (!Curved || stage == 0) {
+      for (Eigen::Index k = 0; k < N; ++k, sd += P) {
+        const double i = pi[static_cast<size_t>(k)], j = pj[static_cast<size_t>(k)];
+        const double v = detail::bicubic_value_inside(dst, ox + (a00 * i + a01 * j), oy + (a10 * i + a11 * j));
+        vals[k] = v;
+        const double e = Photometric ? v : v - tv[static_cast<size_t>(k)];
+        r0 += sd[0] * e;
+        r1 += sd[1] * e;
+        r2 += sd[2] * e;
+        r3 += sd[3] * e;
+        r4 += sd[4] * e;
+        r5 += sd[5] * e;
+      }
+      r.template head<6>() << r0, r1, r2, r3, r4, r5;
+    } else if constexpr (Curved) {
+      double r6 = 0, r7 = 0, r8 = 0;
+      const double q0 = q[0] * inv_h2, q1 = q[1] * inv_h2, q2 = q[2] * inv_h2;
+      for (Eigen::Index k = 0; k < N; ++k, sd += 9) {
+        const double i = pi[static_cast<size_t>(k)], j = pj[static_cast<size_t>(k)];
+        const double b = (q0 * i + q1 * j) * i + q2 * j * j;
+        const double v = detail::bicubic_value_inside(dst, ox + (a00 * i + a01 * j) + Ad.x() * b, oy + (a10 * i + a11 * j) + Ad.y() * b);
+        vals[k] = v;
+        const double e = Photometric ? v : v - tv[static_cast<size_t>(k)];
+        r0 += sd[0] * e;
+        r1 += sd[1] * e;
+        r2 += sd[2] * e;
+        r3 += sd[3] * e;
+        r4 += sd[4] * e;
+        r5 += sd[5] * e;
+        r6 += sd[6] * e;
+        r7 += sd[7] * e;
+        r8 += sd[8] * e;
+      }
+      r.template tail<3>() << r6, r7, r8;
+      r.template head<6>() << r0, r1, r2, r3, r4, r5;
     }
-    r << r0, r1, r2, r3, r4, r5;
     return true;
   };
   if (!inside()) {
@@ -669,47 +712,122 @@ Refinement refine_inverse(const Template& tp, const GreyWindow& dst, const Vec2d
   bool converged = false;
   int it = 0;
   double g = 1;
-  for (; it < opt.max_iterations; ++it) {
+  double last_moved = std::numeric_limits<double>::infinity(), last_da = last_moved;
+  // Curved: stage 0 is the affine refinement; once it is within ten times its tolerance of
+  // convergence, stage 1 adds the curvature with its prior, weighted by lambda = (the affine fit's
+  // residual variance) / sigma², and converges both. Where stage 1 fails (it leaves the image or
+  // its start's reach, or does not converge within kCurvedIterations), the affine refinement
+  // resumes from where stage 1 began and ends without curvature.
+  constexpr int kCurvedIterations = 20;
+  int curved_iterations = 0;
+  bool curvature_failed = false;
+  double lambda = 0;
+  Vec2d t_affine = t;
+  Eigen::Matrix2d A_affine = A;
+  // Stage 1's failure: back to the affine refinement (true); stage 0's: the refinement fails.
+  auto give_up = [&](const std::string& why) {
+    if (stage == 1) {
+      t = t_affine;
+      A = A_affine;
+      q.setZero();
+      Ad = Vec2d::Zero();
+      stage = 0;
+      curvature_failed = true;
+      return true;
+    }
+    res.reason = why;
+    return false;
+  };
+  for (; it < opt.max_iterations || stage == 1; ++it) {
+    if (stage == 1 && ++curved_iterations > kCurvedIterations) {
+      give_up("");
+      continue;
+    }
+    // The hand-over, decided on the last step's size (its image noise from this iteration's
+    // samples, below, which at q = 0 are the affine warp's).
+    bool new_stage = false;
+    if constexpr (Curved) {
+      if (stage == 0 && !curvature_failed && last_moved < 10 * opt.tolerance_px && last_da < 10 * corner_tolerance) {
+        t_affine = t;
+        A_affine = A;
+        Ad = A * dir;
+        stage = 1;
+        new_stage = true;
+      }
+    }
     if (!sample()) {
-      res.reason = "the refinement left the image";
+      if (give_up("the refinement left the image")) continue;
       return res;
     }
     if constexpr (Photometric) {
       // SD ⊥ 1 and T: SDᵀ(dst - g T - b) = SDᵀ dst (r, from the samples).
       g = Tc.dot(vals) / tnorm2;
       if (!(g > 1e-3)) {
-        res.reason = "the refinement lost the template's contrast";
+        if (give_up("the refinement lost the template's contrast")) continue;
         return res;
       }
     }
-    const Eigen::Matrix<double, 6, 1> dp = ldlt.solve(r) / g;
-    if (!dp.allFinite()) {
-      res.reason = "the refinement is singular (no texture?)";
-      return res;
+    if (new_stage) {
+      // The image noise: the nearly converged affine fit's residual, gain and bias fitted.
+      const Eigen::Map<const Eigen::VectorXd> V(vals.data(), N);
+      const double vm = V.mean(), gl = Tc.dot(V) / tnorm2;
+      const double noise2 = ((V.array() - vm) - gl * Tc.array()).square().mean();
+      lambda = std::max(noise2, 1e-12) / (opt.curvature_sigma_px * opt.curvature_sigma_px);
     }
-    // W(x) = t + A x composed with the inverse of x -> (I + D) x + d.
+    VecP dp = VecP::Zero();
+    if constexpr (Curved) {
+      if (stage == 1) {
+        // MAP step: (g² H + λ P) dp = g r + λ P q, P the curvature's block; the new curvature
+        // is q - dp_q (below).
+        MatP Hq = g * g * H;
+        VecP rq = g * r;
+        for (int c = 0; c < 3; ++c) {
+          Hq(6 + c, 6 + c) += lambda;
+          rq[6 + c] += lambda * q[c];
+        }
+        dp = Hq.ldlt().solve(rq);
+      }
+    }
+    if (stage == 0) dp.template head<6>() = ldlt.solve(r.template head<6>()) / g;
+    // W(x) = t + A (x + d q·φ(x)) composed with the inverse of x -> (I + D) x + d' + d dq·φ(x)
+    // (the curvature's part to first order in its step).
     Eigen::Matrix2d M;
     M << 1 + dp[2], dp[3], dp[4], 1 + dp[5];
-    if (!(std::abs(M.determinant()) > 1e-6)) {
-      res.reason = "the refinement is singular (no texture?)";
+    if (!dp.allFinite() || !(std::abs(M.determinant()) > 1e-6)) {
+      if (give_up("the refinement is singular (no texture?)")) continue;
       return res;
     }
     const Eigen::Matrix2d AM = A * M.inverse();
-    const Vec2d t_new = t - AM * dp.head<2>();
+    const Vec2d t_new = t - AM * dp.template head<2>();
     const double moved = (t_new - t).norm(), da = (AM - A).norm();
     t = t_new;
     A = AM;
+    last_moved = moved;
+    last_da = da;
+    double dq = 0;
+    if constexpr (Curved) {
+      if (stage == 1) {
+        q -= dp.template tail<3>();
+        dq = dp.template tail<3>().template lpNorm<Eigen::Infinity>();
+        Ad = A * dir;
+      }
+    }
     if ((t - start).norm() > opt.max_move_px) {
-      res.reason = "the refinement moved " + fmt("%.2f", (t - start).norm()) + " px from its start";
+      if (give_up("the refinement moved " + fmt("%.2f", (t - start).norm()) + " px from its start")) continue;
       return res;
     }
-    if (moved < opt.tolerance_px && da < corner_tolerance) {
+    // Curved, the affine stage ends by handing over to the curvature's (above), unless that failed.
+    const bool stage_done = !Curved || stage == 1 || curvature_failed;
+    if (stage_done && moved < opt.tolerance_px && da < corner_tolerance && dq < 10 * opt.tolerance_px) {
+      // A curved result whose samples reach outside the window: the affine refinement resumes.
+      if (Curved && stage == 1 && !inside() && give_up("")) continue;
       converged = true;
       ++it;
       break;
     }
   }
   res.iterations = it;
+  res.curvature = q;
   if (!converged) {
     res.reason = "the refinement did not converge";
     return res;
@@ -750,7 +868,11 @@ Refinement refine_inverse(const Template& tp, const GreyWindow& dst, const Vec2d
 Refinement refine(const Template& tp, const GreyWindow& dst, const Vec2d& start, const Eigen::Matrix2d& warp,
                   const RefineOptions& opt) {
   if (opt.affine) {
-    return opt.photometric ? refine_inverse<true>(tp, dst, start, warp, opt) : refine_inverse<false>(tp, dst, start, warp, opt);
+    if (opt.curvature_sigma_px > 0 && opt.curvature_direction.norm() > 0)
+      return opt.photometric ? refine_inverse<true, true>(tp, dst, start, warp, opt)
+                             : refine_inverse<false, true>(tp, dst, start, warp, opt);
+    return opt.photometric ? refine_inverse<true, false>(tp, dst, start, warp, opt)
+                           : refine_inverse<false, false>(tp, dst, start, warp, opt);
   }
   return opt.photometric ? refine_translation<true>(tp, dst, start, warp, opt) : refine_translation<false>(tp, dst, start, warp, opt);
 }

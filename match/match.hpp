@@ -150,6 +150,18 @@ struct RefineOptions {
   // Converged when a step moves the position by less than this (translation only; with the
   // affine part, the template's corners by less than ten times this).
   double tolerance_px = 1e-4;
+  // A curvature of the warp along one direction of the template (with the affine part only).
+  // When a template was warped through a surface measured with too short a baseline, the
+  // surface's unmodelled relief moves its pixels along the parallax between the two cameras, and
+  // its quadratic part shifts an affine fit's centre (the fit's intercept takes the mean of the
+  // curvature over the square, not its value at the centre). Once the affine refinement has
+  // converged, three more parameters q move template pixel (i, j) by
+  // A·d·(q0 i² + q1 ij + q2 j²)/half² (d = curvature_direction, a unit vector in template
+  // coordinates), each with a zero-mean Gaussian prior of σ = curvature_sigma_px (what the
+  // surface's error can explain, in pixels at the template's edge): a maximum a posteriori step
+  // whose image noise is the converged affine fit's residual. Off when curvature_sigma_px is 0.
+  Vec2d curvature_direction{0, 0};
+  double curvature_sigma_px = 0;
 };
 
 struct Refinement {
@@ -157,6 +169,9 @@ struct Refinement {
   Vec2d pixel{0, 0};  // where the template's centre lands
   Eigen::Matrix2d warp = Eigen::Matrix2d::Identity();  // template offsets to dst offsets
   double gain = 1, bias = 0;
+  // The curvature (RefineOptions::curvature_sigma_px), px at the template's edge along the
+  // direction: (i², ij, j²) terms; zero without it.
+  Eigen::Vector3d curvature = Eigen::Vector3d::Zero();
   double ncc = 0;  // of the template and the warped destination samples at the result (the affine
                    // refinement: at its last iteration's warp, within the tolerance of the result)
   int iterations = 0;

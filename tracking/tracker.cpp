@@ -176,6 +176,7 @@ PairTrack track_pair_warped(const PairView& prev, const Vec3d& target_prev, cons
   if (r.status == Status::lost) return r;
   handoff::RefineOptions ro;
   ro.half = options.warped_half;
+  ro.curvature = options.warped_curvature;
   ro.search_px = kWarpedSearchPx;
   ro.blur_sigma = options.match.blur_sigma;
   // Each step's result is the next step's template centre: the tighter tolerance (the 30-trial

@@ -67,6 +67,9 @@ struct TrackOptions {
   // noise, true rig), final 3σ error: half 15, 4.9 cm; 9, 0.84 cm (with the handoffs' half 9);
   // 7, 2.2 cm (too little texture for the Hazcam's blurred fish-eye view).
   int warped_half = 9;
+  // The warped refinement's curvature stage (handoff::RefineOptions::curvature), in the tracker's
+  // steps and in the approach's handoffs.
+  bool warped_curvature = false;
   double search_px = 16;           // the NCC search radius around the prediction
   // track_pair_warped: the right point matched from the left one at each step (stereo) rather than
   // tracked over time on its own.

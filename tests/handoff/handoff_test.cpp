@@ -139,39 +139,46 @@ TEST(Surface, RobustFitIsExactOnAQuadraticPatch) {
   EXPECT_FALSE(p->intersect(camera::Ray{p->centre + p->normal, p->e1}));
 }
 
-// An analytic handoff, Navcam to Hazcam (the default rig's models, the Hazcam a CAHVORE
-// fish-eye): a textured plane 1.8 m ahead of the Hazcam at 50° incidence, both images computed
-// pixel by pixel from the plane (no renderer), the plane itself as the point source. The
-// refinement, started 2.6 px off, lands on the target's true projection; the warp interpolated
-// between every other template pixel gives the same pixel as the warp computed at every pixel.
-// Tolerances: 0.05 px to truth (the matcher's floor with exact depth is ~0.02 px: the source's
-// resampling; measured 0.017 px); 1e-4 px between the two warps (the templates differ by the
-// cubic's error on c(v), and the refinement follows the same path from the same start; measured
-// 8e-8 px).
-TEST(WarpedTemplate, InterpolatedWarpMatchesTheExactOne) {
-  const rover::Rig rig = rover::default_rig();
-  const CameraModel nav = rig.model_in_rover(rig.camera("navcam_left"), 0.0, -0.75);
-  const CameraModel haz = rig.model_in_rover(rig.camera("hazcam_left"), 0.0, 0.0);
-  const auto hc = camera::unproject(haz, Vec2d((haz.width - 1) / 2.0, (haz.height - 1) / 2.0 + 40));
-  ASSERT_TRUE(hc);
-  const Vec3d x0 = hc->origin + 1.8 * hc->direction;
-  const Vec3d d = hc->direction, u = d.cross(Vec3d::UnitX()).normalized();
-  const Vec3d normal = (-d + std::tan(50 * M_PI / 180) * u).normalized();
-  const auto hit = [&](const camera::Ray& r) -> std::optional<Vec3d> {
+// The analytic Navcam-to-Hazcam scene of the tests below: the default rig's models (the Hazcam a
+// CAHVORE fish-eye), a textured plane 1.8 m ahead of the Hazcam at 50° incidence, both images
+// computed pixel by pixel from the plane (no renderer).
+struct AnalyticHandoff {
+  rover::Rig rig = rover::default_rig();
+  CameraModel nav = rig.model_in_rover(rig.camera("navcam_left"), 0.0, -0.75);
+  CameraModel haz = rig.model_in_rover(rig.camera("hazcam_left"), 0.0, 0.0);
+  Vec3d x0, normal, e1, e2;
+  std::optional<Vec2d> pn, ph;
+  GreyWindow cur, next;
+
+  AnalyticHandoff() {
+    const auto hc = camera::unproject(haz, Vec2d((haz.width - 1) / 2.0, (haz.height - 1) / 2.0 + 40));
+    if (!hc) throw std::runtime_error("the Hazcam's centre has no ray");
+    x0 = hc->origin + 1.8 * hc->direction;
+    const Vec3d d = hc->direction, u = d.cross(Vec3d::UnitX()).normalized();
+    normal = (-d + std::tan(50 * M_PI / 180) * u).normalized();
+    e1 = normal.cross(u).normalized();
+    e2 = normal.cross(e1);
+    pn = camera::project(nav, x0);
+    ph = camera::project(haz, x0);
+    if (pn && ph) {
+      cur = image(nav, *pn, 140);
+      next = image(haz, *ph, 60);
+    }
+  }
+  std::optional<Vec3d> hit(const camera::Ray& r) const {
     const double dn = r.direction.dot(normal);
     if (std::abs(dn) < 1e-9) return std::nullopt;
     const double t = (x0 - r.origin).dot(normal) / dn;
     if (!(t > 0)) return std::nullopt;
     return r.origin + t * r.direction;
-  };
+  }
   // Texture: three sinusoids in the plane, periods 2.5 to 4.5 cm (4 to 8 Hazcam pixels here).
-  const Vec3d e1 = normal.cross(u).normalized(), e2 = normal.cross(e1);
-  const auto texture = [&](const Vec3d& x) {
+  double texture(const Vec3d& x) const {
     const double a = (x - x0).dot(e1), b = (x - x0).dot(e2);
     return 0.5 + 0.2 * std::sin(2 * M_PI * (a / 0.031 + b / 0.083)) + 0.15 * std::sin(2 * M_PI * (b / 0.025 - a / 0.061)) +
            0.1 * std::sin(2 * M_PI * (a + b) / 0.045 + 1);
-  };
-  const auto image = [&](const CameraModel& m, const Vec2d& at, int half) {
+  }
+  GreyWindow image(const CameraModel& m, const Vec2d& at, int half) const {
     GreyWindow g;
     g.x0 = static_cast<int>(std::lround(at.x())) - half;
     g.y0 = static_cast<int>(std::lround(at.y())) - half;
@@ -184,25 +191,71 @@ TEST(WarpedTemplate, InterpolatedWarpMatchesTheExactOne) {
         g.v[static_cast<size_t>(y) * g.width + x] = p ? static_cast<float>(texture(*p)) : 0.f;
       }
     return g;
-  };
-  const auto pn = camera::project(nav, x0), ph = camera::project(haz, x0);
-  ASSERT_TRUE(pn && ph);
-  ASSERT_TRUE(pn->x() > 150 && pn->y() > 150 && pn->x() < nav.width - 150 && pn->y() < nav.height - 150) << pn->transpose();
-  const GreyWindow cur = image(nav, *pn, 140), next = image(haz, *ph, 60);
-  const Source src{&cur, nav, *pn};
-  const PointSource plane = [&](const Vec2d&, const camera::Ray& r) { return hit(r); };
-  const Vec2d start = *ph + Vec2d(2.1, -1.5);
+  }
+};
+
+// The plane itself as the point source: the refinement, started 2.6 px off, lands on the target's
+// true projection; the warp interpolated between every other template pixel gives the same pixel
+// as the warp computed at every pixel. Tolerances: 0.05 px to truth (the matcher's floor with
+// exact depth is ~0.02 px: the source's resampling; measured 0.017 px); 1e-4 px between the two
+// warps (the templates differ by the cubic's error on c(v), and the refinement follows the same
+// path from the same start; measured 8e-8 px).
+TEST(WarpedTemplate, InterpolatedWarpMatchesTheExactOne) {
+  const AnalyticHandoff s;
+  ASSERT_TRUE(s.pn && s.ph);
+  const Vec2d& pn = *s.pn;
+  ASSERT_TRUE(pn.x() > 150 && pn.y() > 150 && pn.x() < s.nav.width - 150 && pn.y() < s.nav.height - 150) << pn.transpose();
+  const Source src{&s.cur, s.nav, pn};
+  const PointSource plane = [&](const Vec2d&, const camera::Ray& r) { return s.hit(r); };
+  const Vec2d start = *s.ph + Vec2d(2.1, -1.5);
   RefineOptions interpolated, exact;
   exact.interpolate_warp = false;
-  const Refined a = refine_warped(src, haz, next, start, plane, interpolated);
-  const Refined b = refine_warped(src, haz, next, start, plane, exact);
+  const Refined a = refine_warped(src, s.haz, s.next, start, plane, interpolated);
+  const Refined b = refine_warped(src, s.haz, s.next, start, plane, exact);
   ASSERT_TRUE(a.ok()) << a.status << " " << a.detail;
   ASSERT_TRUE(b.ok()) << b.status << " " << b.detail;
-  std::printf("[ warped ] interpolated %.4f px, exact %.4f px from truth, %.2e px apart\n", (a.pixel - *ph).norm(),
-              (b.pixel - *ph).norm(), (a.pixel - b.pixel).norm());
-  EXPECT_LT((a.pixel - *ph).norm(), 0.05);
-  EXPECT_LT((b.pixel - *ph).norm(), 0.05);
+  std::printf("[ warped ] interpolated %.4f px, exact %.4f px from truth, %.2e px apart\n", (a.pixel - *s.ph).norm(),
+              (b.pixel - *s.ph).norm(), (a.pixel - b.pixel).norm());
+  EXPECT_LT((a.pixel - *s.ph).norm(), 0.05);
+  EXPECT_LT((b.pixel - *s.ph).norm(), 0.05);
   EXPECT_LT((a.pixel - b.pixel).norm(), 1e-4);
+}
+
+// The point source as a short-baseline stereo sees it: the plane's points moved along their rays
+// by a bowl of 2.5 mm at the template's edge (the curvature a surface fit to noisy stereo can get
+// wrong) and by ±2 mm of point-to-point noise. The surface fitted to them is off by the bowl, so
+// the template is warped with a curvature error along the Navcam-Hazcam parallax. The affine
+// refinement takes that curvature's mean over the template; the curvature terms (RefineOptions::
+// curvature, with the prior from the fit's residual) take most of it out. Bounds: the affine
+// result more than 0.1 px off (measured 0.123 px), the curved one within 0.05 px (the floor with
+// exact depth is 0.02 px, above; measured 0.041 px) and at least twice as close. The curvature
+// is along one direction and the prior holds it back, so a part of the error stays.
+TEST(WarpedTemplate, CurvatureTermsTakeOutASurfaceCurvatureError) {
+  const AnalyticHandoff s;
+  ASSERT_TRUE(s.pn && s.ph);
+  const Source src{&s.cur, s.nav, *s.pn};
+  const PointSource bowl = [&](const Vec2d& px, const camera::Ray& r) -> std::optional<Vec3d> {
+    const auto x = s.hit(r);
+    if (!x) return std::nullopt;
+    const double a = (*x - s.x0).dot(s.e1), b = (*x - s.x0).dot(s.e2);
+    // Deterministic noise from the pixel: a hash of its coordinates, uniform on ±2 mm.
+    const uint64_t key = static_cast<uint64_t>(std::lround(px.x() * 8) * 1000003 + std::lround(px.y() * 8));
+    const double u = static_cast<double>((key * 0x9E3779B97F4A7C15ULL) >> 11) * 0x1.0p-53;
+    const double along = 0.0025 * (a * a + b * b) / (0.09 * 0.09) + 0.004 * (u - 0.5);
+    return *x + along * r.direction;
+  };
+  const Vec2d start = *s.ph + Vec2d(1.2, -0.8);
+  RefineOptions affine, curved;
+  affine.curvature = false;
+  const Refined ra = refine_warped(src, s.haz, s.next, start, bowl, affine);
+  const Refined rc = refine_warped(src, s.haz, s.next, start, bowl, curved);
+  ASSERT_TRUE(ra.ok()) << ra.status << " " << ra.detail;
+  ASSERT_TRUE(rc.ok()) << rc.status << " " << rc.detail;
+  const double ea = (ra.pixel - *s.ph).norm(), ec = (rc.pixel - *s.ph).norm();
+  std::printf("[ warped ] surface with a curvature error: affine %.4f px, curved %.4f px from truth\n", ea, ec);
+  EXPECT_GT(ea, 0.1);
+  EXPECT_LT(ec, 0.05);
+  EXPECT_LT(ec, 0.5 * ea);
 }
 
 // A new temporary folder holding, as D/, the noise-free dataset of a test plan with exact current

@@ -238,6 +238,57 @@ TEST(Refine, RecoversAnAffineWarp) {
   EXPECT_FALSE(rf.ok);
 }
 
+// The curvature terms (RefineOptions::curvature_sigma_px): a template whose pixels the
+// destination shows displaced along a direction d by a quadratic field (as a warp made through a
+// surface with a curvature error would be). The affine fit's centre takes the field's mean over
+// the square: 0.36 px along A·d here (the mean of i²/h² on the 31 × 31 square is 80/225, times
+// 1 px of i² and j² curvature), of which its 2 × 2 part takes up a little (measured 0.32 px off). With the curvature terms and a weak prior (σ 2 px against a field of 0.5 px),
+// the centre is back within 0.01 px of the truth (the interpolation floor of this image is
+// 0.005 px; measured 0.0004 px) and the field within 0.02 px. A tight prior (σ 1e-6 px) leaves the affine result to within the stage's
+// tolerance.
+TEST(Refine, CurvatureAlongOneDirectionRecoversTheCentre) {
+  const GreyWindow img = sampled(analytic, 0, 0, 140, 140);
+  const Vec2d q(70.3, 68.6);
+  Eigen::Matrix2d A;
+  A << 0.9, 0.1, -0.05, 1.05;
+  const Vec2d d = Vec2d(0.6, 0.8);
+  const Eigen::Vector3d field(0.5, 0.0, 0.5);  // px at the template's edge: i², ij, j²
+  const int half = 15;
+  Template t;
+  t.half = half;
+  for (int j = -half; j <= half; ++j)
+    for (int i = -half; i <= half; ++i) {
+      const double b = (field[0] * i * i + field[1] * i * j + field[2] * j * j) / (half * half);
+      const Vec2d p = q + A * (Vec2d(i, j) + b * d);
+      t.v.push_back(analytic(p.x(), p.y()));
+      t.valid.push_back(1);
+    }
+  RefineOptions o;
+  o.photometric = true;
+  o.tolerance_px = 1e-4;
+  const Refinement affine = refine(t, img, q + Vec2d(0.7, -0.5), Eigen::Matrix2d::Identity(), o);
+  ASSERT_TRUE(affine.ok) << affine.reason;
+  const Vec2d bias = q + A * d * (80.0 / 225.0) * (field[0] + field[2]);
+  std::printf("[ curvature ] affine %.3f px from the centre (%.3f from the field's mean)\n", (affine.pixel - q).norm(),
+              (affine.pixel - bias).norm());
+  EXPECT_GT((affine.pixel - q).norm(), 0.25);
+  o.curvature_direction = d;
+  o.curvature_sigma_px = 2;
+  const Refinement curved = refine(t, img, q + Vec2d(0.7, -0.5), Eigen::Matrix2d::Identity(), o);
+  ASSERT_TRUE(curved.ok) << curved.reason;
+  std::printf("[ curvature ] curved %.4f px from the centre, field (%.3f, %.3f, %.3f)\n", (curved.pixel - q).norm(),
+              curved.curvature[0], curved.curvature[1], curved.curvature[2]);
+  EXPECT_LT((curved.pixel - q).norm(), 0.01);
+  EXPECT_LT((curved.curvature - field).cwiseAbs().maxCoeff(), 0.02);
+  EXPECT_LT((curved.warp - A).norm(), 5e-3);
+  EXPECT_GT(curved.ncc, affine.ncc);
+  o.curvature_sigma_px = 1e-6;
+  const Refinement tight = refine(t, img, q + Vec2d(0.7, -0.5), Eigen::Matrix2d::Identity(), o);
+  ASSERT_TRUE(tight.ok) << tight.reason;
+  EXPECT_LT((tight.pixel - affine.pixel).norm(), 1e-3);
+  EXPECT_LT(tight.curvature.norm(), 1e-6);
+}
+
 // The pyramid's blur against the direct one on white noise (the worst case for aliasing: all
 // frequencies at full strength), over the whole requested box, its edges included (where the
 // crop's margins must keep the replicated borders out). Within 5 % of the blurred signal's spread:
