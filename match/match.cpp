@@ -654,15 +654,14 @@ Refinement refine_inverse(const Template& tp, const GreyWindow& dst, const Vec2d
   // dst at the current warp over the fit's pixels, and the step's right-hand side with it:
   // r = SD (vals - T), or SD vals when SD ⊥ T (photometric), summed pixel by pixel in order.
   VecP r = VecP::Zero();
-  int stage = 0;  // curved: 0 while the affine refinement runs, then 1 (below)
+  int stage = 0;  // 1: with the curvature (curved, below); 0: affine only
   auto sample = [&] {
     if (!inside()) return false;
     const double ox = t.x() - dst.x0, oy = t.y() - dst.y0;
     const double a00 = A(0, 0), a01 = A(0, 1), a10 = A(1, 0), a11 = A(1, 1);
     double r0 = 0, r1 = 0, r2 = 0, r3 = 0, r4 = 0, r5 = 0;
     const double* sd = SD.data();
-    // Without curvature (or before its stage), the affine samples and six sums: the curvature's
-    // rows are not needed until stage 1.
+    // Without curvature (or after the curved refinement failed), the affine samples and six sums.
     if (!Curved || stage == 0) {
       for (Eigen::Index k = 0; k < N; ++k, sd += P) {
         const double i = pi[static_cast<size_t>(k)], j = pj[static_cast<size_t>(k)];
@@ -712,27 +711,27 @@ Refinement refine_inverse(const Template& tp, const GreyWindow& dst, const Vec2d
   bool converged = false;
   int it = 0;
   double g = 1;
-  double last_moved = std::numeric_limits<double>::infinity(), last_da = last_moved;
-  // Curved: stage 0 is the affine refinement; once it is within ten times its tolerance of
-  // convergence, stage 1 adds the curvature with its prior, weighted by lambda = (the affine fit's
-  // residual variance) / sigma², and converges both. Where stage 1 fails (it leaves the image or
-  // its start's reach, or does not converge within kCurvedIterations), the affine refinement
-  // resumes from where stage 1 began and ends without curvature.
+  // Curved: the curvature is estimated with the rest from the first iteration (stage 1), with
+  // its prior weighted by lambda = (the residual variance at the current warp, gain and bias
+  // fitted) / sigma², re-estimated each iteration: while the fit is still off, the larger
+  // residual holds the curvature back; at convergence lambda is the fit's own. Where it fails (it
+  // leaves the image or its start's reach, or does not converge within kCurvedIterations), the
+  // plain affine refinement runs again from the start (stage 0) and ends without curvature.
   constexpr int kCurvedIterations = 20;
   int curved_iterations = 0;
-  bool curvature_failed = false;
   double lambda = 0;
-  Vec2d t_affine = t;
-  Eigen::Matrix2d A_affine = A;
-  // Stage 1's failure: back to the affine refinement (true); stage 0's: the refinement fails.
+  if constexpr (Curved) {
+    stage = 1;
+    Ad = A * dir;
+  }
+  // Stage 1's failure: back to the start, affine only (true); stage 0's: the refinement fails.
   auto give_up = [&](const std::string& why) {
     if (stage == 1) {
-      t = t_affine;
-      A = A_affine;
+      t = start;
+      A = warp;
       q.setZero();
       Ad = Vec2d::Zero();
       stage = 0;
-      curvature_failed = true;
       return true;
     }
     res.reason = why;
@@ -742,18 +741,6 @@ Refinement refine_inverse(const Template& tp, const GreyWindow& dst, const Vec2d
     if (stage == 1 && ++curved_iterations > kCurvedIterations) {
       give_up("");
       continue;
-    }
-    // The hand-over, decided on the last step's size (its image noise from this iteration's
-    // samples, below, which at q = 0 are the affine warp's).
-    bool new_stage = false;
-    if constexpr (Curved) {
-      if (stage == 0 && !curvature_failed && last_moved < 10 * opt.tolerance_px && last_da < 10 * corner_tolerance) {
-        t_affine = t;
-        A_affine = A;
-        Ad = A * dir;
-        stage = 1;
-        new_stage = true;
-      }
     }
     if (!sample()) {
       if (give_up("the refinement left the image")) continue;
@@ -767,8 +754,8 @@ Refinement refine_inverse(const Template& tp, const GreyWindow& dst, const Vec2d
         return res;
       }
     }
-    if (new_stage) {
-      // The image noise: the nearly converged affine fit's residual, gain and bias fitted.
+    if (Curved && stage == 1) {
+      // The image noise: the residual at the current warp, gain and bias fitted.
       const Eigen::Map<const Eigen::VectorXd> V(vals.data(), N);
       const double vm = V.mean(), gl = Tc.dot(V) / tnorm2;
       const double noise2 = ((V.array() - vm) - gl * Tc.array()).square().mean();
@@ -802,8 +789,6 @@ Refinement refine_inverse(const Template& tp, const GreyWindow& dst, const Vec2d
     const double moved = (t_new - t).norm(), da = (AM - A).norm();
     t = t_new;
     A = AM;
-    last_moved = moved;
-    last_da = da;
     double dq = 0;
     if constexpr (Curved) {
       if (stage == 1) {
@@ -816,9 +801,7 @@ Refinement refine_inverse(const Template& tp, const GreyWindow& dst, const Vec2d
       if (give_up("the refinement moved " + fmt("%.2f", (t - start).norm()) + " px from its start")) continue;
       return res;
     }
-    // Curved, the affine stage ends by handing over to the curvature's (above), unless that failed.
-    const bool stage_done = !Curved || stage == 1 || curvature_failed;
-    if (stage_done && moved < opt.tolerance_px && da < corner_tolerance && dq < 10 * opt.tolerance_px) {
+    if (moved < opt.tolerance_px && da < corner_tolerance && dq < 10 * opt.tolerance_px) {
       // A curved result whose samples reach outside the window: the affine refinement resumes.
       if (Curved && stage == 1 && !inside() && give_up("")) continue;
       converged = true;

@@ -154,12 +154,13 @@ struct RefineOptions {
   // When a template was warped through a surface measured with too short a baseline, the
   // surface's unmodelled relief moves its pixels along the parallax between the two cameras, and
   // its quadratic part shifts an affine fit's centre (the fit's intercept takes the mean of the
-  // curvature over the square, not its value at the centre). Once the affine refinement has
-  // converged, three more parameters q move template pixel (i, j) by
-  // A·d·(q0 i² + q1 ij + q2 j²)/half² (d = curvature_direction, a unit vector in template
-  // coordinates), each with a zero-mean Gaussian prior of σ = curvature_sigma_px (what the
-  // surface's error can explain, in pixels at the template's edge): a maximum a posteriori step
-  // whose image noise is the converged affine fit's residual. Off when curvature_sigma_px is 0.
+  // curvature over the square, not its value at the centre). Three more parameters q, estimated
+  // with the affine ones, move template pixel (i, j) by A·d·(q0 i² + q1 ij + q2 j²)/half²
+  // (d = curvature_direction, a unit vector in template coordinates), each with a zero-mean
+  // Gaussian prior of σ = curvature_sigma_px (what the surface's error can explain, in pixels at
+  // the template's edge): maximum a posteriori steps whose image noise is the current residual
+  // (gain and bias fitted), re-estimated each iteration. Where that fails, the plain affine
+  // refinement runs again from the start. Off when curvature_sigma_px is 0.
   Vec2d curvature_direction{0, 0};
   double curvature_sigma_px = 0;
 };

@@ -244,7 +244,7 @@ TEST(Refine, RecoversAnAffineWarp) {
 // the square: 0.36 px along A·d here (the mean of i²/h² on the 31 × 31 square is 80/225, times
 // 1 px of i² and j² curvature), of which its 2 × 2 part takes up a little (measured 0.32 px off). With the curvature terms and a weak prior (σ 2 px against a field of 0.5 px),
 // the centre is back within 0.01 px of the truth (the interpolation floor of this image is
-// 0.005 px; measured 0.0004 px) and the field within 0.02 px. A tight prior (σ 1e-6 px) leaves the affine result to within the stage's
+// 0.005 px; measured 0.0005 px) and the field within 0.02 px. A tight prior (σ 1e-6 px) leaves the affine result to within the stage's
 // tolerance.
 TEST(Refine, CurvatureAlongOneDirectionRecoversTheCentre) {
   const GreyWindow img = sampled(analytic, 0, 0, 140, 140);
