@@ -92,7 +92,7 @@ struct RefineOptions {
   // (cubic; a quarter of the geometry's cost). False: every pixel exactly (for tests).
   bool interpolate_warp = true;
   bool refine_affine = true;  // also refine the 2×2 part of an affine warp of the template
-  // Warped, on a fitted surface: after the affine refinement, the warp's curvature along the
+  // Warped, on a fitted surface: with the affine refinement, the warp's curvature along the
   // parallax, with the prior that the surface's error gives it (refine_warped;
   // match::RefineOptions::curvature_sigma_px).
   bool curvature = true;

@@ -68,7 +68,9 @@ struct TrackOptions {
   // 7, 2.2 cm (too little texture for the Hazcam's blurred fish-eye view).
   int warped_half = 9;
   // The warped refinement's curvature stage (handoff::RefineOptions::curvature), in the tracker's
-  // steps and in the approach's handoffs.
+  // steps and in the approach's handoffs. Off: over the 30 approaches of docs/approach.md it
+  // measured worse in both places (final 3σ 1.28 cm without; 1.45 cm with it in both, 1.44 cm
+  // with it in both and 31 × 31 templates, 1.61 cm in the handoffs alone).
   bool warped_curvature = false;
   double search_px = 16;           // the NCC search radius around the prediction
   // track_pair_warped: the right point matched from the left one at each step (stereo) rather than
