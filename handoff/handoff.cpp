@@ -305,23 +305,30 @@ double Surface::height(double u, double v) const {
 }
 
 std::optional<double> Surface::intersect(const camera::Ray& ray) const {
-  // From the plane, Newton on the height (a few steps: the quadratic is a small correction).
+  // Along the ray the plane frame's coordinates are linear in t, so the height above the surface
+  // is a quadratic in t, f(t) = a t² + b t + c: its root nearest the plane's crossing, in closed
+  // form (the form of the roots that does not cancel).
   const double dn = ray.direction.dot(normal);
   if (!(std::abs(dn) >= 1e-6)) return std::nullopt;
-  double t = (centre - ray.origin).dot(normal) / dn;
-  if (!std::isfinite(t)) return std::nullopt;
+  const Vec3d o = ray.origin - centre;
+  const double ox = o.dot(e1) / scale, oy = o.dot(e2) / scale, oz = o.dot(normal);
   const double du = ray.direction.dot(e1) / scale, dv = ray.direction.dot(e2) / scale;
-  for (int it = 0; it < 5; ++it) {
-    const Vec3d l = local(ray.origin + t * ray.direction);
-    const double f = l.z() - height(l.x(), l.y());
-    const double dhdu = coef[1] + 2 * coef[3] * l.x() + coef[4] * l.y(), dhdv = coef[2] + coef[4] * l.x() + 2 * coef[5] * l.y();
-    const double df = dn - (dhdu * du + dhdv * dv);
-    if (!(std::abs(df) > 1e-9)) return std::nullopt;
-    const double step = f / df;
-    t -= step;
-    if (std::abs(step) < 1e-9 * std::max(1.0, t)) break;
+  const double a = -(coef[3] * du * du + coef[4] * du * dv + coef[5] * dv * dv);
+  const double b = dn - (coef[1] * du + coef[2] * dv + 2 * coef[3] * ox * du + coef[4] * (ox * dv + oy * du) + 2 * coef[5] * oy * dv);
+  const double c = oz - height(ox, oy);
+  const double t_plane = -oz / dn;
+  double t;
+  if (std::abs(a) * std::abs(t_plane) <= 1e-12 * std::abs(b)) {
+    if (!(std::abs(b) > 0)) return std::nullopt;
+    t = -c / b;  // no curvature along this ray
+  } else {
+    const double disc = b * b - 4 * a * c;
+    if (!(disc >= 0)) return std::nullopt;  // the ray misses the surface
+    const double qq = -0.5 * (b + std::copysign(std::sqrt(disc), b));
+    const double t1 = qq / a, t2 = qq != 0 ? c / qq : t1;
+    t = std::abs(t1 - t_plane) < std::abs(t2 - t_plane) ? t1 : t2;
   }
-  if (!(t > 0)) return std::nullopt;
+  if (!(std::isfinite(t) && t > 0)) return std::nullopt;
   return t;
 }
 
@@ -628,9 +635,16 @@ Refined refine_warped(const Source& src, const CameraModel& next, const GreyWind
     // rounds), replaces them; each pixel's ray is then intersected with that surface. A plane
     // seen at a grazing angle is exact this way (a polynomial in the pixel offsets is not: the
     // range along the rays of a plane is a rational function of them).
+    // The fit takes the nodes of one colour of a checkerboard (every other node, one point per
+    // 8 template pixels): SGBM's 5 × 5 blocks correlate the errors of points closer than that,
+    // so the fit's independent points are about as many as with every node (measured: medians
+    // within 0.004 px on both handoffs), at half the cost.
     std::vector<Vec3d> X;
-    for (size_t k = 0; k < nn; ++k)
-      if (has[k]) X.push_back(origin[k] + range[k] * dir[k]);
+    for (int j = -h; j <= h; j += stride)
+      for (int i = -h; i <= h; i += stride) {
+        const size_t k = key(i, j);
+        if (has[k] && ((i + h) / stride + (j + h) / stride) % 2 == 0) X.push_back(origin[k] + range[k] * dir[k]);
+      }
     // The surface also fills the stereo's holes, so the template has none and is matched by the
     // unmasked (fast) correlation.
     surface = fit_surface(X);
@@ -809,8 +823,8 @@ Refined refine_warped(const Source& src, const CameraModel& next, const GreyWind
   // error δ along its next-camera ray moves its image in the current camera along the parallax
   // between the two cameras, which maps (J⁻¹) to s·δ next pixels along a direction d of the
   // template. The surface's error is the fit's rms height σ_h (per point, along the rays:
-  // σ_h / |cos| of the view's incidence), over N_eff independent points (the fit's inliers, of
-  // which SGBM's 5 × 5 blocks correlate neighbours a stride apart). A quadratic coefficient fitted
+  // σ_h / |cos| of the view's incidence), over N_eff independent points (the fit's inliers, one
+  // per 8 template pixels, of which SGBM's 5 × 5 blocks correlate neighbours). A quadratic coefficient fitted
   // to N_eff points spread evenly over a square is known to σ·√(45/4 / N_eff) at the square's edge
   // (the variance of a least-squares coefficient of x² on [-1, 1] is 45/4 per point). So
   // σ_q = s · σ_h/|cos| · √(11.25 / N_eff): measured 0.28 px in median for Navcam→Hazcam (the
@@ -827,7 +841,8 @@ Refined refine_warped(const Source& src, const CameraModel& next, const GreyWind
     if (at && moved && cosine > 0.05) {
       const Vec2d s_vec = J.inverse() * ((*moved - *at) / eps);  // next px per metre along the ray
       constexpr double kSgbmBlock = 5;
-      const double n_eff = surface->inliers * std::min(1.0, (stride * stride) / (kSgbmBlock * kSgbmBlock));
+      constexpr double kAreaPerPoint = 8;  // template pixels per fitted point (the checkerboard)
+      const double n_eff = surface->inliers * std::min(1.0, kAreaPerPoint / (kSgbmBlock * kSgbmBlock));
       if (s_vec.allFinite() && s_vec.norm() > 0 && n_eff >= 6) {
         curvature.direction = s_vec.normalized();
         curvature.sigma_px = s_vec.norm() * (surface->rms_m / cosine) * std::sqrt(11.25 / n_eff);

@@ -227,8 +227,8 @@ TEST(WarpedTemplate, InterpolatedWarpMatchesTheExactOne) {
 // the template is warped with a curvature error along the Navcam-Hazcam parallax. The affine
 // refinement takes that curvature's mean over the template; the curvature terms (RefineOptions::
 // curvature, with the prior from the fit's residual) take most of it out. Bounds: the affine
-// result more than 0.1 px off (measured 0.123 px), the curved one within 0.05 px (the floor with
-// exact depth is 0.02 px, above; measured 0.035 px) and at least twice as close. The curvature
+// result more than 0.1 px off (measured 0.122 px), the curved one within 0.05 px (the floor with
+// exact depth is 0.02 px, above; measured 0.036 px) and at least twice as close. The curvature
 // is along one direction and the prior holds it back, so a part of the error stays.
 TEST(WarpedTemplate, CurvatureTermsTakeOutASurfaceCurvatureError) {
   const AnalyticHandoff s;
