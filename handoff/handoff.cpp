@@ -332,6 +332,15 @@ std::optional<double> Surface::intersect(const camera::Ray& ray) const {
   return t;
 }
 
+double disparity_per_metre(const CameraModel& left, const CameraModel& right, const Vec3d& point) {
+  const Vec3d ray = point - left.c();
+  const double range = ray.norm();
+  if (!(range > 0)) return 0;
+  const Vec3d u = ray / range, b = right.c() - left.c();
+  const double across = (b - b.dot(u) * u).norm();
+  return left.a().cross(left.h()).norm() * across / (range * range);
+}
+
 std::optional<Surface> fit_surface(const std::vector<Vec3d>& points) {
   Surface s;
   std::vector<uint8_t> use(points.size(), 1);
@@ -827,9 +836,10 @@ Refined refine_warped(const Source& src, const CameraModel& next, const GreyWind
   // per 8 template pixels, of which SGBM's 5 × 5 blocks correlate neighbours). A quadratic coefficient fitted
   // to N_eff points spread evenly over a square is known to σ·√(45/4 / N_eff) at the square's edge
   // (the variance of a least-squares coefficient of x² on [-1, 1] is 45/4 per point). So
-  // σ_q = s · σ_h/|cos| · √(11.25 / N_eff): measured 0.28 px in median for Navcam→Hazcam (the
-  // cameras 0.9 m apart, the Hazcam pair's baseline 10 cm) and 0.13 px for Pancam→Navcam (12 cm
-  // against 20 cm; there the fit's residual is mostly the relief itself) on the demo's sets.
+  // σ_q = s · σ_h/|cos| · √(11.25 / N_eff): measured 0.28 px in median for Navcam→Hazcam on the
+  // demo's set. The stage runs only where s exceeds the surface's stereo's own disparity per
+  // metre (RefineOptions::next_disparity_per_m): where the match's parallax measures depth more
+  // finely than that stereo did.
   Curvature curvature;
   const std::optional<double> centre_range =
       surface && o.curvature && ray_at(0, 0) ? surface->intersect(camera::Ray{origin[centre], dir[centre]}) : std::nullopt;
@@ -843,7 +853,11 @@ Refined refine_warped(const Source& src, const CameraModel& next, const GreyWind
       constexpr double kSgbmBlock = 5;
       constexpr double kAreaPerPoint = 8;  // template pixels per fitted point (the checkerboard)
       const double n_eff = surface->inliers * std::min(1.0, kAreaPerPoint / (kSgbmBlock * kSgbmBlock));
-      if (s_vec.allFinite() && s_vec.norm() > 0 && n_eff >= 6) {
+      // Which stereo made the surface, and whether the match's parallax measures depth more
+      // finely than it did (RefineOptions::next_disparity_per_m).
+      const double stereo_per_m = ev.fused ? o.current_disparity_per_m : o.next_disparity_per_m;
+      const bool finer = !(stereo_per_m > 0) || s_vec.norm() > stereo_per_m;
+      if (finer && s_vec.allFinite() && s_vec.norm() > 0 && n_eff >= 6) {
         curvature.direction = s_vec.normalized();
         curvature.sigma_px = s_vec.norm() * (surface->rms_m / cosine) * std::sqrt(11.25 / n_eff);
       }

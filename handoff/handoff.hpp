@@ -96,6 +96,16 @@ struct RefineOptions {
   // parallax, with the prior that the surface's error gives it (refine_warped;
   // match::RefineOptions::curvature_sigma_px).
   bool curvature = true;
+  // The depth sensitivity (pixels of disparity per metre of range at the target,
+  // disparity_per_metre) of the pair whose stereo made the surface: the next pair's, and the
+  // current pair's for the fused variant. The match sees the surface through its own parallax
+  // between the current and the next camera (next pixels per metre along the ray); the
+  // curvature stage runs only where that parallax is the larger, so that the match measures the
+  // surface's curvature more finely than the stereo did (Navcam→Hazcam: 0.9 m between the
+  // cameras against the Hazcams' 10 cm; not Pancam→Navcam: 12 cm against the Navcams' 20 cm).
+  // 0: not known, and the stage runs.
+  double next_disparity_per_m = 0;
+  double current_disparity_per_m = 0;
   // The refinement stops when a step moves the template's centre by less than this (and its
   // corners by less than ten times this). 3e-3 px is a seventh of the refinement's floor (~0.02
   // px with exact depth): against 1e-3 px it saves one iteration of four in median and moves a
@@ -159,6 +169,11 @@ struct Surface {
   // ray is parallel to the plane, misses the surface or meets it behind its origin.
   std::optional<double> intersect(const camera::Ray& ray) const;
 };
+
+// The pixels of disparity per metre of range that a stereo pair gives at `point`: the left
+// camera's focal length (|A × H|) times the baseline across the ray to the point, over the range
+// squared. 0 for a point at a camera centre.
+double disparity_per_metre(const CameraModel& left, const CameraModel& right, const Vec3d& point);
 
 // Robust fit: residuals beyond 3 robust σ dropped, three rounds. None with under 12 points left,
 // points that do not span an area, or a singular fit.

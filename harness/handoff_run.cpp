@@ -300,7 +300,10 @@ RunResult run_methods(const HandoffRunRequest& req) {
             continue;
           }
           handoff::Source src{&img[cl], mcl, t->left};
-          const handoff::RefineOptions opt;
+          handoff::RefineOptions opt;
+          // The two pairs' depth sensitivities at the target (the curvature stage's rule).
+          opt.next_disparity_per_m = handoff::disparity_per_metre(mnl, mnr, tri.point);
+          opt.current_disparity_per_m = handoff::disparity_per_metre(mcl, mcr, tri.point);
           handoff::RefineOptions exact_depth = opt;
           exact_depth.smooth_depth = false;  // the oracle's depth is exact: nothing to smooth
           handoff::Refined r;

@@ -256,6 +256,36 @@ TEST(WarpedTemplate, CurvatureTermsTakeOutASurfaceCurvatureError) {
   EXPECT_GT(ea, 0.1);
   EXPECT_LT(ec, 0.05);
   EXPECT_LT(ec, 0.5 * ea);
+  // The stage's rule (RefineOptions::next_disparity_per_m): the Hazcam pair's own disparity per
+  // metre at the target is well below the Navcam-Hazcam parallax, so the stage runs; a stereo
+  // said to be finer than the parallax turns it off, and the result is the affine one exactly.
+  RefineOptions ruled = curved, finer = curved;
+  ruled.next_disparity_per_m = disparity_per_metre(s.haz, s.rig.model_in_rover(s.rig.camera("hazcam_right"), 0, 0), s.x0);
+  finer.next_disparity_per_m = 1e6;
+  const Refined rr = refine_warped(src, s.haz, s.next, start, bowl, ruled);
+  const Refined rf = refine_warped(src, s.haz, s.next, start, bowl, finer);
+  ASSERT_TRUE(rr.ok() && rf.ok());
+  EXPECT_EQ(rr.pixel, rc.pixel);
+  EXPECT_EQ(rf.pixel, ra.pixel);
+}
+
+// disparity_per_metre against its closed form: a pair whose baseline b is along the left
+// camera's H axis direction, a point straight ahead at range R: f·b/R² with f = |A × H|, to
+// rounding; a point along the baseline has none across the ray.
+TEST(Stereo, DisparityPerMetreIsFocalTimesBaselineOverRangeSquared) {
+  const rover::Rig rig = rover::default_rig();
+  const CameraModel l = rig.model_in_rover(rig.camera("navcam_left"), 0.0, 0.0);
+  const CameraModel r = rig.model_in_rover(rig.camera("navcam_right"), 0.0, 0.0);
+  const Vec3d b = r.c() - l.c();
+  const double f = l.a().cross(l.h()).norm();
+  for (const double range : {2.0, 6.0, 10.0}) {
+    // Straight ahead along A, corrected to be normal to the baseline.
+    const Vec3d ahead = (l.a() - l.a().dot(b.normalized()) * b.normalized()).normalized();
+    const Vec3d x = l.c() + range * ahead;
+    EXPECT_NEAR(disparity_per_metre(l, r, x), f * b.norm() / (range * range), 1e-9 * f / (range * range)) << range;
+  }
+  EXPECT_NEAR(disparity_per_metre(l, r, l.c() + 3 * b.normalized()), 0.0, 1e-9);
+  EXPECT_EQ(disparity_per_metre(l, r, l.c()), 0.0);
 }
 
 // A new temporary folder holding, as D/, the noise-free dataset of a test plan with exact current
