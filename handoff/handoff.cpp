@@ -833,9 +833,10 @@ Refined refine_warped(const Source& src, const CameraModel& next, const GreyWind
   // between the two cameras, which maps (J⁻¹) to s·δ next pixels along a direction d of the
   // template. The surface's error is the fit's rms height σ_h (per point, along the rays:
   // σ_h / |cos| of the view's incidence), over N_eff independent points (the fit's inliers, one
-  // per 8 template pixels, of which SGBM's 5 × 5 blocks correlate neighbours). A quadratic coefficient fitted
-  // to N_eff points spread evenly over a square is known to σ·√(45/4 / N_eff) at the square's edge
-  // (the variance of a least-squares coefficient of x² on [-1, 1] is 45/4 per point). So
+  // per 8 template pixels, of which SGBM's 5 × 5 blocks correlate neighbours). A quadratic
+  // coefficient fitted to N_eff points spread evenly over a square is known to σ·√(45/4 / N_eff)
+  // at the square's edge (the variance of a least-squares coefficient of x² on [-1, 1] is 45/4
+  // per point). So
   // σ_q = s · σ_h/|cos| · √(11.25 / N_eff): measured 0.28 px in median for Navcam→Hazcam on the
   // demo's set. The stage runs only where s exceeds the surface's stereo's own disparity per
   // metre (RefineOptions::next_disparity_per_m): where the match's parallax measures depth more
