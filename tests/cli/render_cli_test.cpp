@@ -114,9 +114,10 @@ TEST_F(RenderCli, TruthUvIsTheProjectionThroughTheWrittenModel) {
 
 TEST_F(RenderCli, SameBytesTwiceAndForOneOrTwoThreads) {
   const fs::path a = dir_ / "a", b = dir_ / "b", c = dir_ / "c";
-  ASSERT_EQ(render(a, {"--threads", "1"}).status, 0);
-  ASSERT_EQ(render(b, {"--threads", "1"}).status, 0);
-  ASSERT_EQ(render(c, {"--threads", "2"}).status, 0);
+  for (const auto& [out, threads] : {std::pair{a, "1"}, std::pair{b, "1"}, std::pair{c, "2"}}) {
+    const Result r = render(out, {"--threads", threads});
+    ASSERT_EQ(r.status, 0) << r.err;
+  }
   for (const char* f : {"image.png", "depth.exr", "ids.png", "camera.cahvor", "truth.json"}) {
     EXPECT_EQ(read_text(a / f), read_text(b / f)) << f << " differs between two runs";
     EXPECT_EQ(read_text(a / f), read_text(c / f)) << f << " differs between 1 and 2 threads";
