@@ -11,13 +11,7 @@
 #include "core/version.hpp"
 #include "render/embree_device.hpp"
 
-#if defined(__SANITIZE_ADDRESS__)
-#include <sanitizer/lsan_interface.h>
-#endif
-
-namespace {
-
-int run_main(int argc, char** argv) {
+int main(int argc, char** argv) {
   // The solvers make many short-lived buffers of 0.1-1 MB (image crops, pyramids, stereo
   // patches). glibc serves such sizes with mmap and returns them on free, so every use page-
   // faults its memory anew (67 000 faults in a handoff benchmark run). Keeping them in the heap
@@ -64,19 +58,4 @@ int run_main(int argc, char** argv) {
     std::cerr << "mastsim: error: " << e.what() << "\n";
     return 1;
   }
-}
-
-}  // namespace
-
-int main(int argc, char** argv) {
-  const int status = run_main(argc, argv);
-#if defined(__SANITIZE_ADDRESS__)
-  // Under AddressSanitizer (scripts/sanitize.sh): the leak check now, while the libraries' worker
-  // threads (TBB's under Embree, OpenImageIO's) are parked, and not at exit, where LeakSanitizer
-  // stops the world while they are ending and its tracer can crash ("Tracer caught signal 11",
-  // google/sanitizers#1353; docs/fuzzing.md). A leak still fails the run; the check at exit is
-  // then skipped. What is only reachable from static objects is not a leak either way.
-  __lsan_do_leak_check();
-#endif
-  return status;
 }

@@ -21,7 +21,14 @@ case $mode in
     # template meet in ceres::Covariance and ASan reports a bad free (docs/fuzzing.md). Both
     # sides then allocate as the uninstrumented library does.
     flags="-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer -g1 -DEIGEN_MALLOC_ALREADY_ALIGNED=1"
-    export ASAN_OPTIONS="detect_leaks=1:abort_on_error=1:strict_string_checks=1:detect_stack_use_after_return=1:check_initialization_order=1"
+    # intercept_tls_get_addr=0: LeakSanitizer's tracer reads the dynamic TLS ranges it records
+    # from __tls_get_addr, and it misreads glibc's TLS block header one time in a few hundred
+    # (the header test is an alignment check that new glibc blocks can pass), gets an illegal
+    # range ("DTLS 23 at 0x000000003807-0x000800004909") and crashes ("Tracer caught signal 11",
+    # google/sanitizers#1322; every thread's blocks are read, so a render's TBB workers make it
+    # likely). Without the interception the leak check still scans each thread's stack and static
+    # TLS; only blocks held by dlopen'ed libraries' dynamic TLS go unscanned (docs/fuzzing.md).
+    export ASAN_OPTIONS="detect_leaks=1:abort_on_error=1:strict_string_checks=1:detect_stack_use_after_return=1:check_initialization_order=1:intercept_tls_get_addr=0"
     export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1:suppressions=$supp/ubsan.supp"
     export LSAN_OPTIONS="suppressions=$supp/lsan.supp:print_suppressions=0"
     # OpenImageIO's thread pool: its threads are still ending while a process exits, and
