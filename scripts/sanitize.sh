@@ -31,10 +31,9 @@ case $mode in
     export ASAN_OPTIONS="detect_leaks=1:abort_on_error=1:strict_string_checks=1:detect_stack_use_after_return=1:check_initialization_order=1:intercept_tls_get_addr=0"
     export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1:suppressions=$supp/ubsan.supp"
     export LSAN_OPTIONS="suppressions=$supp/lsan.supp:print_suppressions=0"
-    # OpenImageIO's thread pool: its threads are still ending while a process exits, and
-    # LeakSanitizer's check at exit then crashes on them ("Tracer caught signal 11",
-    # google/sanitizers#1353; every `mastsim render` here). One thread: OpenImageIO works on the
-    # caller's, and the images are the same bytes.
+    # OpenImageIO on the caller's thread (the images are the same bytes): fewer threads whose TLS
+    # blocks LeakSanitizer's tracer reads, which made the crash above rarer before its cause was
+    # found (docs/fuzzing.md, sessions 15 and 16).
     export OPENIMAGEIO_THREADS=1
     ;;
   thread)
