@@ -83,12 +83,9 @@ Template make_template(int half) {
   return t;
 }
 
-void refine_affine(benchmark::State& state) {
+// The refinement of the template from 0.5 px off, with the given options, timed beside the peer.
+void time_refine(benchmark::State& state, const mastsim::match::RefineOptions& o) {
   const Template t = make_template(15);
-  mastsim::match::RefineOptions o;
-  o.photometric = true;
-  o.max_move_px = 3;
-  o.tolerance_px = 1e-3;
   int iterations = 0;
   Peer peer;
   for (auto _ : state) {
@@ -102,31 +99,25 @@ void refine_affine(benchmark::State& state) {
   state.counters["iterations"] = iterations;
   peer.report(state);
 }
-BENCHMARK(refine_affine)->UseManualTime()->Unit(benchmark::kMicrosecond);
 
-// The same refinement with the curvature terms after it (RefineOptions::curvature_sigma_px, as
-// the handoff's warped template uses them: σ 0.3 px along the parallax), on the same template:
-// the second stage's cost.
-void refine_affine_curved(benchmark::State& state) {
-  const Template t = make_template(15);
+mastsim::match::RefineOptions handoff_refine_options() {
   mastsim::match::RefineOptions o;
   o.photometric = true;
   o.max_move_px = 3;
   o.tolerance_px = 1e-3;
+  return o;
+}
+
+void refine_affine(benchmark::State& state) { time_refine(state, handoff_refine_options()); }
+BENCHMARK(refine_affine)->UseManualTime()->Unit(benchmark::kMicrosecond);
+
+// The same refinement with the curvature terms (RefineOptions::curvature_sigma_px, as the
+// handoff's warped template uses them: σ 0.3 px along the parallax), on the same template.
+void refine_affine_curved(benchmark::State& state) {
+  mastsim::match::RefineOptions o = handoff_refine_options();
   o.curvature_direction = Vec2d(0.3, 0.95);
   o.curvature_sigma_px = 0.3;
-  int iterations = 0;
-  Peer peer;
-  for (auto _ : state) {
-    peer.time(state, [&] {
-      const auto r = mastsim::match::refine(t, image(), Vec2d(256.6, 251.2), Eigen::Matrix2d::Identity(), o);
-      if (!r.ok) state.SkipWithError("did not converge");
-      iterations = r.iterations;
-      benchmark::DoNotOptimize(r.pixel);
-    });
-  }
-  state.counters["iterations"] = iterations;
-  peer.report(state);
+  time_refine(state, o);
 }
 BENCHMARK(refine_affine_curved)->UseManualTime()->Unit(benchmark::kMicrosecond);
 
