@@ -17,6 +17,10 @@ namespace mastsim::handoff {
 
 namespace {
 
+// SGBM's block side (StereoPatch), px: also the scale over which its disparity errors correlate
+// (the curvature prior's count of independent points, refine_warped).
+constexpr int kSgbmBlock = 5;
+
 std::optional<Vec2d> proj(const CameraModel& m, const Vec3d& p) { return camera::project(m, p); }
 
 }  // namespace
@@ -144,7 +148,7 @@ StereoPatch::StereoPatch(const CameraModel& left, const CameraModel& right, cons
   const int dmin = static_cast<int>(std::floor(d0 - spread));
   const int ndisp = 16 * static_cast<int>(std::ceil(2 * spread / 16));
   const int dmax = dmin + ndisp - 1;
-  const int block = 5;
+  const int block = kSgbmBlock;
   const int xa = static_cast<int>(std::lround(cl->x())) - hx, xb = static_cast<int>(std::lround(cl->x())) + hx;
   const int ya = static_cast<int>(std::lround(cl->y())) - hy - block, yb = static_cast<int>(std::lround(cl->y())) + hy + block;
   // Both patches cover the columns [xa - dmax - 1, xb - dmin + 1] (the left region's matches,
@@ -851,7 +855,6 @@ Refined refine_warped(const Source& src, const CameraModel& next, const GreyWind
     const double cosine = std::abs(dir[centre].dot(surface->normal));
     if (at && moved && cosine > 0.05) {
       const Vec2d s_vec = J.inverse() * ((*moved - *at) / eps);  // next px per metre along the ray
-      constexpr double kSgbmBlock = 5;
       constexpr double kAreaPerPoint = 8;  // template pixels per fitted point (the checkerboard)
       const double n_eff = surface->inliers * std::min(1.0, kAreaPerPoint / (kSgbmBlock * kSgbmBlock));
       // Which stereo made the surface, and whether the match's parallax measures depth more

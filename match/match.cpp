@@ -662,6 +662,8 @@ Refinement refine_inverse(const Template& tp, const GreyWindow& dst, const Vec2d
     double r0 = 0, r1 = 0, r2 = 0, r3 = 0, r4 = 0, r5 = 0;
     const double* sd = SD.data();
     // Without curvature (or after the curved refinement failed), the affine samples and six sums.
+    // The two loops are written out apiece: one loop over an array of K sums (unrolled) gave the
+    // same bytes but a 5 % slower handoff refinement (measured with `mastsim bench handoff`).
     if (!Curved || stage == 0) {
       for (Eigen::Index k = 0; k < N; ++k, sd += P) {
         const double i = pi[static_cast<size_t>(k)], j = pj[static_cast<size_t>(k)];
