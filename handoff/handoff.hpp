@@ -85,6 +85,10 @@ struct RefineOptions {
   double max_second_ratio = 0.95;
   double min_valid_fraction = 0.6;
   double blur_sigma = 1.0;  // of the destination image; the source is blurred to match its scale
+  // Warped: where the next camera sees more finely than the source (scale below 1), the
+  // destination is blurred by blur_sigma / scale instead, the source's blur in its pixels
+  // (refine_warped).
+  bool equalise_blur = true;
   // Warped: replace the points' ranges by a robust quadratic fit over the template (stereo noise)
   // unless an occluding edge crosses it. Off for exact (oracle) depth.
   bool smooth_depth = true;

@@ -46,8 +46,9 @@ using json = nlohmann::json;
 using match::GreyWindow;
 
 void check_ablation(const std::string& a) {
-  if (a != "none" && a != "no-tracking" && a != "no-handoff" && a != "geometric-handoff")
-    throw InputError("--ablation", 0, "", "'" + a + "' is not one of none, no-tracking, no-handoff, geometric-handoff");
+  if (a != "none" && a != "no-tracking" && a != "no-handoff" && a != "geometric-handoff" && a != "oracle-depth" && a != "oracle-surface")
+    throw InputError("--ablation", 0, "",
+                     "'" + a + "' is not one of none, no-tracking, no-handoff, geometric-handoff, oracle-depth, oracle-surface");
 }
 
 namespace approach_detail {
@@ -278,8 +279,9 @@ class Simulation {
         r2.image = render_window(Rc, pr.ok ? pr.pixel : centre(r2.model), step, 1);
         tracking::PairView pv{&prev_l_.image, &prev_r_.image, prev_l_.model, prev_r_.model, prev_l_.pixel, prev_r_.pixel};
         tracking::PairView nv{&l.image, &r2.image, l.model, r2.model, {}, {}};
+        const std::optional<tracking::WarpDepth> depth = oracle_depth(Lc, Rc);
         const auto t0 = std::chrono::steady_clock::now();
-        pt = tracking::track_pair_warped(pv, prev_estimate_, nv, next_from_prev, options(Lc));
+        pt = tracking::track_pair_warped(pv, prev_estimate_, nv, next_from_prev, options(Lc), nullptr, depth ? &*depth : nullptr);
         step_ms = millis(t0);
         status = tracking::status_name(pt.status);
         reason = pt.reason;
@@ -370,6 +372,23 @@ class Simulation {
     const double sigma = std::sqrt(kPositionQ * last_move_ / (r * r) + kHeadingQ * last_move_);
     o.search_px = std::clamp(3 * sigma * focal_px(belief_model(cam)) + 6, 8.0, 60.0);
     return o;
+  }
+
+  // The oracle ablations' depth for the warped templates: what each pixel of the true cameras
+  // sees in the true scene, in the rover frame (docs/approach.md, "What limits it").
+  std::optional<tracking::WarpDepth> oracle_depth(const std::string& left, const std::string& right) const {
+    if (req_.ablation != "oracle-depth" && req_.ablation != "oracle-surface") return std::nullopt;
+    tracking::WarpDepth d;
+    d.smooth = req_.ablation == "oracle-surface";
+    for (int s = 0; s < 2; ++s)
+      d.points[s] = [this, m = true_model(s == 0 ? left : right)](const Vec2d& q, const camera::Ray&) -> std::optional<Vec3d> {
+        const auto ray = camera::unproject(m, q);
+        if (!ray) return std::nullopt;
+        const render::SurfaceProbe hit = render::probe_surface(*world_, ray->origin, ray->direction, 0);
+        if (!hit.hit) return std::nullopt;
+        return true_pose_.inverse() * hit.point;
+      };
+    return d;
   }
 
   // ---- drive and poses ----
@@ -640,7 +659,9 @@ class Simulation {
       // current (Navcam) pair's stereo on the template's footprint: at 2 m a Navcam pixel is a fifth
       // of a Hazcam pixel, and the Hazcam pair's 10 cm baseline leaves its SGBM surface ~1 %
       // off in range, which shifts the warped template by ~1 Hazcam px (measured 1.3 px median).
-      const bool fused = next == "hazcam";
+      const std::optional<tracking::WarpDepth> depth = oracle_depth(NL, NR);
+      if (depth) opt.smooth_depth = depth->smooth;
+      const bool fused = next == "hazcam" && !depth;
       std::optional<handoff::StereoPatch> current;
       const handoff::FootprintPoints current_points = [&](const std::vector<Vec2d>& where, const std::vector<Vec3d>& near) {
         std::vector<Vec3d> pts;
@@ -660,20 +681,20 @@ class Simulation {
       for (int s = 0; s < 2; ++s) {
         const Vec2d g = s == 0 ? *gl : *gr;
         handoff::Refined rf;
-        if (!stereo.ok()) {
+        if (!depth && !stereo.ok()) {
           rf.status = "no_depth";
           rf.pixel = g;
         } else {
+          const handoff::PointSource from_stereo = [&](const Vec2d&, const camera::Ray& ray) { return stereo.point(s, ray); };
           rf = handoff::refine_warped(src, s == 0 ? nl.model : nr.model, s == 0 ? nl.image : nr.image, g,
-                                      [&](const Vec2d&, const camera::Ray& ray) { return stereo.point(s, ray); }, opt, nullptr,
-                                      fused ? &current_points : nullptr);
+                                      depth ? depth->points[s] : from_stereo, opt, nullptr, fused ? &current_points : nullptr);
         }
         st[s] = rf.status;
         // A refinement that does not vouch for itself leaves the geometric prediction.
         if (rf.ok()) (s == 0 ? pl : pr) = rf.pixel;
       }
       h["refine_status"] = {st[0], st[1]};
-      h["method"] = fused ? "ncc-warped-fused" : "ncc-warped";
+      h["method"] = depth ? "ncc-warped-" + req_.ablation : fused ? "ncc-warped-fused" : "ncc-warped";
       if (st[0] != "ok" || st[1] != "ok") {
         status = "degraded";
         reason = "refinement: " + st[0] + " / " + st[1] + " (the geometric prediction kept where it failed)";
@@ -1049,7 +1070,11 @@ json build_report(const json& campaign, const json& trials) {
   }
   t1["tracking"] = {{"paper_cm", 1.5},
                     {"chain", campaign["ablation"] == "no-handoff" ? "navcam only" : campaign["ablation"] == "no-tracking" ? "none" : "pancam -> navcam -> hazcam"},
-                    {"handoff", campaign["ablation"] == "geometric-handoff" ? "geometric" : campaign["ablation"] == "no-handoff" ? "none" : "ncc-warped (Navcam->Hazcam fused)"},
+                    {"handoff", campaign["ablation"] == "geometric-handoff" ? "geometric"
+                                : campaign["ablation"] == "no-handoff"      ? "none"
+                                : campaign["ablation"] == "oracle-depth" || campaign["ablation"] == "oracle-surface"
+                                    ? "ncc-warped on the true depth (" + campaign["ablation"].get<std::string>() + ")"
+                                    : "ncc-warped (Navcam->Hazcam fused)"},
                     {"measured_3sigma_cm", tracking ? json(300 * rms(finals)) : json()},
                     {"goal_cm", 1.0}};
   r["table_i"] = t1;

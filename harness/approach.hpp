@@ -31,7 +31,10 @@ struct ApproachRequest {
   uint64_t seed = 1;
   std::optional<std::filesystem::path> cal;  // the rover's rig (calibrated); without it the true rig
   std::string noise = "default";             // off, default or rocky8 (docs/errors.md)
-  std::string ablation = "none";             // none, no-tracking, no-handoff, geometric-handoff
+  // none, no-tracking, no-handoff, geometric-handoff, or oracle-depth / oracle-surface: the warped
+  // templates (tracker steps and handoffs) take the true scene's points in place of the stereo's,
+  // per pixel or through the surface fit (docs/approach.md, "What limits it").
+  std::string ablation = "none";
   int spp = 4;
   int threads = 0;
   double start_range_m = 10, final_range_m = 1;
@@ -42,7 +45,7 @@ struct ApproachRequest {
   bool progress = false;
 };
 
-// "none", "no-tracking", "no-handoff" or "geometric-handoff"; InputError naming --ablation otherwise.
+// One of the ablations above; InputError naming --ablation otherwise.
 void check_ablation(const std::string& ablation);
 
 // Runs the request's trials into R/trials/ (a trial already there from the same campaign is

@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <optional>
 
 #include "camera/move.hpp"
 
@@ -167,7 +168,7 @@ PairTrack track_pair(const PairView& prev, const Vec3d& target_prev, const PairV
 }
 
 PairTrack track_pair_warped(const PairView& prev, const Vec3d& target_prev, const PairView& next, const Rigid3& next_from_prev,
-                            const TrackOptions& options, double* stereo_ms) {
+                            const TrackOptions& options, double* stereo_ms, const WarpDepth* depth) {
   // First the affine template (VTT's): it finds the target within the navigation's search radius
   // and is the fallback. The warped template is then built around what it found, from the stereo
   // there, and searched within a few pixels.
@@ -182,25 +183,29 @@ PairTrack track_pair_warped(const PairView& prev, const Vec3d& target_prev, cons
   // Each step's result is the next step's template centre: the tighter tolerance (the 30-trial
   // approach with 3e-3 px: 85 % of steps within 1 px instead of 89 %).
   ro.tolerance_px = 1e-3;
+  if (depth) ro.smooth_depth = depth->smooth;
   const auto t0 = std::chrono::steady_clock::now();
-  const handoff::StereoPatch stereo(next.left_model, next.right_model, *next.left, *next.right, r.point.point,
-                                    ro.half + static_cast<int>(std::ceil(ro.search_px)) + 4);
+  std::optional<handoff::StereoPatch> stereo;
+  if (!depth)
+    stereo.emplace(next.left_model, next.right_model, *next.left, *next.right, r.point.point,
+                   ro.half + static_cast<int>(std::ceil(ro.search_px)) + 4);
   if (stereo_ms) *stereo_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   Track* out[2] = {&r.left, &r.right};
   for (int s = 0; s < 2; ++s) {
     Track& t = *out[s];
-    if (!stereo.ok()) {
+    if (stereo && !stereo->ok()) {
       if (t.status == Status::ok) {
         t.status = Status::degraded;
-        t.reason = "no stereo: " + stereo.reason() + " (affine template)";
+        t.reason = "no stereo: " + stereo->reason() + " (affine template)";
       }
       continue;
     }
     const handoff::Source src{s == 0 ? prev.left : prev.right,
                               camera::move_model(s == 0 ? prev.left_model : prev.right_model, next_from_prev),
                               s == 0 ? prev.left_pixel : prev.right_pixel};
+    const handoff::PointSource from_stereo = [&](const Vec2d&, const camera::Ray& ray) { return stereo->point(s, ray); };
     const handoff::Refined w = handoff::refine_warped(src, s == 0 ? next.left_model : next.right_model, s == 0 ? *next.left : *next.right, t.pixel,
-                                                      [&](const Vec2d&, const camera::Ray& ray) { return stereo.point(s, ray); }, ro);
+                                                      depth ? depth->points[s] : from_stereo, ro);
     if (!w.ok()) {
       if (t.status == Status::ok) {
         t.status = Status::degraded;
@@ -223,8 +228,10 @@ PairTrack track_pair_warped(const PairView& prev, const Vec3d& target_prev, cons
     const handoff::Triangulation guess = handoff::triangulate_optimal(next.left_model, next.right_model, r.left.pixel, r.right.pixel);
     const auto q = guess.ok ? camera::project(next.right_model, guess.point) : std::nullopt;
     if (q) {
+      TrackOptions so = options;
+      so.match.half = options.stereo_half;
       const Track m = stereo_match(*next.left, next.left_model, r.left.pixel, *next.right, next.right_model, *q,
-                                   (guess.point - next.left_model.c()).norm(), kWarpedSearchPx, options);
+                                   (guess.point - next.left_model.c()).norm(), kWarpedSearchPx, so);
       if (m.status != Status::lost) {
         r.right = m;
         if (m.status == Status::ok) r.right.reason.clear();

@@ -76,6 +76,11 @@ struct TrackOptions {
   // track_pair_warped: the right point matched from the left one at each step (stereo) rather than
   // tracked over time on its own.
   bool right_from_left = true;
+  // That match's template half side: 19 × 19, the warped template's. The plane it assumes faces
+  // the left camera, and the affine fit centres on the mean disparity over the template, not the
+  // centre's: on a rock, 31 × 31 at 1 m with the Hazcams biased the disparity by -0.19 px and the
+  // final range by +2 mm (10 approaches, true rig, true depth); 19 × 19 by -0.08 px.
+  int stereo_half = 9;
   double min_ok_ncc = 0.85;        // refined NCC below this: degraded
   double max_second_ratio = 0.92;  // a second NCC peak this close to the first: degraded
   double min_sharpness = 0.02;     // a flatter peak: degraded
@@ -134,8 +139,16 @@ PairTrack track_pair(const PairView& prev, const Vec3d& target_prev, const PairV
 // 6 m and 4 px at 1 m after a Pancam-Navcam-Hazcam approach). Where the warped refinement does
 // not vouch for itself (no stereo, an occluding edge, a weak score), the affine tracker's result
 // is taken and the side is at best degraded. `stereo_ms`, when given, receives the stereo's time.
+//
+// `depth`, when given, replaces the new pair's stereo: the 3-D points (new rover frame) that each
+// new camera's pixels see, e.g. the true scene's (the approach's oracle ablations), with or
+// without the surface fit's smoothing.
+struct WarpDepth {
+  handoff::PointSource points[2];  // new left, new right
+  bool smooth = false;
+};
 PairTrack track_pair_warped(const PairView& prev, const Vec3d& target_prev, const PairView& next, const Rigid3& next_from_prev,
-                            const TrackOptions& options = {}, double* stereo_ms = nullptr);
+                            const TrackOptions& options = {}, double* stereo_ms = nullptr, const WarpDepth* depth = nullptr);
 
 // The target's right-image point from its left-image point: the left patch matched into the right
 // image within `search_px` of `right_guess` (e.g. a person's click), with the warp of a plane

@@ -1,6 +1,7 @@
 // `mastsim approach` end to end: the report's contract, the tracked approach against truth, shards
-// and threads giving the same bytes, the no-tracking ablation against the navigation model's own
-// prediction, and bad input refused with one line and nothing left behind.
+// and threads giving the same bytes, the oracle-depth ablation's floor, the no-tracking ablation
+// against the navigation model's own prediction, and bad input refused with one line and nothing
+// left behind.
 #include <cmath>
 
 #include <nlohmann/json.hpp>
@@ -68,6 +69,26 @@ TEST_F(ApproachCli, TracksToOneMetreAndShardsMergeToTheSameBytes) {
   for (const char* f : {"report.json", "summary.md", "campaign.json", "trials/trial_0000.json", "trials/trial_0001.json", "final_error.png",
                         "thumbnails.png"})
     EXPECT_EQ(read_text(a / f), read_text(b / f)) << f;
+}
+
+// The oracle ablation: the warped templates take the true scene's depth in place of the stereo's,
+// which bounds what a better surface could win (docs/approach.md, "What limits it"). Measured on
+// trial 0: every step within 0.09 px of the truth, final error 1.4 mm (the stereo's run: 0.4-1 px
+// on the rock, 4 mm). Bounds: 0.5 px per step, 5 mm at the end.
+TEST_F(ApproachCli, OracleDepthTracksTheRockPointToATenthOfAPixel) {
+  const fs::path a = dir_ / "a";
+  succeed({"approach", "--trials", "1", "--ablation", "oracle-depth", "--timing", "off", "--out", a.string()});
+  const json r = load(a / "report.json");
+  ASSERT_EQ(r["trials"].size(), 1u);
+  const json& t = r["trials"][0];
+  EXPECT_EQ(t["final_camera"], "hazcam");
+  ASSERT_EQ(t["handoffs"].size(), 2u);
+  for (const json& h : t["handoffs"]) EXPECT_EQ(h["method"], "ncc-warped-oracle-depth");
+  for (const json& s : t["steps"]) {
+    ASSERT_TRUE(s["pixel_error_px"].is_number());
+    EXPECT_LT(s["pixel_error_px"].get<double>(), 0.5) << s.dump();
+  }
+  EXPECT_LT(t["final_error_m"].get<double>(), 0.005);
 }
 
 // Dead reckoning from the Pancam fix: the error is the navigation's random walks over the distance

@@ -13,6 +13,7 @@
 #include <stdexcept>
 
 #include "core/error.hpp"
+#include "camera/move.hpp"
 #include "handoff/handoff.hpp"
 #include "harness/calibration.hpp"
 #include "harness/dataset.hpp"
@@ -148,9 +149,10 @@ struct AnalyticHandoff {
   CameraModel haz = rig.model_in_rover(rig.camera("hazcam_left"), 0.0, 0.0);
   Vec3d x0, normal, e1, e2;
   std::optional<Vec2d> pn, ph;
+  bool broadband = false;  // the texture (below)
   GreyWindow cur, next;
 
-  AnalyticHandoff() {
+  explicit AnalyticHandoff(bool broadband_texture = false) : broadband(broadband_texture) {
     const auto hc = camera::unproject(haz, Vec2d((haz.width - 1) / 2.0, (haz.height - 1) / 2.0 + 40));
     if (!hc) throw std::runtime_error("the Hazcam's centre has no ray");
     x0 = hc->origin + 1.8 * hc->direction;
@@ -172,9 +174,21 @@ struct AnalyticHandoff {
     if (!(t > 0)) return std::nullopt;
     return r.origin + t * r.direction;
   }
-  // Texture: three sinusoids in the plane, periods 2.5 to 4.5 cm (4 to 8 Hazcam pixels here).
+  // Texture: three sinusoids in the plane, periods 2.5 to 4.5 cm (4 to 8 Hazcam pixels here); or
+  // broadband.
   double texture(const Vec3d& x) const {
     const double a = (x - x0).dot(e1), b = (x - x0).dot(e2);
+    if (broadband) {
+      // 48 sinusoids in as many directions, periods 2.5 to 20 cm in geometric steps (4 to 30
+      // Hazcam pixels here, and above 2.7 pixels in a camera 1.5 times as far): no period, no
+      // aliasing, a spectrum as flat as a rock's over the template's band.
+      double v = 0.5;
+      for (int k = 0; k < 48; ++k) {
+        const double th = 2.399963 * k, period = 0.025 * std::pow(1.045, k), phase = 1.7 * k * k;
+        v += 0.03 * std::sin(2 * M_PI * (a * std::cos(th) + b * std::sin(th)) / period + phase);
+      }
+      return v;
+    }
     return 0.5 + 0.2 * std::sin(2 * M_PI * (a / 0.031 + b / 0.083)) + 0.15 * std::sin(2 * M_PI * (b / 0.025 - a / 0.061)) +
            0.1 * std::sin(2 * M_PI * (a + b) / 0.045 + 1);
   }
@@ -268,6 +282,42 @@ TEST(WarpedTemplate, CurvatureTermsTakeOutASurfaceCurvatureError) {
   EXPECT_EQ(rr.pixel, rc.pixel);
   EXPECT_EQ(rf.pixel, ra.pixel);
 }
+
+// An approach: the Hazcam of the analytic scene (broadband texture) 0.9 m further back is the
+// source, so the next view sees the plane 1.45 times finer (the warp's scale, 0.69 source pixel per
+// next pixel). The source is blurred by blur_sigma of its own pixels, 1.45 blur_sigma of the next
+// camera's. With RefineOptions::equalise_blur the next image is blurred as much, and the template
+// matches it: refined NCC 0.9973, 0.003 px from truth. Without, the template is the blurrier one,
+// by a factor that varies over it with the fish-eye's scale: NCC 0.981 and 0.023 px (over
+// destination blurs of 0.8 to 2.0 px, both the NCC's maximum and the error's minimum are at 1.45).
+// Bounds: with, NCC above 0.995 and within 0.01 px (the two resamplings' floor); without, NCC
+// below 0.99 and at least twice as far.
+TEST(WarpedTemplate, AnApproachComparesBothSidesAtOneBandwidth) {
+  const AnalyticHandoff s(true);
+  ASSERT_TRUE(s.ph);
+  const CameraModel back = camera::move_model(s.haz, geometry::Rigid3::from_translation(Vec3d(-0.9, 0, 0)));
+  const auto pb = camera::project(back, s.x0);
+  ASSERT_TRUE(pb);
+  const GreyWindow cur = s.image(back, *pb, 60);
+  const Source src{&cur, back, *pb};
+  const PointSource plane = [&](const Vec2d&, const camera::Ray& r) { return s.hit(r); };
+  RefineOptions same, sharper;
+  same.curvature = sharper.curvature = false;
+  sharper.equalise_blur = false;
+  const Vec2d start = *s.ph + Vec2d(0.6, -0.4);
+  const Refined a = refine_warped(src, s.haz, s.next, start, plane, same);
+  const Refined b = refine_warped(src, s.haz, s.next, start, plane, sharper);
+  ASSERT_TRUE(a.ok()) << a.status << " " << a.detail;
+  ASSERT_TRUE(b.ok()) << b.status << " " << b.detail;
+  const double ea = (a.pixel - *s.ph).norm(), eb = (b.pixel - *s.ph).norm();
+  std::printf("[ warped ] approach x1.45: one bandwidth NCC %.5f, %.4f px; the next image sharper NCC %.5f, %.4f px\n",
+              a.evidence.score, ea, b.evidence.score, eb);
+  EXPECT_GT(a.evidence.score, 0.995);
+  EXPECT_LT(ea, 0.01);
+  EXPECT_LT(b.evidence.score, 0.99);
+  EXPECT_GT(eb, 2 * ea);
+}
+
 
 // disparity_per_metre against its closed form: a pair whose baseline b is along the left
 // camera's H axis direction, a point straight ahead at range R: f·b/R² with f = |A × H|, to

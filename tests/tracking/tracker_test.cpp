@@ -125,5 +125,76 @@ TEST_F(TerrainViews, AGroundPointIsFollowedOverAOneMetreStep) {
   }
 }
 
+
+
+// The right point matched from the left one on a curved surface: a textured sphere of radius 15 cm
+// whose nearest point, 1 m from the left Hazcam, is the target (point-sampled images, no renderer).
+// stereo_match warps the left patch by a plane facing the left camera, and the affine refinement
+// centres on the disparity's mean over the template, which on a convex surface is below the
+// centre's. The bias grows with the template's area: 31 × 31 (10 cm across here) against
+// TrackOptions::stereo_half's 19 × 19, measured 0.233 px and 0.070 px along the baseline (the
+// right point too far right: the range too long). Bounds: above 0.15 px for 31 × 31, below 0.1 px
+// and 0.4 of it for 19 × 19 (the area ratio is 2.7).
+TEST(StereoMatch, ASmallerTemplateIsLessBiasedOnACurvedSurface) {
+  const rover::Rig rig = rover::default_rig();
+  const camera::CameraModel left = rig.model_in_rover(rig.camera("hazcam_left"), 0, 0);
+  const camera::CameraModel right = rig.model_in_rover(rig.camera("hazcam_right"), 0, 0);
+  const Vec2d lp((left.width - 1) / 2.0, (left.height - 1) / 2.0 + 40);
+  const auto ray = camera::unproject(left, lp);
+  ASSERT_TRUE(ray);
+  constexpr double kR = 0.15;
+  const Vec3d centre = ray->origin + (1.0 + kR) * ray->direction;
+  auto hit = [&](const camera::Ray& r) -> std::optional<Vec3d> {
+    const Vec3d oc = r.origin - centre;
+    const double b = oc.dot(r.direction), c = oc.squaredNorm() - kR * kR, disc = b * b - c;
+    if (disc < 0) return std::nullopt;
+    return r.origin + (-b - std::sqrt(disc)) * r.direction;
+  };
+  // Broadband solid texture: 48 sinusoids in as many 3-D directions, periods 1.5 to 12 cm (5 to
+  // 37 Hazcam pixels at 1 m).
+  auto texture = [](const Vec3d& x) {
+    double v = 0.5;
+    for (int k = 0; k < 48; ++k) {
+      const double z = 1 - (k + 0.5) / 24.0, rho = std::sqrt(std::max(0.0, 1 - z * z)), th = 2.399963 * k;
+      const Vec3d d(rho * std::cos(th), rho * std::sin(th), z);
+      v += 0.03 * std::sin(2 * M_PI * d.dot(x) / (0.015 * std::pow(1.045, k)) + 1.7 * k * k);
+    }
+    return v;
+  };
+  auto image = [&](const camera::CameraModel& m, const Vec2d& at, int half) {
+    match::GreyWindow g;
+    g.x0 = static_cast<int>(std::lround(at.x())) - half;
+    g.y0 = static_cast<int>(std::lround(at.y())) - half;
+    g.width = g.height = 2 * half + 1;
+    g.v.assign(static_cast<size_t>(g.width) * g.height, 0.f);
+    for (int y = 0; y < g.height; ++y)
+      for (int x = 0; x < g.width; ++x) {
+        const auto r = camera::unproject(m, Vec2d(g.x0 + x, g.y0 + y));
+        const auto p = r ? hit(*r) : std::nullopt;
+        g.v[static_cast<size_t>(y) * g.width + x] = p ? static_cast<float>(texture(*p)) : 0.f;
+      }
+    return g;
+  };
+  const auto target = hit(*ray);
+  ASSERT_TRUE(target);
+  const auto rp = camera::project(right, *target);
+  ASSERT_TRUE(rp);
+  const match::GreyWindow li = image(left, lp, 60), ri = image(right, *rp, 60);
+  double err[2];
+  int k = 0;
+  for (const int half : {15, TrackOptions().stereo_half}) {
+    TrackOptions o;
+    o.match.half = half;
+    const Track t = stereo_match(li, left, lp, ri, right, *rp + Vec2d(0.7, -0.4), 1.0, 3, o);
+    ASSERT_NE(t.status, Status::lost) << t.reason;
+    err[k++] = (t.pixel - *rp).norm();
+    std::printf("[ stereo ] %d x %d: %.4f px from truth (%.4f, %.4f)\n", 2 * half + 1, 2 * half + 1, err[k - 1], (t.pixel - *rp).x(),
+                (t.pixel - *rp).y());
+  }
+  EXPECT_GT(err[0], 0.15);
+  EXPECT_LT(err[1], 0.1);
+  EXPECT_LT(err[1], 0.4 * err[0]);
+}
+
 }  // namespace
 }  // namespace mastsim::tracking
