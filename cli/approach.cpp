@@ -35,8 +35,9 @@ void add_campaign_options(CLI::App* c, ApproachArgs& a) {
   c->add_option("--seed", a.req.seed, "master seed (drive, clicks, targets, sensor noise)");
   c->add_option("--cal", a.cal, "calibration folder (mastsim calibrate): the rig the rover believes; default: the true rig");
   c->add_option("--noise", a.req.noise, "off, default, or rocky8 (docs/errors.md)")->check(noise_profile());
-  c->add_option("--ablation", a.req.ablation, "none, no-tracking, no-handoff (Navcam all the way), geometric-handoff (no refinement), oracle-depth or oracle-surface (the "
-                   "true scene's depth in place of the stereo's, per pixel or through the surface fit)");
+  c->add_option("--ablation", a.req.ablation, "none, no-tracking, no-handoff (Navcam all the way), geometric-handoff (no refinement), own-stereo (the tracked pair's "
+                   "stereo for the warp, not the finer pair's), oracle-depth or oracle-surface (the true scene's depth in place of the "
+                   "stereo's, per pixel or through the surface fit)");
   c->add_option("--spp", a.req.spp, "samples per pixel of the tracking frames (default 4)");
   c->add_option("--threads", a.req.threads, "render threads (0: all cores); the output does not depend on it")->check(CLI::NonNegativeNumber);
   c->add_option("--start-range", a.req.start_range_m, "metres from the target at the start (default 10)");

@@ -111,7 +111,7 @@ StereoPatch::StereoPatch(const CameraModel& left, const CameraModel& right, cons
     : StereoPatch(left, right, li, ri, centre, half, half, 0.3) {}
 
 StereoPatch::StereoPatch(const CameraModel& left, const CameraModel& right, const GreyWindow& li, const GreyWindow& ri,
-                         const Vec3d& centre, int half_x, int half_y, double disparity_spread)
+                         const Vec3d& centre, int half_x, int half_y, double disparity_spread, const Layout& layout)
     : left_(left), right_(right) {
   try {
     std::tie(rect_left_, rect_right_) = camera::rectify(left, right);
@@ -147,16 +147,22 @@ StereoPatch::StereoPatch(const CameraModel& left, const CameraModel& right, cons
   const double spread = std::max(16.0, disparity_spread * std::abs(d0));
   const int dmin = static_cast<int>(std::floor(d0 - spread));
   const int ndisp = 16 * static_cast<int>(std::ceil(2 * spread / 16));
-  const int dmax = dmin + ndisp - 1;
   const int block = kSgbmBlock;
   const int xa = static_cast<int>(std::lround(cl->x())) - hx, xb = static_cast<int>(std::lround(cl->x())) + hx;
   const int ya = static_cast<int>(std::lround(cl->y())) - hy - block, yb = static_cast<int>(std::lround(cl->y())) + hy + block;
   // Both patches cover the columns [xa - dmax - 1, xb - dmin + 1] (the left region's matches,
-  // and the right region's), rows [ya, yb].
-  x0_ = xa - std::max(dmax, 0) - block;
-  const int x1 = xb + std::max(-dmin, 0) + block;
+  // and the right region's), rows [ya, yb]. Compact: the right patch is the left one's columns
+  // shifted by dmin instead, and SGBM searches 0 to ndisp - 1 on them, so the patches need not
+  // span the disparity itself. SGBM matches a left column only from ndisp - 1 on (its match must
+  // be in the patch), and the mirrored right-referenced pass a right column only below
+  // w - ndisp + 1: ndisp columns of margin either side.
+  const bool compact = layout.compact && dmin > 0;
+  const int dmax = dmin + ndisp - 1, shift = compact ? dmin : 0;
+  x0_[0] = compact ? xa - ndisp - block : xa - std::max(dmax, 0) - block;
+  x0_[1] = x0_[0] - shift;
+  const int x1 = compact ? xb + ndisp + block : xb + std::max(-dmin, 0) + block;
   y0_ = ya;
-  w_ = x1 - x0_ + 1;
+  w_ = x1 - x0_[0] + 1;
   h_ = yb - ya + 1;
   if (w_ > 4096 || h_ > 4096 || w_ < 8 || h_ < 8) {
     reason_ = "the stereo region is implausible";
@@ -174,7 +180,7 @@ StereoPatch::StereoPatch(const CameraModel& left, const CameraModel& right, cons
     // rectification's cost was the per-pixel projection.
     constexpr int kStep = 4;
     auto exact = [&](double x, double y) -> std::optional<Vec2d> {
-      const auto r = camera::unproject(rect, Vec2d(x0_ + x, y0_ + y));
+      const auto r = camera::unproject(rect, Vec2d(x0_[side] + x, y0_ + y));
       if (!r) return std::nullopt;
       return proj(cam, r->origin + range_ * r->direction);
     };
@@ -236,24 +242,26 @@ StereoPatch::StereoPatch(const CameraModel& left, const CameraModel& right, cons
       r8.at<uint8_t>(y, x) = static_cast<uint8_t>(std::isfinite(b) ? std::lround(255 * (b - lo) / (hi - lo)) : 0);
     }
   const cv::Ptr<cv::StereoSGBM> sgbm =
-      cv::StereoSGBM::create(dmin, ndisp, block, 8 * block * block, 32 * block * block, 1, 31, 10, 50, 2, cv::StereoSGBM::MODE_SGBM);
+      cv::StereoSGBM::create(dmin - shift, ndisp, block, 8 * block * block, 32 * block * block, 1, 31, 10, 50, 2, cv::StereoSGBM::MODE_SGBM);
   // Left-referenced, and right-referenced by the mirror trick (flip both, swap them).
   cv::Mat dl, dr, fl, fr, dfr;
   sgbm->compute(l8, r8, dl);
-  cv::flip(r8, fl, 1);
-  cv::flip(l8, fr, 1);
-  sgbm->compute(fl, fr, dfr);
-  cv::flip(dfr, dr, 1);
+  if (layout.right) {
+    cv::flip(r8, fl, 1);
+    cv::flip(l8, fr, 1);
+    sgbm->compute(fl, fr, dfr);
+    cv::flip(dfr, dr, 1);
+  }
   int valid = 0, total = 0;
-  for (int side = 0; side < 2; ++side) {
+  for (int side = 0; side < (layout.right ? 2 : 1); ++side) {
     const cv::Mat& d = side == 0 ? dl : dr;
     disp_[side].assign(static_cast<size_t>(w_) * h_, std::numeric_limits<float>::quiet_NaN());
     for (int y = 0; y < h_; ++y)
       for (int x = 0; x < w_; ++x) {
         const int16_t v = d.at<int16_t>(y, x);
-        const bool ok = v >= dmin * 16 && v != (dmin - 1) * 16;
-        if (ok) disp_[side][static_cast<size_t>(y) * w_ + x] = v / 16.0f;
-        if (side == 0 && x + x0_ >= xa && x + x0_ <= xb && y + y0_ >= ya + block && y + y0_ <= yb - block) {
+        const bool ok = v >= (dmin - shift) * 16 && v != (dmin - shift - 1) * 16;  // SGBM's invalid: (minDisparity - 1) · 16
+        if (ok) disp_[side][static_cast<size_t>(y) * w_ + x] = static_cast<float>(v / 16.0 + shift);
+        if (side == 0 && x + x0_[0] >= xa && x + x0_[0] <= xb && y + y0_ >= ya + block && y + y0_ <= yb - block) {
           ++total;
           valid += ok;
         }
@@ -275,8 +283,8 @@ std::optional<Vec3d> StereoPatch::point(int side, const camera::Ray& ray) const 
   const CameraModel& rect = side == 0 ? rect_left_ : rect_right_;
   const auto r = proj(rect, ray.origin + range_ * ray.direction);
   if (!r) return std::nullopt;
-  const int x = static_cast<int>(std::lround(r->x())) - x0_, y = static_cast<int>(std::lround(r->y())) - y0_;
-  if (x < 0 || y < 0 || x >= w_ || y >= h_) return std::nullopt;
+  const int x = static_cast<int>(std::lround(r->x())) - x0_[side], y = static_cast<int>(std::lround(r->y())) - y0_;
+  if (x < 0 || y < 0 || x >= w_ || y >= h_ || disp_[side].empty()) return std::nullopt;
   const float d = disp_[side][static_cast<size_t>(y) * w_ + x];
   if (!std::isfinite(d)) return std::nullopt;
   if (baseline_h_ > 0) {

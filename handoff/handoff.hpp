@@ -133,10 +133,26 @@ class StereoPatch {
   // the next-left image (around its projection) whose depth is needed.
   StereoPatch(const CameraModel& left, const CameraModel& right, const GreyWindow& left_image,
               const GreyWindow& right_image, const Vec3d& centre, int half);
+  // How the patch is computed.
+  struct Layout {
+    // The right patch taken at the left one's columns shifted by the least disparity searched, so
+    // that the patches do not span the disparity itself (a Pancam pair's is hundreds of pixels at
+    // a few metres, against a search of 32). A narrower row changes SGBM's path costs and so its
+    // result a little: the handoffs keep the full layout and their measured figures (with the
+    // compact one, on the demo's sets, results moved by 0.002 px in median and 8 statuses of 360
+    // changed).
+    bool compact = false;
+    // The right-referenced pass (point(1, …)); without it only the left camera's pixels have points.
+    bool right = true;
+  };
   // A rectangular region (half sides across and along the columns), and the disparity searched
   // either side of the centre's as a fraction of it (at least 16 px either side).
   StereoPatch(const CameraModel& left, const CameraModel& right, const GreyWindow& left_image,
-              const GreyWindow& right_image, const Vec3d& centre, int half_x, int half_y, double disparity_spread);
+              const GreyWindow& right_image, const Vec3d& centre, int half_x, int half_y, double disparity_spread,
+              const Layout& layout);
+  StereoPatch(const CameraModel& left, const CameraModel& right, const GreyWindow& left_image,
+              const GreyWindow& right_image, const Vec3d& centre, int half_x, int half_y, double disparity_spread)
+      : StereoPatch(left, right, left_image, right_image, centre, half_x, half_y, disparity_spread, Layout{}) {}
   bool ok() const { return ok_; }
   const std::string& reason() const { return reason_; }
   // The point the pixel of camera `side` (0 left, 1 right) sees; none without valid disparity.
@@ -147,7 +163,9 @@ class StereoPatch {
 
  private:
   CameraModel left_, right_, rect_left_, rect_right_;
-  int x0_ = 0, y0_ = 0, w_ = 0, h_ = 0;  // the rectified region (rectified-left pixels)
+  // The rectified regions: columns from x0_[side] (the right one's shifted by the least disparity
+  // searched), rows from y0_, each w_ × h_ (rectified pixels).
+  int x0_[2] = {0, 0}, y0_ = 0, w_ = 0, h_ = 0;
   std::vector<float> disp_[2];           // per side, referenced to that side's rectified pixels
   int dx_[2] = {0, 0};                   // column offset of side's map in rectified coordinates
   double range_ = 1;

@@ -46,9 +46,10 @@ using json = nlohmann::json;
 using match::GreyWindow;
 
 void check_ablation(const std::string& a) {
-  if (a != "none" && a != "no-tracking" && a != "no-handoff" && a != "geometric-handoff" && a != "oracle-depth" && a != "oracle-surface")
+  if (a != "none" && a != "no-tracking" && a != "no-handoff" && a != "geometric-handoff" && a != "own-stereo" && a != "oracle-depth" &&
+      a != "oracle-surface")
     throw InputError("--ablation", 0, "",
-                     "'" + a + "' is not one of none, no-tracking, no-handoff, geometric-handoff, oracle-depth, oracle-surface");
+                     "'" + a + "' is not one of none, no-tracking, no-handoff, geometric-handoff, own-stereo, oracle-depth, oracle-surface");
 }
 
 namespace approach_detail {
@@ -280,8 +281,25 @@ class Simulation {
         tracking::PairView pv{&prev_l_.image, &prev_r_.image, prev_l_.model, prev_r_.model, prev_l_.pixel, prev_r_.pixel};
         tracking::PairView nv{&l.image, &r2.image, l.model, r2.model, {}, {}};
         const std::optional<tracking::WarpDepth> depth = oracle_depth(Lc, Rc);
+        // The finer pair's view for the warped template's depth (docs/approach.md, "Track"): the
+        // Pancams, on the mast the Navcams are pointed with, while the Navcams track; the Navcams,
+        // the mast pointed for them, while the Hazcams do.
+        View fl, fr;
+        std::optional<tracking::PairView> fine;
+        const std::string F = active_ == "navcam" ? "pancam" : active_ == "hazcam" ? "navcam" : "";
+        if (req_.ablation != "own-stereo" && !F.empty() && !depth && (F != "navcam" || point_mast_soft("navcam_left", predicted).empty())) {
+          fl.model = belief_model(F + "_left");
+          fr.model = belief_model(F + "_right");
+          const auto ql = camera::project(fl.model, predicted), qr = camera::project(fr.model, predicted);
+          if (ql && qr && in_image(*ql, fl.model) && in_image(*qr, fr.model)) {
+            fl.image = render_window(F + "_left", *ql, step, 4);
+            fr.image = render_window(F + "_right", *qr, step, 5);
+            fine = tracking::PairView{&fl.image, &fr.image, fl.model, fr.model, Vec2d(0, 0), Vec2d(0, 0)};
+          }
+        }
         const auto t0 = std::chrono::steady_clock::now();
-        pt = tracking::track_pair_warped(pv, prev_estimate_, nv, next_from_prev, options(Lc), nullptr, depth ? &*depth : nullptr);
+        pt = tracking::track_pair_warped(pv, prev_estimate_, nv, next_from_prev, options(Lc), nullptr, depth ? &*depth : nullptr,
+                                         fine ? &*fine : nullptr);
         step_ms = millis(t0);
         status = tracking::status_name(pt.status);
         reason = pt.reason;
@@ -444,6 +462,9 @@ class Simulation {
     return belief_.model_in_rover(belief_.camera(cam), joints_.pan, joints_.tilt, approach_sign_);
   }
   static Vec2d centre(const CameraModel& m) { return {(m.width - 1) / 2.0, (m.height - 1) / 2.0}; }
+  static bool in_image(const Vec2d& q, const CameraModel& m) {
+    return q.x() >= 0 && q.y() >= 0 && q.x() <= m.width - 1 && q.y() <= m.height - 1;
+  }
 
   void set_joints(const pointing::Joints& j) {
     approach_sign_ = rover::approach_after(approach_sign_, joints_.pan, j.pan);
@@ -1075,6 +1096,9 @@ json build_report(const json& campaign, const json& trials) {
                                 : campaign["ablation"] == "oracle-depth" || campaign["ablation"] == "oracle-surface"
                                     ? "ncc-warped on the true depth (" + campaign["ablation"].get<std::string>() + ")"
                                     : "ncc-warped (Navcam->Hazcam fused)"},
+                    {"warp_depth", campaign["ablation"] == "oracle-depth" || campaign["ablation"] == "oracle-surface" ? "the true scene's"
+                                   : campaign["ablation"] == "own-stereo" ? "the tracked pair's stereo"
+                                                                          : "the finer pair's stereo (Pancam for Navcam, Navcam for Hazcam)"},
                     {"measured_3sigma_cm", tracking ? json(300 * rms(finals)) : json()},
                     {"goal_cm", 1.0}};
   r["table_i"] = t1;

@@ -31,9 +31,10 @@ struct ApproachRequest {
   uint64_t seed = 1;
   std::optional<std::filesystem::path> cal;  // the rover's rig (calibrated); without it the true rig
   std::string noise = "default";             // off, default or rocky8 (docs/errors.md)
-  // none, no-tracking, no-handoff, geometric-handoff, or oracle-depth / oracle-surface: the warped
-  // templates (tracker steps and handoffs) take the true scene's points in place of the stereo's,
-  // per pixel or through the surface fit (docs/approach.md, "What limits it").
+  // none, no-tracking, no-handoff, geometric-handoff; own-stereo: the tracked pair's own stereo
+  // for the warped template's depth, not the finer pair's; or oracle-depth / oracle-surface: the
+  // warped templates (tracker steps and handoffs) take the true scene's points in place of the
+  // stereo's, per pixel or through the surface fit (docs/approach.md, "What limits it").
   std::string ablation = "none";
   int spp = 4;
   int threads = 0;

@@ -111,6 +111,22 @@ void finish_pair(PairTrack& r, const PairView& next) {
   }
 }
 
+// Pixels per radian of `a` over those of `b` at the point x (a camera's focal length there:
+// the image motion of a small turn about its centre).
+double focal_ratio(const CameraModel& a, const CameraModel& b, const Vec3d& x) {
+  auto focal = [&](const CameraModel& m) {
+    const Vec3d d = x - m.c();
+    const double r = d.norm();
+    Vec3d side = d.cross(Vec3d::UnitZ());
+    if (!(side.norm() > 1e-9)) side = d.cross(Vec3d::UnitX());
+    const Vec3d step = 1e-4 * r * side.normalized();
+    const auto p = camera::project(m, x), q = camera::project(m, x + step);
+    return p && q ? (*q - *p).norm() / 1e-4 : 0.0;
+  };
+  const double fb = focal(b);
+  return fb > 0 ? focal(a) / fb : 1.0;
+}
+
 }  // namespace tracker_detail
 
 Prediction predict(const CameraModel& prev, const Vec2d& prev_pixel, const Vec3d& target_prev, const CameraModel& next,
@@ -167,8 +183,43 @@ PairTrack track_pair(const PairView& prev, const Vec3d& target_prev, const PairV
   return r;
 }
 
+std::optional<Vec3d> finer_point(const handoff::StereoPatch& stereo, const CameraModel& left, const camera::Ray& ray, double range) {
+  // g(t): the range along the ray of the stereo's point at the image of the ray's point t.
+  auto g = [&](double t) -> std::optional<double> {
+    const auto q = camera::project(left, ray.origin + t * ray.direction);
+    if (!q) return std::nullopt;
+    const auto y = stereo.point(0, *q);
+    if (!y) return std::nullopt;
+    return (*y - ray.origin).dot(ray.direction);
+  };
+  // The root of f(t) = g(t) - t by secant steps from a fixed-point step (g' is not small where
+  // the two cameras see the surface at different angles, and a plain fixed point crawls there).
+  double t0 = range;
+  auto g0 = g(t0);
+  if (!g0) return std::nullopt;
+  double f0 = *g0 - t0, t1 = *g0;
+  for (int k = 0; k < 12; ++k) {
+    const auto g1 = g(t1);
+    if (!g1) return std::nullopt;
+    const double f1 = *g1 - t1;
+    if (std::abs(f1) < 1e-4 * std::max(1.0, t1)) return t1 > 0 ? std::optional<Vec3d>(ray.origin + t1 * ray.direction) : std::nullopt;
+    // The stereo's ranges step with its disparity's quantisation, so f may jump over zero: a
+    // sign change within 1e-4 of the range is the surface's edge between two steps.
+    if (f0 * f1 < 0 && std::abs(t1 - t0) < 1e-4 * std::max(1.0, t1)) {
+      const double t = 0.5 * (t0 + t1);
+      return t > 0 ? std::optional<Vec3d>(ray.origin + t * ray.direction) : std::nullopt;
+    }
+    const double den = f1 - f0;
+    const double t2 = std::abs(den) > 1e-12 ? t1 - f1 * (t1 - t0) / den : *g1;
+    t0 = t1;
+    f0 = f1;
+    t1 = std::clamp(t2, 0.5 * range, 2 * range);
+  }
+  return std::nullopt;
+}
+
 PairTrack track_pair_warped(const PairView& prev, const Vec3d& target_prev, const PairView& next, const Rigid3& next_from_prev,
-                            const TrackOptions& options, double* stereo_ms, const WarpDepth* depth) {
+                            const TrackOptions& options, double* stereo_ms, const WarpDepth* depth, const PairView* finer) {
   // First the affine template (VTT's): it finds the target within the navigation's search radius
   // and is the fallback. The warped template is then built around what it found, from the stereo
   // there, and searched within a few pixels.
@@ -185,8 +236,23 @@ PairTrack track_pair_warped(const PairView& prev, const Vec3d& target_prev, cons
   ro.tolerance_px = 1e-3;
   if (depth) ro.smooth_depth = depth->smooth;
   const auto t0 = std::chrono::steady_clock::now();
-  std::optional<handoff::StereoPatch> stereo;
-  if (!depth)
+  std::optional<handoff::StereoPatch> stereo, fine;
+  const bool use_finer = !depth && finer && finer->left && finer->right;
+  if (use_finer) {
+    // The template in the finer camera's pixels (the two focal lengths' ratio at the target),
+    // a disparity search of ±5 % of the target's (at least ±16 px): a rock's relief over a
+    // template is a few per cent of its range. With the compact layout and the left-referenced
+    // pass only; the default ±30 %, the full layout and both passes made the step 12 ms.
+    const double ratio = std::max(1.0, tracker_detail::focal_ratio(finer->left_model, next.left_model, r.point.point));
+    const int half = static_cast<int>(std::ceil(ratio * (ro.half + 2))) + 4;
+    handoff::StereoPatch::Layout layout;
+    layout.compact = true;
+    layout.right = false;  // finer_point looks up the left camera's pixels only
+    fine.emplace(finer->left_model, finer->right_model, *finer->left, *finer->right, r.point.point, half, half, 0.05, layout);
+    if (fine->ok()) ro.smooth_depth = options.finer_smooth;
+    else fine.reset();
+  }
+  if (!depth && !fine)
     stereo.emplace(next.left_model, next.right_model, *next.left, *next.right, r.point.point,
                    ro.half + static_cast<int>(std::ceil(ro.search_px)) + 4);
   if (stereo_ms) *stereo_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
@@ -204,8 +270,11 @@ PairTrack track_pair_warped(const PairView& prev, const Vec3d& target_prev, cons
                               camera::move_model(s == 0 ? prev.left_model : prev.right_model, next_from_prev),
                               s == 0 ? prev.left_pixel : prev.right_pixel};
     const handoff::PointSource from_stereo = [&](const Vec2d&, const camera::Ray& ray) { return stereo->point(s, ray); };
+    const handoff::PointSource from_finer = [&](const Vec2d&, const camera::Ray& ray) {
+      return finer_point(*fine, finer->left_model, ray, (r.point.point - ray.origin).dot(ray.direction));
+    };
     const handoff::Refined w = handoff::refine_warped(src, s == 0 ? next.left_model : next.right_model, s == 0 ? *next.left : *next.right, t.pixel,
-                                                      depth ? depth->points[s] : from_stereo, ro);
+                                                      depth ? depth->points[s] : fine ? from_finer : from_stereo, ro);
     if (!w.ok()) {
       if (t.status == Status::ok) {
         t.status = Status::degraded;

@@ -81,6 +81,11 @@ struct TrackOptions {
   // centre's: on a rock, 31 × 31 at 1 m with the Hazcams biased the disparity by -0.19 px and the
   // final range by +2 mm (10 approaches, true rig, true depth); 19 × 19 by -0.08 px.
   int stereo_half = 9;
+  // The finer pair's points (track_pair_warped's `finer`) pixel by pixel, or through the surface
+  // fit (true). Over 10 approaches (true rig): per pixel, 97.8 % of steps within 1 px and the
+  // Navcam's p95 0.58 px; fitted, 92.8 % and 1.22 px (the quadratic misses the rock's relief: the
+  // finer pair's points are precise enough to keep it).
+  bool finer_smooth = false;
   double min_ok_ncc = 0.85;        // refined NCC below this: degraded
   double max_second_ratio = 0.92;  // a second NCC peak this close to the first: degraded
   double min_sharpness = 0.02;     // a flatter peak: degraded
@@ -147,8 +152,20 @@ struct WarpDepth {
   handoff::PointSource points[2];  // new left, new right
   bool smooth = false;
 };
+//
+// `finer`, when given (and `depth` is not), is another pair's view at the new step with the longer
+// focal length (the Pancams while the Navcams track, the Navcams while the Hazcams do): its
+// stereo, not the tracked pair's, gives the points each new template pixel sees (finer_points).
 PairTrack track_pair_warped(const PairView& prev, const Vec3d& target_prev, const PairView& next, const Rigid3& next_from_prev,
-                            const TrackOptions& options = {}, double* stereo_ms = nullptr, const WarpDepth* depth = nullptr);
+                            const TrackOptions& options = {}, double* stereo_ms = nullptr, const WarpDepth* depth = nullptr,
+                            const PairView* finer = nullptr);
+
+// The point where `ray` (another camera's, rover frame) meets the surface that `stereo` (the pair
+// `left` is the left camera of) sees: from the point at `range` along the ray, the stereo's point
+// at that point's image in `left`, then the ray's point at that one's range along it, until the
+// range moves by under 1e-6 m (at most 8 rounds). None where the stereo has no point, or the
+// rounds do not settle.
+std::optional<Vec3d> finer_point(const handoff::StereoPatch& stereo, const CameraModel& left, const camera::Ray& ray, double range);
 
 // The target's right-image point from its left-image point: the left patch matched into the right
 // image within `search_px` of `right_guess` (e.g. a person's click), with the warp of a plane

@@ -4,10 +4,13 @@
 // is reported lost, never as a position.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <stdexcept>
 
 #include "camera/move.hpp"
 #include "harness/handoff_dataset.hpp"
+#include "pointing/pointing.hpp"
 #include "render/renderer.hpp"
 #include "render/world.hpp"
 #include "rover/rig.hpp"
@@ -127,32 +130,31 @@ TEST_F(TerrainViews, AGroundPointIsFollowedOverAOneMetreStep) {
 
 
 
-// The right point matched from the left one on a curved surface: a textured sphere of radius 15 cm
-// whose nearest point, 1 m from the left Hazcam, is the target (point-sampled images, no renderer).
-// stereo_match warps the left patch by a plane facing the left camera, and the affine refinement
-// centres on the disparity's mean over the template, which on a convex surface is below the
-// centre's. The bias grows with the template's area: 31 × 31 (10 cm across here) against
-// TrackOptions::stereo_half's 19 × 19, measured 0.233 px and 0.070 px along the baseline (the
-// right point too far right: the range too long). Bounds: above 0.15 px for 31 × 31, below 0.1 px
-// and 0.4 of it for 19 × 19 (the area ratio is 2.7).
-TEST(StereoMatch, ASmallerTemplateIsLessBiasedOnACurvedSurface) {
-  const rover::Rig rig = rover::default_rig();
-  const camera::CameraModel left = rig.model_in_rover(rig.camera("hazcam_left"), 0, 0);
-  const camera::CameraModel right = rig.model_in_rover(rig.camera("hazcam_right"), 0, 0);
-  const Vec2d lp((left.width - 1) / 2.0, (left.height - 1) / 2.0 + 40);
-  const auto ray = camera::unproject(left, lp);
-  ASSERT_TRUE(ray);
-  constexpr double kR = 0.15;
-  const Vec3d centre = ray->origin + (1.0 + kR) * ray->direction;
-  auto hit = [&](const camera::Ray& r) -> std::optional<Vec3d> {
+// A textured sphere of radius 15 cm whose nearest point, 1 m from the left Hazcam along a ray 40
+// px below its image centre, is the target; images point-sampled from it (no renderer).
+struct TexturedSphere {
+  static constexpr double kR = 0.15;
+  rover::Rig rig = rover::default_rig();
+  camera::CameraModel left = rig.model_in_rover(rig.camera("hazcam_left"), 0, 0);
+  camera::CameraModel right = rig.model_in_rover(rig.camera("hazcam_right"), 0, 0);
+  Vec2d lp{(left.width - 1) / 2.0, (left.height - 1) / 2.0 + 40};
+  Vec3d centre = Vec3d::Zero(), target = Vec3d::Zero();
+
+  TexturedSphere() {
+    const auto ray = camera::unproject(left, lp);
+    if (!ray) throw std::runtime_error("the Hazcam pixel has no ray");
+    centre = ray->origin + (1.0 + kR) * ray->direction;
+    target = ray->origin + 1.0 * ray->direction;
+  }
+  std::optional<Vec3d> hit(const camera::Ray& r) const {
     const Vec3d oc = r.origin - centre;
     const double b = oc.dot(r.direction), c = oc.squaredNorm() - kR * kR, disc = b * b - c;
     if (disc < 0) return std::nullopt;
     return r.origin + (-b - std::sqrt(disc)) * r.direction;
-  };
+  }
   // Broadband solid texture: 48 sinusoids in as many 3-D directions, periods 1.5 to 12 cm (5 to
   // 37 Hazcam pixels at 1 m).
-  auto texture = [](const Vec3d& x) {
+  static double texture(const Vec3d& x) {
     double v = 0.5;
     for (int k = 0; k < 48; ++k) {
       const double z = 1 - (k + 0.5) / 24.0, rho = std::sqrt(std::max(0.0, 1 - z * z)), th = 2.399963 * k;
@@ -160,8 +162,8 @@ TEST(StereoMatch, ASmallerTemplateIsLessBiasedOnACurvedSurface) {
       v += 0.03 * std::sin(2 * M_PI * d.dot(x) / (0.015 * std::pow(1.045, k)) + 1.7 * k * k);
     }
     return v;
-  };
-  auto image = [&](const camera::CameraModel& m, const Vec2d& at, int half) {
+  }
+  match::GreyWindow image(const camera::CameraModel& m, const Vec2d& at, int half) const {
     match::GreyWindow g;
     g.x0 = static_cast<int>(std::lround(at.x())) - half;
     g.y0 = static_cast<int>(std::lround(at.y())) - half;
@@ -174,18 +176,27 @@ TEST(StereoMatch, ASmallerTemplateIsLessBiasedOnACurvedSurface) {
         g.v[static_cast<size_t>(y) * g.width + x] = p ? static_cast<float>(texture(*p)) : 0.f;
       }
     return g;
-  };
-  const auto target = hit(*ray);
-  ASSERT_TRUE(target);
-  const auto rp = camera::project(right, *target);
+  }
+};
+
+// The right point matched from the left one on the sphere. stereo_match warps the left patch by a
+// plane facing the left camera, and the affine refinement centres on the mean disparity over the
+// template, which on a convex surface is below the centre's. The bias grows with the template's
+// area: 31 × 31 (10 cm across here) against TrackOptions::stereo_half's 19 × 19, measured
+// 0.233 px and 0.070 px along the baseline (the right point too far right: the range too long).
+// Bounds: above 0.15 px for 31 × 31, below 0.1 px and 0.4 of it for 19 × 19 (the area ratio is
+// 2.7).
+TEST(StereoMatch, ASmallerTemplateIsLessBiasedOnACurvedSurface) {
+  const TexturedSphere s;
+  const auto rp = camera::project(s.right, s.target);
   ASSERT_TRUE(rp);
-  const match::GreyWindow li = image(left, lp, 60), ri = image(right, *rp, 60);
+  const match::GreyWindow li = s.image(s.left, s.lp, 60), ri = s.image(s.right, *rp, 60);
   double err[2];
   int k = 0;
   for (const int half : {15, TrackOptions().stereo_half}) {
     TrackOptions o;
     o.match.half = half;
-    const Track t = stereo_match(li, left, lp, ri, right, *rp + Vec2d(0.7, -0.4), 1.0, 3, o);
+    const Track t = stereo_match(li, s.left, s.lp, ri, s.right, *rp + Vec2d(0.7, -0.4), 1.0, 3, o);
     ASSERT_NE(t.status, Status::lost) << t.reason;
     err[k++] = (t.pixel - *rp).norm();
     std::printf("[ stereo ] %d x %d: %.4f px from truth (%.4f, %.4f)\n", 2 * half + 1, 2 * half + 1, err[k - 1], (t.pixel - *rp).x(),
@@ -194,6 +205,53 @@ TEST(StereoMatch, ASmallerTemplateIsLessBiasedOnACurvedSurface) {
   EXPECT_GT(err[0], 0.15);
   EXPECT_LT(err[1], 0.1);
   EXPECT_LT(err[1], 0.4 * err[0]);
+}
+
+// finer_point: the Navcams, pointed at the sphere's target from the mast (1.73 m away, 85 px of
+// disparity per metre), see it in stereo (SGBM); Hazcam rays around the target, started 5 cm off
+// in range, are carried to that stereo's surface. SGBM's points on this texture are about 0.15 px
+// of disparity off, 2 mm. Both layouts of the stereo (the handoffs' full one, and the tracker's
+// compact, left-referenced one, StereoPatch::Layout). Bounds, each: at least 95 % of the 81 rays
+// settle (measured 79), the median within 3 mm and all within 8 mm of the ray's exact meeting
+// with the sphere (measured 1.96 and 4.57 mm, full). Against the Hazcam pair's own stereo at 1 m,
+// 31 px/m, this is 2.8 times finer. The left-referenced layout has no right-camera points.
+TEST(FinerPoint, CarriesAnotherCamerasRaysToTheStereoSurface) {
+  const TexturedSphere s;
+  const pointing::Result aim = pointing::solve(s.rig, "navcam_left", s.target);
+  ASSERT_TRUE(aim.ok()) << aim.reason;
+  const camera::CameraModel nl = s.rig.model_in_rover(s.rig.camera("navcam_left"), aim.best().pan, aim.best().tilt);
+  const camera::CameraModel nr = s.rig.model_in_rover(s.rig.camera("navcam_right"), aim.best().pan, aim.best().tilt);
+  const auto ql = camera::project(nl, s.target), qr = camera::project(nr, s.target);
+  ASSERT_TRUE(ql && qr);
+  const match::GreyWindow li = s.image(nl, *ql, 110), ri = s.image(nr, *qr, 110);
+  handoff::StereoPatch::Layout tracker_layout;
+  tracker_layout.compact = true;
+  tracker_layout.right = false;
+  for (const bool compact : {false, true}) {
+    const handoff::StereoPatch stereo(nl, nr, li, ri, s.target, 60, 60, compact ? 0.05 : 0.3,
+                                      compact ? tracker_layout : handoff::StereoPatch::Layout{});
+    ASSERT_TRUE(stereo.ok()) << stereo.reason();
+    EXPECT_EQ(stereo.point(1, *qr).has_value(), !compact);
+    std::vector<double> err;
+    int rays = 0;
+    for (int dy = -8; dy <= 8; dy += 2)
+      for (int dx = -8; dx <= 8; dx += 2) {
+        const auto ray = camera::unproject(s.left, s.lp + Vec2d(dx, dy));
+        ASSERT_TRUE(ray);
+        const auto exact = s.hit(*ray);
+        ASSERT_TRUE(exact);
+        ++rays;
+        const auto x = finer_point(stereo, nl, *ray, (*exact - ray->origin).norm() + 0.05);
+        if (x) err.push_back((*x - *exact).norm());
+      }
+    ASSERT_GE(err.size(), static_cast<size_t>(0.95 * rays)) << err.size() << " of " << rays;
+    std::sort(err.begin(), err.end());
+    std::printf("[ finer ] %s: %zu of %d rays settled; median %.2f mm, max %.2f mm from the sphere (Navcam range %.2f m, %.1f px/m)\n",
+                compact ? "compact, left-referenced" : "full", err.size(), rays, 1e3 * err[err.size() / 2], 1e3 * err.back(),
+                (s.target - nl.c()).norm(), handoff::disparity_per_metre(nl, nr, s.target));
+    EXPECT_LT(err[err.size() / 2], 3e-3);
+    EXPECT_LT(err.back(), 8e-3);
+  }
 }
 
 }  // namespace
