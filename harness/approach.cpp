@@ -282,12 +282,13 @@ class Simulation {
         tracking::PairView nv{&l.image, &r2.image, l.model, r2.model, {}, {}};
         const std::optional<tracking::WarpDepth> depth = oracle_depth(Lc, Rc);
         // The finer pair's view for the warped template's depth (docs/approach.md, "Track"): the
-        // Pancams, on the mast the Navcams are pointed with, while the Navcams track; the Navcams,
-        // the mast pointed for them, while the Hazcams do.
+        // Pancams, on the mast the Navcams are pointed with, while the Navcams track. (The Navcams
+        // for the Hazcams, the mast pointed at the target, measured worse: 1.25 cm and 84.4 % of
+        // the Hazcam's steps within 1 px over 30 approaches, against 1.17 cm and 87.0 %.)
         View fl, fr;
         std::optional<tracking::PairView> fine;
-        const std::string F = active_ == "navcam" ? "pancam" : active_ == "hazcam" ? "navcam" : "";
-        if (req_.ablation != "own-stereo" && !F.empty() && !depth && (F != "navcam" || point_mast_soft("navcam_left", predicted).empty())) {
+        const std::string F = active_ == "navcam" ? "pancam" : "";
+        if (req_.ablation != "own-stereo" && !F.empty() && !depth) {
           fl.model = belief_model(F + "_left");
           fr.model = belief_model(F + "_right");
           const auto ql = camera::project(fl.model, predicted), qr = camera::project(fr.model, predicted);

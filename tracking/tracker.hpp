@@ -82,9 +82,9 @@ struct TrackOptions {
   // final range by +2 mm (10 approaches, true rig, true depth); 19 × 19 by -0.08 px.
   int stereo_half = 9;
   // The finer pair's points (track_pair_warped's `finer`) pixel by pixel, or through the surface
-  // fit (true). Over 10 approaches (true rig): per pixel, 97.8 % of steps within 1 px and the
-  // Navcam's p95 0.58 px; fitted, 92.8 % and 1.22 px (the quadratic misses the rock's relief: the
-  // finer pair's points are precise enough to keep it).
+  // fit (true). Over 10 approaches (true rig), the Navcam's p95 with the Pancams' points: 0.58 px
+  // per pixel, 1.22 px fitted (the quadratic misses the rock's relief; the finer pair's points
+  // are precise enough to keep it).
   bool finer_smooth = false;
   double min_ok_ncc = 0.85;        // refined NCC below this: degraded
   double max_second_ratio = 0.92;  // a second NCC peak this close to the first: degraded
@@ -154,8 +154,8 @@ struct WarpDepth {
 };
 //
 // `finer`, when given (and `depth` is not), is another pair's view at the new step with the longer
-// focal length (the Pancams while the Navcams track, the Navcams while the Hazcams do): its
-// stereo, not the tracked pair's, gives the points each new template pixel sees (finer_points).
+// focal length (the approach: the Pancams while the Navcams track): its stereo, not the tracked
+// pair's, gives the points each new template pixel sees (finer_point).
 PairTrack track_pair_warped(const PairView& prev, const Vec3d& target_prev, const PairView& next, const Rigid3& next_from_prev,
                             const TrackOptions& options = {}, double* stereo_ms = nullptr, const WarpDepth* depth = nullptr,
                             const PairView* finer = nullptr);
