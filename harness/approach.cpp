@@ -602,10 +602,7 @@ class Simulation {
     }
     const CameraModel tl = true_model(L), tr = true_model(R);
     const auto ql = camera::project(tl, designated), qr = camera::project(tr, designated);
-    auto inside = [](const std::optional<Vec2d>& q, const CameraModel& m) {
-      return q && q->x() >= 0 && q->y() >= 0 && q->x() <= m.width - 1 && q->y() <= m.height - 1;
-    };
-    if (!inside(ql, tl) || !inside(qr, tr)) {
+    if (!ql || !qr || !in_image(*ql, tl) || !in_image(*qr, tr)) {
       j["ok"] = false;
       j["reason"] = "the target is outside " + pair + "'s images at the start";
       return j;

@@ -23,6 +23,7 @@
 #include "io/json.hpp"
 #include "rover/rig.hpp"
 #include "scenes/plan.hpp"
+#include "tests/analytic_image.hpp"
 
 namespace mastsim::handoff {
 namespace {
@@ -193,18 +194,10 @@ struct AnalyticHandoff {
            0.1 * std::sin(2 * M_PI * (a + b) / 0.045 + 1);
   }
   GreyWindow image(const CameraModel& m, const Vec2d& at, int half) const {
-    GreyWindow g;
-    g.x0 = static_cast<int>(std::lround(at.x())) - half;
-    g.y0 = static_cast<int>(std::lround(at.y())) - half;
-    g.width = g.height = 2 * half + 1;
-    g.v.assign(static_cast<size_t>(g.width) * g.height, 0.f);
-    for (int y = 0; y < g.height; ++y)
-      for (int x = 0; x < g.width; ++x) {
-        const auto r = camera::unproject(m, Vec2d(g.x0 + x, g.y0 + y));
-        const auto p = r ? hit(*r) : std::nullopt;
-        g.v[static_cast<size_t>(y) * g.width + x] = p ? static_cast<float>(texture(*p)) : 0.f;
-      }
-    return g;
+    return testing_util::point_sampled(m, at, half, [&](const camera::Ray& r) -> std::optional<double> {
+      const auto p = hit(r);
+      return p ? std::optional<double>(texture(*p)) : std::nullopt;
+    });
   }
 };
 
