@@ -287,14 +287,13 @@ class Simulation {
         // the Hazcam's steps within 1 px over 30 approaches, against 1.17 cm and 87.0 %.)
         View fl, fr;
         std::optional<tracking::PairView> fine;
-        const std::string F = active_ == "navcam" ? "pancam" : "";
-        if (req_.ablation != "own-stereo" && !F.empty() && !depth) {
-          fl.model = belief_model(F + "_left");
-          fr.model = belief_model(F + "_right");
+        if (req_.ablation != "own-stereo" && active_ == "navcam" && !depth) {
+          fl.model = belief_model("pancam_left");
+          fr.model = belief_model("pancam_right");
           const auto ql = camera::project(fl.model, predicted), qr = camera::project(fr.model, predicted);
           if (ql && qr && in_image(*ql, fl.model) && in_image(*qr, fr.model)) {
-            fl.image = render_window(F + "_left", *ql, step, 4);
-            fr.image = render_window(F + "_right", *qr, step, 5);
+            fl.image = render_window("pancam_left", *ql, step, 4);
+            fr.image = render_window("pancam_right", *qr, step, 5);
             fine = tracking::PairView{&fl.image, &fr.image, fl.model, fr.model, Vec2d(0, 0), Vec2d(0, 0)};
           }
         }

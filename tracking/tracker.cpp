@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <optional>
 
+#include "camera/internal.hpp"
 #include "camera/move.hpp"
 
 namespace mastsim::tracking {
@@ -111,20 +112,14 @@ void finish_pair(PairTrack& r, const PairView& next) {
   }
 }
 
-// Pixels per radian of `a` over those of `b` at the point x (a camera's focal length there:
-// the image motion of a small turn about its centre).
-double focal_ratio(const CameraModel& a, const CameraModel& b, const Vec3d& x) {
-  auto focal = [&](const CameraModel& m) {
-    const Vec3d d = x - m.c();
-    const double r = d.norm();
-    Vec3d side = d.cross(Vec3d::UnitZ());
-    if (!(side.norm() > 1e-9)) side = d.cross(Vec3d::UnitX());
-    const Vec3d step = 1e-4 * r * side.normalized();
-    const auto p = camera::project(m, x), q = camera::project(m, x + step);
-    return p && q ? (*q - *p).norm() / 1e-4 : 0.0;
+// Pixels per radian of `a` over those of `b` at their image centres (√(hs·vs) of their CAHV
+// parts, the focal length the renderer's texture filter uses too).
+double focal_ratio(const CameraModel& a, const CameraModel& b) {
+  auto focal = [](const CameraModel& m) {
+    const camera::InternalParams p = camera::internal_params(m.a(), m.h(), m.v());
+    return std::sqrt(p.hs * p.vs);
   };
-  const double fb = focal(b);
-  return fb > 0 ? focal(a) / fb : 1.0;
+  return focal(a) / focal(b);
 }
 
 }  // namespace tracker_detail
@@ -243,7 +238,7 @@ PairTrack track_pair_warped(const PairView& prev, const Vec3d& target_prev, cons
     // a disparity search of ±5 % of the target's (at least ±16 px): a rock's relief over a
     // template is a few per cent of its range. With the compact layout and the left-referenced
     // pass only; the default ±30 %, the full layout and both passes made the step 12 ms.
-    const double ratio = std::max(1.0, tracker_detail::focal_ratio(finer->left_model, next.left_model, r.point.point));
+    const double ratio = std::max(1.0, tracker_detail::focal_ratio(finer->left_model, next.left_model));
     const int half = static_cast<int>(std::ceil(ratio * (ro.half + 2))) + 4;
     handoff::StereoPatch::Layout layout;
     layout.compact = true;
