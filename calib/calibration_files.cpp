@@ -1,5 +1,6 @@
 #include "calib/calibration_files.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 #include "camera/model_file.hpp"
@@ -105,6 +106,12 @@ std::map<std::string, std::string> mast_calibration_files(const CalibratedMast& 
     files[rel] = camera::format_model(model, {"mastsim mast calibration: " + name + " in the masthead frame"});
     cams[name] = rel;
   }
+  json body = json::object();
+  for (const auto& [name, model] : m.body_in_rover) {
+    const std::string rel = "body/" + name + camera::model_extension(model);
+    files[rel] = camera::format_model(model, {"mastsim mast calibration: " + name + " in the mast session's rover frame"});
+    body[name] = rel;
+  }
   json cov = json::array();
   for (int i = 0; i < 6; ++i) {
     json row = json::array();
@@ -121,6 +128,7 @@ std::map<std::string, std::string> mast_calibration_files(const CalibratedMast& 
                {"covariance_order", {"t_xm", "t_ym", "t_zm", "theta_xm", "theta_ym", "theta_zm"}},
                {"cameras", cams}};
   if (m.pan_backlash != 0) mast["pan_backlash_rad"] = m.pan_backlash;
+  if (!body.empty()) mast["body_cameras"] = body;
   files["mast.json"] = mast.dump(1) + "\n";
   return files;
 }
@@ -211,6 +219,11 @@ CalibratedMast read_mast_calibration(const fs::path& dir) {
   const JsonNode cams = root.at("cameras");
   cams.require_object();
   for (auto it = cams.raw().begin(); it != cams.raw().end(); ++it) m.model_in_masthead[it.key()] = model_at(dir, cams.at(it.key().c_str()));
+  if (root.has("body_cameras")) {
+    const JsonNode body = root.at("body_cameras");
+    body.require_object();
+    for (auto it = body.raw().begin(); it != body.raw().end(); ++it) m.body_in_rover[it.key()] = model_at(dir, body.at(it.key().c_str()));
+  }
   return m;
 }
 
@@ -238,7 +251,8 @@ rover::Rig load_calibration(const fs::path& dir, const rover::Rig& nominal) {
     rover::RigCamera* rc = find(c.name);
     if (!rc) throw InputError((dir / "cameras.json").string(), 0, "cameras." + c.name, "not a camera of the rig");
     if (c.mount == rover::Mount::body) {
-      rc->model = c.model_in_rover;
+      const auto placed = mast.body_in_rover.find(c.name);
+      rc->model = placed != mast.body_in_rover.end() ? placed->second : c.model_in_rover;
       continue;
     }
     if (!has_mast) {
@@ -250,6 +264,10 @@ rover::Rig load_calibration(const fs::path& dir, const rover::Rig& nominal) {
       throw InputError((dir / "mast.json").string(), 0, "cameras." + c.name, "missing: no masthead model for this camera");
     }
     rc->model = m->second;
+  }
+  for (const auto& [name, model] : mast.body_in_rover) {
+    const bool body = std::any_of(cams.begin(), cams.end(), [&](const CalibratedCamera& c) { return c.name == name && c.mount == rover::Mount::body; });
+    if (!body) throw InputError((dir / "mast.json").string(), 0, "body_cameras." + name, "not a body camera of cameras.json");
   }
   return rig;
 }

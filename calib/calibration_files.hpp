@@ -10,6 +10,9 @@
 //                             free (6 or 4), their covariance, and the masthead-frame model files
 //   CAL/masthead/<camera>.cahvor|…   mast cameras' models in the masthead frame (fixed for any
 //                             pan and tilt)
+//   CAL/body/<camera>.cahvore|…   body cameras' models placed in the mast session's rover frame
+//                             (calib/body_fit.hpp), when the mast dataset showed them its boards;
+//                             mast.json's "body_cameras" lists them
 // Readers here turn it back into a rig, for pointing and handoff with calibrated models.
 #include <filesystem>
 #include <map>
@@ -44,6 +47,9 @@ struct CalibratedMast {
   // plain joint model). As the mechanics define it (rover/mechanics.hpp): after a move of sign s
   // the pan is the reading + pan_offset − s·pan_backlash/2. mast.json's "pan_backlash_rad".
   double pan_backlash = 0;
+  // Body cameras placed in the mast session's rover frame (mast.json "body_cameras"): these
+  // replace cameras.json's models of them, which are in their own session's frame.
+  std::map<std::string, camera::CameraModel> body_in_rover;
 };
 
 // The files (relative path -> contents) of a camera calibration: cameras.json and the models.
@@ -59,7 +65,8 @@ std::vector<CalibratedCamera> read_camera_calibration(const std::filesystem::pat
 CalibratedMast read_mast_calibration(const std::filesystem::path& cal_dir);
 
 // `nominal` with every camera found in CAL replaced by its calibrated model and, when CAL holds
-// mast.json, the mast parameters and masthead models replaced too. A mast camera needs mast.json
+// mast.json, the mast parameters and masthead models replaced too, and body cameras by the models
+// mast.json places in the mast session's frame where it has them. A mast camera needs mast.json
 // (its model at other joints depends on ψ): without it, InputError asks for `calibrate mast`.
 // Cameras not in CAL keep their nominal models; prisms stay nominal.
 rover::Rig load_calibration(const std::filesystem::path& cal_dir, const rover::Rig& nominal);

@@ -10,6 +10,7 @@
 #include <set>
 #include <thread>
 
+#include "calib/body_fit.hpp"
 #include "calib/calibration_files.hpp"
 #include "calib/camera_calibration.hpp"
 #include "calib/mast_fit.hpp"
@@ -659,9 +660,46 @@ json calibrate_mast(const CalibrateMastRequest& req) {
   std::string why;
   const auto fit = calib::fit_mast(cams, mobs, priors, opt, &why);
   if (!fit) throw InputError(ds.dir.string(), 0, "mast", "mast calibration failed with " + std::to_string(mobs.size()) + " points: " + why);
+  // The body cameras (the Hazcams), placed in this session's rover frame where its images show
+  // them boards: their own calibration's frame is another prism survey's (the rover tilted),
+  // which the paper names as the source of its Navcam-to-Hazcam bias. One rigid correction of
+  // the group keeps their relative poses (calib/body_fit.hpp); a board whose pose the mast images
+  // refined gives its points at that pose, the others at their survey.
+  std::vector<const calib::CalibratedCamera*> body;
+  std::vector<calib::BodyObservation> body_obs;
+  std::optional<calib::BodyFitResult> body_fit;
+  std::string body_why;
+  for (const auto& c : cal) {
+    if (c.mount != rover::Mount::body) continue;
+    const int k = static_cast<int>(body.size());
+    bool has = false;
+    for (const auto& im : obs.images) {
+      if (im.camera != c.name) continue;
+      for (const auto& d : im.dots) {
+        Vec3d p = d.p_in_rover;
+        if (refine_boards) {
+          const auto pr = prior_of.find({im.item, d.board});
+          if (pr != prior_of.end() && boards_seen.count(pr->second)) {
+            p = fit->rover_from_board.at(static_cast<size_t>(pr->second)) * ds.items[im.item].board(d.board).dot_in_board(d.row, d.col);
+          }
+        }
+        body_obs.push_back({k, p, d.uv, 1.0});
+        has = true;
+      }
+    }
+    if (has) body.push_back(&c);
+  }
+  if (!body.empty()) {
+    std::vector<camera::CameraModel> models;
+    for (const auto* c : body) models.push_back(c->model_in_rover);
+    body_fit = calib::fit_body_pose(models, body_obs, 2.0, &body_why);
+  }
   const double t_fit = seconds_since(t0) - t_detect;
 
   calib::CalibratedMast result;
+  if (body_fit) {
+    for (const auto* c : body) result.body_in_rover[c->name] = camera::move_model(c->model_in_rover, body_fit->correction);
+  }
   result.mast = fit->mast;
   result.params = req.params;
   result.covariance = fit->covariance_total;  // what ψ is known to: image noise and the models' own errors
@@ -779,6 +817,32 @@ json calibrate_mast(const CalibrateMastRequest& req) {
   }
   report["residual_rms_px"] = rms;
   report["residual_max_px"] = rmax;
+  {
+    json b = {{"placed", body_fit.has_value()}, {"points", body_obs.size()}};
+    json names = json::array();
+    for (const auto* c : body) names.push_back(c->name);
+    b["cameras"] = names;
+    if (!body.empty() && !body_fit) b["why_not"] = body_why;
+    if (body_fit) {
+      const RigidError e = rigid_error(body_fit->correction);
+      const Eigen::Matrix<double, 6, 1> bsd = body_fit->covariance.diagonal().cwiseMax(0).cwiseSqrt();
+      b["correction"] = {{"translation_mm", vec_json(e.translation_mm)}, {"rotation_mrad", vec_json(e.rotation_mrad)},
+                         {"about_m", vec_json(body_fit->centre)},
+                         {"rotation_sigma_mrad", vec_json(Vec3d(bsd.head<3>() * 1e3))},
+                         {"translation_sigma_mm", vec_json(Vec3d(bsd.tail<3>() * 1e3))}};
+      json br = json::object(), bm = json::object();
+      for (size_t k = 0; k < body.size(); ++k) {
+        br[body[k]->name] = vec_json(body_fit->residual_rms_px[k]);
+        bm[body[k]->name] = body_fit->residual_max_px[k];
+      }
+      b["residual_rms_px"] = br;
+      b["residual_max_px"] = bm;
+      b["outliers"] = body_fit->outliers.size();
+      b["sigma0"] = body_fit->sigma0;
+      b["converged"] = body_fit->converged;
+    }
+    report["body_cameras"] = b;
+  }
 
   if (ds.has_truth()) {
     const DatasetTruth truth = read_truth(ds);
@@ -836,6 +900,22 @@ json calibrate_mast(const CalibrateMastRequest& req) {
     const Rigid3 used = obs.frames.frames[0].rover_from_station;
     const RigidError fe = rigid_error(used * truth.rover_from_station(0).inverse());
     t["rover_frame_error"] = {{"translation_mm", vec_json(fe.translation_mm)}, {"rotation_mrad", vec_json(fe.rotation_mrad)}};
+    // The body cameras against their truth in this session, as their own calibration left them
+    // and as placed here: projections over the image at 1-20 m, and the centre's error.
+    for (size_t k = 0; k < body.size(); ++k) {
+      const std::string& name = body[k]->name;
+      if (!truth.model_in_mount.count(name)) continue;
+      const camera::CameraModel tm = truth.model_in_rover(ds, name, 0);
+      const auto grid = truth_grid(tm, 9, 7);
+      json bt = {{"projection_rms_px_own_frame", score_projection(projector(body[k]->model_in_rover), grid).rms_px},
+                 {"centre_error_mm_own_frame", vec_json(Vec3d((body[k]->model_in_rover.c() - tm.c()) * 1e3))}};
+      if (body_fit) {
+        const camera::CameraModel placed = result.body_in_rover.at(name);
+        bt["projection_rms_px"] = score_projection(projector(placed), grid).rms_px;
+        bt["centre_error_mm"] = vec_json(Vec3d((placed.c() - tm.c()) * 1e3));
+      }
+      t["body_cameras"][name] = bt;
+    }
     report["truth"] = t;
   }
   const json timing = {{"detection", t_detect}, {"fit", t_fit}, {"total", seconds_since(t0)}};
@@ -885,6 +965,24 @@ json calibrate_mast(const CalibrateMastRequest& req) {
           fmt(t["rover_frame_error"]["translation_mm"][0], 2) + ", " + fmt(t["rover_frame_error"]["translation_mm"][1], 2) + ", " +
           fmt(t["rover_frame_error"]["translation_mm"][2], 2) + ") mm, (" + fmt(t["rover_frame_error"]["rotation_mrad"][0], 3) + ", " +
           fmt(t["rover_frame_error"]["rotation_mrad"][1], 3) + ", " + fmt(t["rover_frame_error"]["rotation_mrad"][2], 3) + ") mrad.\n";
+  }
+
+  if (body_fit) {
+    const json& b = report["body_cameras"];
+    md += "\nBody cameras placed in this session's rover frame from " + std::to_string(body_obs.size()) + " points: correction (" +
+          fmt(b["correction"]["translation_mm"][0], 2) + ", " + fmt(b["correction"]["translation_mm"][1], 2) + ", " +
+          fmt(b["correction"]["translation_mm"][2], 2) + ") mm, (" + fmt(b["correction"]["rotation_mrad"][0], 3) + ", " +
+          fmt(b["correction"]["rotation_mrad"][1], 3) + ", " + fmt(b["correction"]["rotation_mrad"][2], 3) + ") mrad";
+    for (const auto* c : body) {
+      md += "; " + c->name + " residual rms " + fmt(b["residual_rms_px"][c->name][0]) + " / " + fmt(b["residual_rms_px"][c->name][1]) + " px";
+      if (report.contains("truth") && report["truth"].contains("body_cameras") && report["truth"]["body_cameras"].contains(c->name)) {
+        const json& bt = report["truth"]["body_cameras"][c->name];
+        md += ", vs truth " + fmt(bt["projection_rms_px_own_frame"]) + " px in its own frame, " + fmt(bt["projection_rms_px"]) + " px placed";
+      }
+    }
+    md += ".\n";
+  } else if (!body.empty()) {
+    md += "\nBody cameras not placed in this session's frame: " + body_why + ".\n";
   }
 
   fs::create_directories(req.out);
