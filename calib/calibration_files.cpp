@@ -64,8 +64,10 @@ std::map<std::string, std::string> camera_calibration_files(const std::vector<Ca
   }
   json fr = json::array();
   for (const auto& f : frames.frames) {
+    json prisms = json::array();
+    for (const auto& p : f.prisms) prisms.push_back({{"prism", p.prism}, {"mean_in_station_m", vec_json(p.mean_in_station)}, {"shots", p.shots}});
     fr.push_back({{"rover_from_station", rigid_json(f.rover_from_station)}, {"prism_rms_residual_m", f.rms_residual_m},
-                  {"prism_shots", f.shots}, {"items", f.items}});
+                  {"prism_shots", f.shots}, {"items", f.items}, {"prisms", prisms}});
   }
   // The cross-covariances of the cameras fitted together, each pair once (rows: the first).
   json pairs = json::array();
@@ -153,7 +155,16 @@ std::vector<CalibratedCamera> read_camera_calibration(const fs::path& dir) {
     cc.tilt = c.at("tilt_rad").number();
     cc.model_in_rover = model_at(dir, c.at("model"));
     const int f = c.at("rover_frame").integer(0, static_cast<int>(frames.size()) - 1);
-    cc.rover_from_station = frames.at(static_cast<size_t>(f)).at("rover_from_station").rigid();
+    const JsonNode frame = frames.at(static_cast<size_t>(f));
+    cc.rover_from_station = frame.at("rover_from_station").rigid();
+    if (frame.has("prisms")) {
+      const JsonNode prisms = frame.at("prisms");
+      prisms.require_array();
+      for (size_t i = 0; i < prisms.size(); ++i) {
+        const JsonNode p = prisms.at(i);
+        cc.frame_prisms.push_back({p.at("prism").integer(0, 1000), p.at("mean_in_station_m").vec3(), p.at("shots").integer(1, 1000000)});
+      }
+    }
     out.push_back(std::move(cc));
   }
   // The cross-covariances, when the cameras were fitted together.

@@ -33,6 +33,7 @@ struct CalibratedCamera {
   camera::CameraModel model_in_rover;  // at (pan, tilt) for mast cameras
   double pan = 0, tilt = 0;
   Rigid3 rover_from_station;  // the rover frame it was calibrated in (cameras.json rover_frames)
+  std::vector<PrismMean> frame_prisms;  // that frame's prism means (empty in files without them)
   // Its model's covariance with other cameras' (rows this one's), by name, from
   // cameras_covariance.json when the folder has it.
   std::map<std::string, Eigen::MatrixXd> cross_covariance;

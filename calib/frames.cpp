@@ -88,8 +88,45 @@ RoverFrames rover_frames(const io::Dataset& ds) {
     if (!fit) {
       throw InputError(file, 0, "prism", "items " + g.items.front() + "…: the measured prisms are (nearly) collinear");
     }
-    out.frames.push_back({fit->to_from_from.inverse(), fit->rms_residual, static_cast<int>(cad.size()), g.items});
+    std::vector<PrismMean> means;
+    for (const auto& [k, list] : g.shots) {
+      PrismMean m{k, Vec3d::Zero(), static_cast<int>(list.size())};
+      for (const Vec3d& p : list) m.mean_in_station += p;
+      m.mean_in_station /= static_cast<double>(list.size());
+      means.push_back(m);
+    }
+    out.frames.push_back({fit->to_from_from.inverse(), fit->rms_residual, static_cast<int>(cad.size()), g.items, means});
   }
+  return out;
+}
+
+std::optional<Rigid3> frame_from_prism_means(const std::vector<Vec3d>& prisms_cad, const std::vector<PrismMean>& means) {
+  // Each mean repeated by its count: the least-squares fit to the shots sees the same sums.
+  std::vector<Vec3d> cad, station;
+  for (const PrismMean& m : means) {
+    if (m.prism < 0 || m.prism >= static_cast<int>(prisms_cad.size()) || m.shots <= 0) return std::nullopt;
+    for (int i = 0; i < m.shots; ++i) {
+      cad.push_back(prisms_cad[static_cast<size_t>(m.prism)]);
+      station.push_back(m.mean_in_station);
+    }
+  }
+  const auto fit = geometry::absolute_orientation(cad, station);
+  if (!fit) return std::nullopt;
+  return fit->to_from_from.inverse();
+}
+
+std::vector<PrismMean> pool_prism_means(const std::vector<PrismMean>& a, const std::vector<PrismMean>& b) {
+  std::map<int, PrismMean> by;
+  for (const auto* list : {&a, &b}) {
+    for (const PrismMean& m : *list) {
+      if (m.shots <= 0) continue;
+      PrismMean& p = by.try_emplace(m.prism, PrismMean{m.prism, Vec3d::Zero(), 0}).first->second;
+      p.mean_in_station = (p.mean_in_station * p.shots + m.mean_in_station * m.shots) / static_cast<double>(p.shots + m.shots);
+      p.shots += m.shots;
+    }
+  }
+  std::vector<PrismMean> out;
+  for (const auto& [k, m] : by) out.push_back(m);
   return out;
 }
 

@@ -26,12 +26,30 @@ using geometry::Vec3d;
 
 inline constexpr double kSameStationFactor = 7.0;
 
+// One prism's shots in a frame: their mean in the station frame and how many. The absolute
+// orientation over all the shots depends on them only through these, so a later session of the
+// same setup can pool its shots with them (calibrate mast).
+struct PrismMean {
+  int prism = 0;  // index into the rig's prisms
+  Vec3d mean_in_station = Vec3d::Zero();
+  int shots = 0;
+};
+
 struct RoverFrame {
   Rigid3 rover_from_station;
   double rms_residual_m = 0;  // prism fit residual (rms over all pooled shots)
   int shots = 0;              // prism shots used
   std::vector<std::string> items;
+  std::vector<PrismMean> prisms;  // by prism index
 };
+
+// rover_from_station fitted to the prisms' CAD positions from per-prism means, each weighted by
+// its shots (the same result as the fit to the shots themselves). No value when they are
+// (nearly) collinear.
+std::optional<Rigid3> frame_from_prism_means(const std::vector<Vec3d>& prisms_cad, const std::vector<PrismMean>& means);
+
+// Two frames' prism means pooled: per prism, the shot-weighted mean of both.
+std::vector<PrismMean> pool_prism_means(const std::vector<PrismMean>& a, const std::vector<PrismMean>& b);
 
 struct RoverFrames {
   std::vector<RoverFrame> frames;

@@ -512,12 +512,28 @@ json calibrate_mast(const CalibrateMastRequest& req) {
     const Rigid3 own_inv = obs.frames.frames[0].rover_from_station.inverse(), cal_inv = cal_frame.inverse();
     for (const Vec3d& p : ds.prisms_cad) reuse = reuse && (own_inv * p - cal_inv * p).norm() <= tol;
   }
+  // With the rig pose refined, the mast images place the mast cameras in whatever frame the board
+  // points are in, and the body cameras follow when they see boards here. The frame can then be
+  // the one that every prism shot of the setup determines: the camera calibration's pooled with
+  // this dataset's (each prism's shots' mean, weighted by their number), rather than the camera
+  // calibration's alone, whose roll four prisms 40-60 cm apart fix only to a milliradian.
+  Rigid3 frame = cal_frame;
+  int frame_shots = 0;
+  bool pooled = false;
+  if (reuse && req.refine_rig_pose && !cam_cal.front()->frame_prisms.empty()) {
+    const auto means = calib::pool_prism_means(cam_cal.front()->frame_prisms, obs.frames.frames[0].prisms);
+    if (const auto f = calib::frame_from_prism_means(ds.prisms_cad, means)) {
+      frame = *f;
+      pooled = true;
+      for (const auto& m : means) frame_shots += m.shots;
+    }
+  }
   if (reuse) {
-    obs.frames.frames[0].rover_from_station = cal_frame;
+    obs.frames.frames[0].rover_from_station = frame;
     for (size_t i = 0; i < ds.items.size(); ++i) {
       obs.boards[i].clear();
       for (const auto& b : ds.items[i].boards) {
-        if (auto pose = calib::board_pose(b, ds.items[i].shots, cal_frame)) obs.boards[i][b.name] = *pose;
+        if (auto pose = calib::board_pose(b, ds.items[i].shots, frame)) obs.boards[i][b.name] = *pose;
       }
     }
     for (auto& im : obs.images) {
@@ -718,13 +734,16 @@ json calibrate_mast(const CalibrateMastRequest& req) {
                  {"cameras_calibration", req.cameras.string()},
                  {"params", req.params},
                  {"pixel_convention", camera::kPixelConvention},
-                 {"rover_frame", reuse ? "the cameras' calibration frame (same prism measurements)" : "this dataset's prism fit"},
+                 {"rover_frame", pooled ? "the cameras' calibration frame's prism shots pooled with this dataset's (same rover and station pose)"
+                                 : reuse ? "the cameras' calibration frame (same prism measurements)"
+                                         : "this dataset's prism fit"},
                  {"points", mobs.size()},
                  {"outliers", fit->outliers.size()},
                  {"converged", fit->converged},
                  {"iterations", fit->iterations},
                  {"start", fit->start},
                  {"sigma0", fit->sigma0}};
+  if (pooled) report["rover_frame_prism_shots"] = frame_shots;
   {
     const RigidError rc = rigid_error(fit->rig_correction);
     report["rig_pose"] = {{"refined", req.refine_rig_pose},
