@@ -17,6 +17,7 @@ struct CalibrateArgs {
   std::string dataset, out, cameras, camera;
   int params = 6;
   std::string rig_pose = "refined";
+  std::string body_cameras = "placed";
   std::string boards = "auto";
   std::string joints = "auto";
   std::string models = "auto";
@@ -104,6 +105,12 @@ void register_calibrate(CLI::App& app, std::function<int()>& run) {
                    "refine them too; fixed: the models as calibrated (the paper's way); auto (default): refined with\n"
                    "--params 6 when every mast camera has its S and its cross-covariance with the others")
       ->check(CLI::IsMember({"auto", "refined", "fixed"}));
+  mast->add_option("--body-cameras", a.body_cameras,
+                   "placed (default): the body cameras (Hazcams) that this dataset's images show boards are placed in\n"
+                   "its rover frame by one rigid correction of the group (CAL/body/, mast.json body_cameras), so that they\n"
+                   "and the mast cameras share one frame; own-frame: they keep their own calibration session's frame (the\n"
+                   "paper's way, whose separate prism survey it names as the source of its Navcam-to-Hazcam bias)")
+      ->check(CLI::IsMember({"placed", "own-frame"}));
   mast->add_option("--threads", a.threads, "detection threads (0: all cores)")->check(CLI::NonNegativeNumber);
   mast->callback([&run, args] {
     run = [args] {
@@ -113,6 +120,7 @@ void register_calibrate(CLI::App& app, std::function<int()>& run) {
       r.out = args->out;
       r.params = args->params;
       r.refine_rig_pose = args->rig_pose == "refined";
+      r.place_body_cameras = args->body_cameras == "placed";
       if (args->boards != "auto") r.refine_boards = args->boards == "refined";
       if (args->joints == "backlash") r.backlash = true;
       else if (args->joints != "auto") r.refine_joints = args->joints == "refined";

@@ -686,7 +686,7 @@ json calibrate_mast(const CalibrateMastRequest& req) {
   std::optional<calib::BodyFitResult> body_fit;
   std::string body_why;
   for (const auto& c : cal) {
-    if (c.mount != rover::Mount::body) continue;
+    if (c.mount != rover::Mount::body || !req.place_body_cameras) continue;
     const int k = static_cast<int>(body.size());
     bool has = false;
     for (const auto& im : obs.images) {
@@ -920,17 +920,24 @@ json calibrate_mast(const CalibrateMastRequest& req) {
     const RigidError fe = rigid_error(used * truth.rover_from_station(0).inverse());
     t["rover_frame_error"] = {{"translation_mm", vec_json(fe.translation_mm)}, {"rotation_mrad", vec_json(fe.rotation_mrad)}};
     // The body cameras against their truth in this session, as their own calibration left them
-    // and as placed here: projections over the image at 1-20 m, and the centre's error.
+    // and as placed here: projections over the image at 1-20 m, and the centre's error. Also
+    // against the truth carried into this session's estimated rover frame (the frame error
+    // above): there a placement that shares the mast cameras' frame leaves only the camera's own
+    // calibration error, while its own session's frame differs by that survey's error.
+    const Rigid3 est_from_true = used * truth.rover_from_station(0).inverse();
     for (size_t k = 0; k < body.size(); ++k) {
       const std::string& name = body[k]->name;
       if (!truth.model_in_mount.count(name)) continue;
       const camera::CameraModel tm = truth.model_in_rover(ds, name, 0);
       const auto grid = truth_grid(tm, 9, 7);
-      json bt = {{"projection_rms_px_own_frame", score_projection(projector(body[k]->model_in_rover), grid).rms_px},
+      const Projector own = projector(body[k]->model_in_rover);
+      json bt = {{"projection_rms_px_own_frame", score_projection(own, grid).rms_px},
+                 {"projection_rms_px_own_frame_in_session_frame", score_projection(own, grid, est_from_true).rms_px},
                  {"centre_error_mm_own_frame", vec_json(Vec3d((body[k]->model_in_rover.c() - tm.c()) * 1e3))}};
       if (body_fit) {
         const camera::CameraModel placed = result.body_in_rover.at(name);
         bt["projection_rms_px"] = score_projection(projector(placed), grid).rms_px;
+        bt["projection_rms_px_in_session_frame"] = score_projection(projector(placed), grid, est_from_true).rms_px;
         bt["centre_error_mm"] = vec_json(Vec3d((placed.c() - tm.c()) * 1e3));
       }
       t["body_cameras"][name] = bt;

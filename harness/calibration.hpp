@@ -33,6 +33,10 @@ struct CalibrateMastRequest {
   std::filesystem::path out;
   int params = 6;  // 6, or 4 with θ_xm = θ_ym = 0
   bool refine_rig_pose = true;  // calib::MastFitOptions::refine_rig_pose
+  // The body cameras (Hazcams) placed in this session's rover frame from the boards its images show
+  // them (calib/body_fit.hpp), written to CAL/body/; false: they keep their own session's frame,
+  // as in the paper.
+  bool place_body_cameras = true;
   // The boards' poses fitted too, held to their surveys (calib::fit_mast with boards); false: the
   // dots at their surveyed positions, as the paper has them. No value (auto): refined with 6
   // parameters; with 4, free boards would absorb much of the vertical-mast model's misfit.

@@ -123,6 +123,7 @@ json run_profile(const ErrorBudgetRequest& req, const std::string& profile, cons
     m.refine_boards = false;
     m.refine_joints = false;
     m.refine_models = false;
+    m.place_body_cameras = false;
     m.threads = req.threads;
     calibrate_mast(m);
   }

@@ -11,6 +11,7 @@
 #include <string>
 
 #include "camera/model_file.hpp"
+#include "camera/move.hpp"
 #include "core/error.hpp"
 #include "tests/folder_test_util.hpp"
 
@@ -89,6 +90,14 @@ const Defect kBad[] = {
     {"mast_camera_without_mast", [](Files& f) { f.erase("mast.json"); }, "mast.json", 0, "mast.json", "missing: a mast camera's calibrated model needs the mast calibration"},
     {"mast_camera_without_masthead_model", [](Files& f) { replace(f, "mast.json", "\"navcam_left\": \"masthead", "\"navcam_right\": \"masthead"); },
      "mast.json", 0, "cameras.navcam_left", "missing: no masthead model for this camera"},
+    {"body_camera_not_a_body_camera",
+     [](Files& f) {
+       replace(f, "mast.json", "\"cameras\": {", "\"body_cameras\": {\"navcam_left\": \"masthead/navcam_left.cahvor\"}, \"cameras\": {");
+     },
+     "mast.json", 0, "body_cameras.navcam_left", "not a body camera of cameras.json"},
+    {"body_camera_model_missing",
+     [](Files& f) { replace(f, "mast.json", "\"cameras\": {", "\"body_cameras\": {\"hazcam_left\": \"body/hazcam_left.cahvore\"}, \"cameras\": {"); },
+     "body/hazcam_left.cahvore", 0, "file", "cannot be opened"},
     {"camera_not_in_rig",
      [](Files& f) {
        replace(f, "cameras.json", "\"hazcam_left\": {", "\"wheelcam\": {");
@@ -127,6 +136,26 @@ TEST_F(CalibrationFolder, TheFittedBacklashRoundTrips) {
   only.pan_backlash = 2.9e-4;
   EXPECT_EQ(rig.mechanics.physical(0.1, 0.2, 1).pan, only.physical(0.1, 0.2, 1).pan);
   EXPECT_EQ(rig.mechanics.physical(0.1, 0.2, 1).tilt, 0.2);
+}
+
+// A body camera that the mast calibration placed in its session's frame (mast.json body_cameras)
+// is loaded as placed, not as cameras.json has it; the files round-trip.
+TEST_F(CalibrationFolder, APlacedBodyCameraReplacesItsOwnFrameModel) {
+  write(valid_folder());
+  CalibratedMast m = read_mast_calibration(dir_);
+  EXPECT_TRUE(m.body_in_rover.empty());
+  const camera::CameraModel own = rover::default_rig().camera("hazcam_left").model;
+  const camera::CameraModel placed = camera::move_model(own, geometry::Rigid3::from_translation(geometry::Vec3d(0.001, -0.002, 0)));
+  m.body_in_rover["hazcam_left"] = placed;
+  const auto files = mast_calibration_files(m);
+  EXPECT_NE(files.at("mast.json").find("\"body_cameras\""), std::string::npos);
+  for (const auto& [rel, text] : files) {
+    fs::create_directories((dir_ / rel).parent_path());
+    std::ofstream(dir_ / rel) << text;
+  }
+  const rover::Rig rig = load_calibration(dir_, rover::default_rig());
+  EXPECT_LT((rig.camera("hazcam_left").model.c() - placed.c()).norm(), 1e-12);
+  EXPECT_GT((rig.camera("hazcam_left").model.c() - own.c()).norm(), 1e-3);
 }
 
 TEST_F(CalibrationFolder, RefusesEachDefectNamingFileAndField) {

@@ -196,6 +196,52 @@ TEST_F(CalibrateCli, DefaultNoiseGivesTableVInForm) {
   EXPECT_GT(compared, 10);
 }
 
+// The Hazcams are calibrated with the rover pitched back, so in a prism survey of their own; the
+// mast dataset's three low boards, which the Navcams see at three mast poses each and the Hazcams
+// once, place them in the mast session's frame (calib/body_fit). Default noise: each session's
+// rover frame is off by its survey's error, milliradians, which the Hazcams' 307 px focal length
+// turns into tenths of a pixel.
+TEST_F(CalibrateCli, TheMastSessionPlacesTheHazcamsInItsFrame) {
+  const path cal_ds = dir_ / "cal", mast_ds = dir_ / "mast", cal = dir_ / "CAL";
+  must({"dataset", "--plan", (kPlans / "body-cal-small.json").string(), "--out", cal_ds.string()});
+  must({"dataset", "--plan", (kPlans / "body-mast-small.json").string(), "--out", mast_ds.string()});
+  must({"calibrate", "cameras", cal_ds.string(), "--out", cal.string(), "--no-budget", "--no-opencv"});
+  must({"calibrate", "mast", mast_ds.string(), "--cameras", cal.string(), "--out", cal.string()});
+  const json cams = read_json(cal / "cameras_report.json"), mast = read_json(cal / "mast_report.json");
+  ASSERT_EQ(cams["rover_frames"].size(), 2u);  // level (Navcam) and pitched (Hazcam)
+  // The rover frame from every prism shot of the level setup, both datasets' (8 + 13 items).
+  EXPECT_EQ(mast["rover_frame_prism_shots"].get<int>(), 4 * (18 + 13));
+  const json& b = mast["body_cameras"];
+  ASSERT_TRUE(b["placed"].get<bool>()) << b.dump();
+  EXPECT_EQ(b["cameras"], json::array({"hazcam_left", "hazcam_right"}));
+  for (const char* cam : {"hazcam_left", "hazcam_right"}) {
+    EXPECT_TRUE(fs::is_regular_file(cal / "body" / (std::string(cam) + ".cahvore"))) << cam;
+    // Image noise alone: the detector's few hundredths of a pixel.
+    EXPECT_LT(b["residual_rms_px"][cam][0].get<double>(), 0.1) << cam;
+    const json& t = mast["truth"]["body_cameras"][cam];
+    const double placed = t["projection_rms_px_in_session_frame"].get<double>();
+    const double own = t["projection_rms_px_own_frame_in_session_frame"].get<double>();
+    const double aligned = cams["cameras"][cam]["truth"]["projection_rms_px_aligned"].get<double>();
+    std::printf("%s against the truth in the mast session's frame: %.3f px placed, %.3f px in its own session's frame "
+                "(its camera calibration, frame-aligned: %.3f px)\n", cam, placed, own, aligned);
+    // Placed, the Hazcam differs from the truth in the mast cameras' frame by its own calibration
+    // error and the placement's (measured 0.23 / 0.25 px here, 0.06 / 0.16 px with the demo's
+    // full plans at 16 spp); in its own session's frame by the two surveys' difference too
+    // (measured 0.64 / 0.68 px).
+    EXPECT_LT(placed, 0.35) << cam;
+    EXPECT_GT(own, 2 * placed) << cam;
+  }
+  // The paper's way keeps them in their own frame: no body/ models, and the rig loads cameras.json's.
+  const path paper = dir_ / "CAL-own";
+  fs::copy(cal, paper, fs::copy_options::recursive);
+  fs::remove_all(paper / "body");
+  fs::remove(paper / "mast.json");
+  must({"calibrate", "mast", mast_ds.string(), "--cameras", paper.string(), "--out", paper.string(), "--body-cameras", "own-frame"});
+  EXPECT_FALSE(fs::exists(paper / "body"));
+  EXPECT_EQ(clitest::read_text(paper / "mast.json").find("body_cameras"), std::string::npos);
+  EXPECT_FALSE(read_json(paper / "mast_report.json")["body_cameras"]["placed"].get<bool>());
+}
+
 TEST_F(CalibrateCli, BadDatasetsAreRefused) {
   const path ds = dir_ / "tiny";
   // Two Navcam items: a calibration needs more boards than that (coplanar, too few detections).
