@@ -705,7 +705,12 @@ json calibrate_mast(const CalibrateMastRequest& req) {
     }
     if (has) body.push_back(&c);
   }
-  if (!body.empty()) {
+  if (!body.empty() && !refine_boards) {
+    // Three surveyed tapes fix a board to millimetres: placing the cameras on them alone would
+    // trade one survey's error for another's.
+    body_why = "the boards' poses are not refined (--boards fixed), and their survey alone places the body cameras no better than "
+               "their own frame";
+  } else if (!body.empty()) {
     std::vector<camera::CameraModel> models;
     for (const auto* c : body) models.push_back(c->model_in_rover);
     body_fit = calib::fit_body_pose(models, body_obs, 2.0, &body_why);

@@ -240,6 +240,14 @@ TEST_F(CalibrateCli, TheMastSessionPlacesTheHazcamsInItsFrame) {
   EXPECT_FALSE(fs::exists(paper / "body"));
   EXPECT_EQ(clitest::read_text(paper / "mast.json").find("body_cameras"), std::string::npos);
   EXPECT_FALSE(read_json(paper / "mast_report.json")["body_cameras"]["placed"].get<bool>());
+  // With four parameters the boards stay where their survey put them, which would place the
+  // Hazcams no better than their own frame: they are not placed, and the report says why.
+  const path four = dir_ / "CAL4";
+  must({"calibrate", "mast", mast_ds.string(), "--cameras", cal.string(), "--out", four.string(), "--params", "4"});
+  const json m4 = read_json(four / "mast_report.json");
+  EXPECT_FALSE(m4["body_cameras"]["placed"].get<bool>());
+  EXPECT_NE(m4["body_cameras"]["why_not"].get<std::string>().find("not refined"), std::string::npos);
+  EXPECT_FALSE(fs::exists(four / "body"));
 }
 
 TEST_F(CalibrateCli, BadDatasetsAreRefused) {
