@@ -690,7 +690,9 @@ json calibrate_mast(const CalibrateMastRequest& req) {
     const int k = static_cast<int>(body.size());
     bool has = false;
     for (const auto& im : obs.images) {
-      if (im.camera != c.name) continue;
+      // The session's frame is its first item's (where the truth scores it too); items of another
+      // rover pose would place the cameras in another frame.
+      if (im.camera != c.name || obs.frames.item_frame[im.item] != 0) continue;
       for (const auto& d : im.dots) {
         Vec3d p = d.p_in_rover;
         if (refine_boards) {
