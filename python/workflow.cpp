@@ -83,14 +83,16 @@ py::object calibrate_cameras(const fs::path& dataset, const fs::path& out, const
 }
 
 py::object calibrate_mast(const fs::path& dataset, const fs::path& cameras, const fs::path& out, int params, bool backlash,
-                          int threads) {
+                          int threads, const std::string& body_cameras) {
   if (params != 6 && params != 4) throw InputError("params", 0, "", "must be 6 or 4");
+  if (body_cameras != "placed" && body_cameras != "own-frame") throw InputError("body_cameras", 0, body_cameras, "must be 'placed' or 'own-frame'");
   harness::CalibrateMastRequest r;
   r.dataset = dataset;
   r.cameras = cameras;
   r.out = out;
   r.params = params;
   r.backlash = backlash;
+  r.place_body_cameras = body_cameras == "placed";
   r.threads = threads;
   nlohmann::json report;
   {
@@ -136,6 +138,9 @@ py::dict read_calibration(const fs::path& dir) {
     py::dict models;
     for (const auto& [name, model] : mast->model_in_masthead) models[py::str(name)] = model;
     m["model_in_masthead"] = models;
+    py::dict body;
+    for (const auto& [name, model] : mast->body_in_rover) body[py::str(name)] = model;
+    m["body_in_rover"] = body;
     out["mast"] = m;
   } else {
     out["mast"] = py::none();
@@ -234,10 +239,10 @@ seconds. The GIL is released.)doc");
 Calibrates the cameras of a camera-cal dataset into the folder `out`, as `mastsim calibrate
 cameras` (docs/calibration.md); returns its report (cameras_report.json) as Python objects.)doc");
   mod.def("calibrate_mast", &calibrate_mast, py::arg("dataset"), py::arg("cameras"), py::arg("out"), py::arg("params") = 6,
-          py::arg("backlash") = false, py::arg("threads") = 0, R"doc(
+          py::arg("backlash") = false, py::arg("threads") = 0, py::arg("body_cameras") = "placed", R"doc(
 Calibrates the mast from a mast-cal dataset and a camera calibration folder into `out`, as
-`mastsim calibrate mast` (params 6 or 4; backlash: `--joints backlash`); returns its report
-(mast_report.json).)doc");
+`mastsim calibrate mast` (params 6 or 4; backlash: `--joints backlash`; body_cameras: placed or
+own-frame, `--body-cameras`); returns its report (mast_report.json).)doc");
   mod.def("read_calibration", &read_calibration, py::arg("folder"), R"doc(
 A calibration folder (docs/calibration.md): {"cameras": {name: {mount, model_in_rover (CameraModel),
 pan, tilt, rover_from_station (4, 4), cross_covariance {other: (n, m)}}}, "mast": None, or {translation,

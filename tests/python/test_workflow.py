@@ -94,6 +94,7 @@ def test_read_calibration_holds_the_folders_files(tmp_path):
     assert np.array_equal(m['translation'], mj['translation_m'])
     assert np.array_equal(m['rotation'], mj['rotation_rad'])
     assert sorted(m['model_in_masthead']) == ['navcam_left', 'navcam_right']
+    assert m['body_in_rover'] == {}  # no body camera placed in the mast session's frame
     # A broken mast.json: the CLI's message, naming the file.
     mj.pop('params')
     with open(tmp_path / 'mast.json', 'w') as f:
