@@ -153,7 +153,8 @@ void write_static_files(const fs::path& dir, const scenes::Scene& scene, const j
             {"models", models}}),
       files);
   // The error profile's sources beyond the default noise, as drawn for this seed (docs/errors.md).
-  if (profile.mechanics.active() || profile.prism_centring_m > 0 || profile.tape_aim_m > 0) {
+  if (profile.mechanics.active() || profile.prism_centring_m > 0 || profile.tape_aim_m > 0 || profile.mount_shift_mast_rad > 0 ||
+      profile.mount_shift_body_rad > 0 || profile.click_aim_px > 0 || profile.settle_tilt_rad > 0 || profile.settle_yaw_rad > 0) {
     const rover::MastMechanics& m = profile.mechanics;
     // The prisms' centring offsets of a survey (site frame), in the prisms' order.
     const auto centring_offsets = [&](const std::string& survey) {
@@ -172,6 +173,7 @@ void write_static_files(const fs::path& dir, const scenes::Scene& scene, const j
       return json{{"once_per_rev_rad", t.once_amp}, {"once_phase_rad", t.once_phase}, {"mesh_rad", t.mesh_amp},
                   {"mesh_phase_rad", t.mesh_phase}, {"mesh_per_rev", t.mesh_per_rev}};
     };
+    const Eigen::AngleAxisd settle(session_settling(profile, ident["seed"].get<uint64_t>(), session));
     put(dir, "truth/errors.json",
         dump({{"profile", profile.name},
               {"mechanics",
@@ -186,17 +188,28 @@ void write_static_files(const fs::path& dir, const scenes::Scene& scene, const j
               {"session", session},
               {"mount_shift",
                {{"sigma_masthead_rad", profile.mount_shift_mast_rad}, {"sigma_body_rad", profile.mount_shift_body_rad},
-                {"applied", session != "camera-cal"}}}}),
+                {"applied", session != "camera-cal"}}},
+              // The items' true poses (truth/items/) carry it.
+              {"settling",
+               {{"sigma_roll_pitch_rad", profile.settle_tilt_rad}, {"sigma_yaw_rad", profile.settle_yaw_rad},
+                {"rotation_vector_rad", vec_json(geometry::Vec3d(settle.angle() * settle.axis()))},
+                {"applied", settle.angle() != 0}}}}),
         files);
   }
 }
 
 }  // namespace
 
+geometry::Mat3d session_settling(const rover::ErrorProfile& profile, uint64_t seed, const std::string& session) {
+  if (session == "camera-cal" || session == "approach") return geometry::Mat3d::Identity();
+  return rover::settling(profile, seed);
+}
+
 scenes::Scene session_scene(const scenes::Scene& scene, const std::string& session, const rover::ErrorProfile& profile,
                             uint64_t seed) {
   scenes::Scene s = scene;
   s.rover.rig.mechanics = profile.mechanics;
+  s.rover.site_from_rover = s.rover.site_from_rover * geometry::Rigid3::from_rotation(session_settling(profile, seed, session));
   if (session != "camera-cal")
     for (rover::RigCamera& c : s.rover.rig.cameras) {
       const geometry::Mat3d r = rover::mount_shift(profile, seed, c.name, c.mount == rover::Mount::body);
@@ -231,7 +244,9 @@ int write_item(const fs::path& dir, const scenes::Scene& scene, const scenes::Pl
                const rover::ErrorProfile& profile, Clicks clicks, int threads, const std::string& dataset_hash) {
   const bool noise = profile.noise;
   const scenes::PlanItem& item = plan.items[index];
-  const scenes::Scene s = scenes::scene_for_item(scene, item);
+  // The item's own rover pose (the scene's, or the plan's tilted rover), settled in the session.
+  scenes::Scene s = scenes::scene_for_item(scene, item);
+  s.rover.site_from_rover = s.rover.site_from_rover * geometry::Rigid3::from_rotation(session_settling(profile, seed, plan.session));
   const int approach = pan_approach(plan, index);
   const rover::MastMechanics::Angles physical = s.rover.rig.mechanics.physical(item.pan, item.tilt, approach);
   // The true model of `cam` as exposed: at the item's joints, or at its repoint's.

@@ -5,6 +5,7 @@
 #include <optional>
 #include <string>
 
+#include "geometry/rigid.hpp"
 #include "harness/campaign.hpp"
 
 namespace mastsim::scenes {
@@ -45,8 +46,13 @@ struct DatasetSummary {
   double seconds = 0;
 };
 
+// The rover's settling in a session (rover::settling): none in the camera calibration's, where
+// it stood first, nor on the approach, which drives; the seed's draw in every other.
+geometry::Mat3d session_settling(const rover::ErrorProfile& profile, uint64_t seed, const std::string& session);
+
 // The true rover of a session under an error profile: the scene's, with the profile's mast
-// mechanics, and (in every session but the camera calibration's) each camera's mount shift.
+// mechanics, and (in every session but the camera calibration's) each camera's mount shift and
+// the rover's settling (session_settling).
 scenes::Scene session_scene(const scenes::Scene& scene, const std::string& session, const rover::ErrorProfile& profile,
                             uint64_t seed);
 

@@ -15,7 +15,7 @@ const std::vector<std::string>& error_profile_names() {
 }
 
 const std::vector<std::string>& rocky8_sources() {
-  static const std::vector<std::string> names = {"transmission", "backlash", "sag", "wobble", "centring", "mount-shift", "aim"};
+  static const std::vector<std::string> names = {"transmission", "backlash", "sag", "wobble", "centring", "mount-shift", "aim", "settling"};
   return names;
 }
 
@@ -46,6 +46,7 @@ void drop_source(ErrorProfile& p, const std::string& s) {
   else if (s == "centring") p.prism_centring_m = p.tape_aim_m = 0;
   else if (s == "mount-shift") p.mount_shift_mast_rad = p.mount_shift_body_rad = 0;
   else if (s == "aim") p.click_aim_px = 0;
+  else if (s == "settling") p.settle_tilt_rad = p.settle_yaw_rad = 0;
 }
 
 }  // namespace
@@ -81,6 +82,13 @@ ErrorProfile make_error_profile(const std::string& name, uint64_t seed) {
   for (const std::string& s : rocky8_sources())
     if ((std::find(chosen.begin(), chosen.end(), s) != chosen.end()) != is_only) drop_source(p, s);
   return p;
+}
+
+geometry::Mat3d settling(const ErrorProfile& profile, uint64_t seed) {
+  if (profile.settle_tilt_rad == 0 && profile.settle_yaw_rad == 0) return geometry::Mat3d::Identity();
+  const CounterRng rng(stream_key(seed, 0, "rocky8/settling"));
+  return geometry::rotation_from_vector(
+      {profile.settle_tilt_rad * rng.normal(0, 0), profile.settle_tilt_rad * rng.normal(0, 1), profile.settle_yaw_rad * rng.normal(0, 2)});
 }
 
 bool is_error_profile(const std::string& name) {
@@ -133,6 +141,11 @@ ErrorProfile make_rocky8(uint64_t seed) {
   // pattern: 0.25-0.5 mrad.
   p.mount_shift_mast_rad = 0.3e-3;
   p.mount_shift_body_rad = 0.5e-3;
+  // [estimate] A rover standing on a lab floor between sessions: its tyres and suspension creep
+  // by some 0.1 mm over a 0.5-0.7 m track and wheelbase, 0.2 mrad in roll and pitch; half that in
+  // yaw, which only wheel slip can turn.
+  p.settle_tilt_rad = 0.2e-3;
+  p.settle_yaw_rad = 0.1e-3;
   return p;
 }
 

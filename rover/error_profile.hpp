@@ -10,7 +10,8 @@
 //            backlash, bending under gravity and axis wobble, at the sizes of a small harmonic-
 //            drive pan/tilt unit; a person's aim when clicking a target (1 px at 1:1); and the
 //            survey targets' centring (prisms 1 mm per session, tapes 0.5 mm per shot); and
-//            the cameras' mount shift after the camera calibration (0.3 mrad masthead, 0.5 body).
+//            the cameras' mount shift after the camera calibration (0.3 mrad masthead, 0.5 body);
+//            and the rover's settling after it (0.2 mrad roll and pitch, 0.1 mrad yaw).
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -36,17 +37,29 @@ struct ErrorProfile {
   // drawn once per camera.
   double mount_shift_mast_rad = 0;
   double mount_shift_body_rad = 0;
+  // The rover settles on its wheels between the camera-calibration session and the sessions after
+  // it (tyres and suspension taking up the load, the floor giving): a turn about its origin on the
+  // ground, σ per axis (radians) for roll and pitch and for yaw, drawn once per seed. It moves
+  // the prisms with the rover, so it matters where a later session takes an earlier session's
+  // rover frame (the same prism measurements: calibrate mast).
+  double settle_tilt_rad = 0;
+  double settle_yaw_rad = 0;
 };
 
 // The mount shift of camera `name` (a rotation to apply in its mount frame about its centre).
 geometry::Mat3d mount_shift(const ErrorProfile& profile, uint64_t seed, const std::string& name, bool body);
+
+// The settling of the rover after the camera calibration: the rotation R with
+// site_from_rover(settled) = site_from_rover · (R, 0), from the profile's σ and the seed (the
+// identity when both σ are zero).
+geometry::Mat3d settling(const ErrorProfile& profile, uint64_t seed);
 
 // The profile names, in order.
 const std::vector<std::string>& error_profile_names();
 
 // rocky8's sources beyond the default noise, by name (docs/errors.md): transmission, backlash
 // (the pan's lost motion and the tilt's preload), sag, wobble, centring (prisms and tapes),
-// mount-shift and aim.
+// mount-shift, aim and settling.
 const std::vector<std::string>& rocky8_sources();
 // std::invalid_argument ("'x' is not a rocky8 source (…)", "'x' is named twice") unless every
 // name is one of rocky8_sources(), each once.

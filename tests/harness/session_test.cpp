@@ -1,6 +1,7 @@
-// Sessions and the error profile's mount shift: a plan's session (its field, or camera-cal by
-// name), and the true rover of a session: unchanged in the camera calibration's, each camera
-// turned about its own centre after it (rocky8), unchanged under the default profile.
+// Sessions and the error profile's mount shift and settling: a plan's session (its field, or
+// camera-cal by name), and the true rover of a session: unchanged in the camera calibration's,
+// each camera turned about its own centre and the rover settled after it (rocky8), unchanged
+// under the default profile.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -137,6 +138,57 @@ TEST(Session, MountShiftTurnsEachCameraAboutItsCentre) {
     EXPECT_GT(turn, 0) << c0.name;
     EXPECT_LT(turn, 5 * std::sqrt(3.0) * (body ? r8.mount_shift_body_rad : r8.mount_shift_mast_rad)) << c0.name;
   }
+}
+
+// After the camera calibration the rover has settled: a turn about its origin, the same in every
+// later session (one draw per seed), of a few tenths of a milliradian in roll and pitch and less in
+// yaw (each component under 5 σ). The camera calibration's session and the approach (which
+// drives) keep the scene's pose, as do the default profile and rocky8 without it. A dataset's
+// truth carries it: truth/errors.json the drawn turn, and a later session's items stand at the
+// settled pose (1e-15), which places its prisms for the survey.
+TEST(Session, TheRoverSettlesAfterTheCameraCalibration) {
+  const scenes::Scene scene = scenes::default_scene();
+  const rover::ErrorProfile r8 = rover::make_error_profile("rocky8", 3);
+  const geometry::Mat3d r = rover::settling(r8, 3);
+  const Eigen::AngleAxisd aa(r);
+  const geometry::Vec3d w = aa.angle() * aa.axis();
+  EXPECT_GT(aa.angle(), 0);
+  EXPECT_LT(std::abs(w.x()), 5 * r8.settle_tilt_rad);
+  EXPECT_LT(std::abs(w.y()), 5 * r8.settle_tilt_rad);
+  EXPECT_LT(std::abs(w.z()), 5 * r8.settle_yaw_rad);
+  EXPECT_NE(rover::settling(r8, 4), r);  // another seed, another draw
+  const auto pose = [&](const std::string& session, const rover::ErrorProfile& p) {
+    return session_scene(scene, session, p, 3).rover.site_from_rover;
+  };
+  const geometry::Rigid3 settled = scene.rover.site_from_rover * geometry::Rigid3::from_rotation(r);
+  for (const std::string session : {"later", "pointing", "handoff"}) {
+    EXPECT_LT((pose(session, r8).rotation - settled.rotation).norm(), 1e-15) << session;
+    EXPECT_LT((pose(session, r8).translation - settled.translation).norm(), 1e-15) << session;
+  }
+  for (const std::string session : {"camera-cal", "approach"}) EXPECT_EQ(pose(session, r8).rotation, scene.rover.site_from_rover.rotation);
+  EXPECT_EQ(pose("later", rover::make_error_profile("default", 3)).rotation, scene.rover.site_from_rover.rotation);
+  EXPECT_EQ(pose("later", rover::make_error_profile("rocky8:without=settling", 3)).rotation, scene.rover.site_from_rover.rotation);
+
+  namespace fs = std::filesystem;
+  std::string tmpl = (fs::temp_directory_path() / "mastsim_settling_XXXXXX").string();
+  ASSERT_NE(::mkdtemp(tmpl.data()), nullptr);
+  const fs::path plan = fs::path(tmpl) / "plan.json";
+  std::ofstream(plan) << R"({"mastsim_plan": 1, "name": "settled", "spp": 1, "items": [{"id": "a", "cameras": ["hazcam_left"]}]})";
+  DatasetRequest req;
+  req.plan = plan.string();
+  req.out = fs::path(tmpl) / "D";
+  req.seed = 3;
+  req.profile = "rocky8:only=settling";
+  generate_dataset(req);
+  const auto json_of = [&](const std::string& rel) { return nlohmann::json::parse(std::ifstream(req.out / rel)); };
+  const nlohmann::json e = json_of("truth/errors.json")["settling"];
+  EXPECT_TRUE(e["applied"].get<bool>());
+  for (int i = 0; i < 3; ++i) EXPECT_NEAR(e["rotation_vector_rad"][i].get<double>(), w[i], 1e-15) << i;
+  const nlohmann::json item = json_of("truth/a/item.json")["site_from_rover"];
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) EXPECT_NEAR(item["rotation"][i][j].get<double>(), settled.rotation(i, j), 1e-15) << i << j;
+  }
+  fs::remove_all(tmpl);
 }
 
 }  // namespace

@@ -170,6 +170,7 @@ TEST(ErrorProfile, SourcesAloneAndWithoutKeepRocky8sValues) {
       {"centring", [](const ErrorProfile& p) { return p.prism_centring_m + p.tape_aim_m; }},
       {"mount-shift", [](const ErrorProfile& p) { return p.mount_shift_mast_rad + p.mount_shift_body_rad; }},
       {"aim", [](const ErrorProfile& p) { return p.click_aim_px; }},
+      {"settling", [](const ErrorProfile& p) { return p.settle_tilt_rad + p.settle_yaw_rad; }},
   };
   ASSERT_EQ(probe.size(), rocky8_sources().size());
   for (size_t i = 0; i < probe.size(); ++i) {
