@@ -209,7 +209,8 @@ scenes::Scene session_scene(const scenes::Scene& scene, const std::string& sessi
                             uint64_t seed) {
   scenes::Scene s = scene;
   s.rover.rig.mechanics = profile.mechanics;
-  s.rover.site_from_rover = s.rover.site_from_rover * geometry::Rigid3::from_rotation(session_settling(profile, seed, session));
+  const geometry::Mat3d settle = session_settling(profile, seed, session);
+  if (settle != geometry::Mat3d::Identity()) s.rover.site_from_rover = s.rover.site_from_rover * geometry::Rigid3::from_rotation(settle);
   if (session != "camera-cal")
     for (rover::RigCamera& c : s.rover.rig.cameras) {
       const geometry::Mat3d r = rover::mount_shift(profile, seed, c.name, c.mount == rover::Mount::body);
@@ -246,7 +247,8 @@ int write_item(const fs::path& dir, const scenes::Scene& scene, const scenes::Pl
   const scenes::PlanItem& item = plan.items[index];
   // The item's own rover pose (the scene's, or the plan's tilted rover), settled in the session.
   scenes::Scene s = scenes::scene_for_item(scene, item);
-  s.rover.site_from_rover = s.rover.site_from_rover * geometry::Rigid3::from_rotation(session_settling(profile, seed, plan.session));
+  const geometry::Mat3d settle = session_settling(profile, seed, plan.session);
+  if (settle != geometry::Mat3d::Identity()) s.rover.site_from_rover = s.rover.site_from_rover * geometry::Rigid3::from_rotation(settle);
   const int approach = pan_approach(plan, index);
   const rover::MastMechanics::Angles physical = s.rover.rig.mechanics.physical(item.pan, item.tilt, approach);
   // The true model of `cam` as exposed: at the item's joints, or at its repoint's.
