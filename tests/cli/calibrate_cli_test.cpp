@@ -225,7 +225,7 @@ TEST_F(CalibrateCli, TheMastSessionPlacesTheHazcamsInItsFrame) {
     std::printf("%s against the truth in the mast session's frame: %.3f px placed, %.3f px in its own session's frame "
                 "(its camera calibration, frame-aligned: %.3f px)\n", cam, placed, own, aligned);
     // Placed, the Hazcam differs from the truth in the mast cameras' frame by its own calibration
-    // error and the placement's (measured 0.23 / 0.25 px here, 0.06 / 0.16 px with the demo's
+    // error and the placement's (measured 0.24 / 0.26 px here, 0.06 / 0.16 px with the demo's
     // full plans at 16 spp); in its own session's frame by the two surveys' difference too
     // (measured 0.64 / 0.68 px).
     EXPECT_LT(placed, 0.35) << cam;
