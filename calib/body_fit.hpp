@@ -31,8 +31,9 @@ struct BodyFitResult {
   // Maps the models' rover frame into the target one: the placed model of camera k is
   // camera::move_model(models[k], correction).
   geometry::Rigid3 correction;
-  // Covariance of the correction as (rotation vector, translation) about `centre` (the mean of
-  // the cameras' C), radians and metres, scaled by sigma0².
+  // Covariance of the solved parameters (w, τ), radians and metres, scaled by sigma0²: the
+  // correction's inverse is X ↦ R(w)(X − c) + c + τ with c = `centre` (the mean of the cameras'
+  // C), so to first order these are the correction's rotation and its translation at c, negated.
   Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Zero();
   geometry::Vec3d centre = geometry::Vec3d::Zero();
   std::vector<Eigen::Vector2d> residual_rms_px;  // per camera, x and y, over its inliers

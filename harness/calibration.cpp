@@ -942,9 +942,10 @@ json calibrate_mast(const CalibrateMastRequest& req) {
                  {"projection_rms_px_own_frame_in_session_frame", score_projection(own, grid, est_from_true).rms_px},
                  {"centre_error_mm_own_frame", vec_json(Vec3d((body[k]->model_in_rover.c() - tm.c()) * 1e3))}};
       if (body_fit) {
-        const camera::CameraModel placed = result.body_in_rover.at(name);
-        bt["projection_rms_px"] = score_projection(projector(placed), grid).rms_px;
-        bt["projection_rms_px_in_session_frame"] = score_projection(projector(placed), grid, est_from_true).rms_px;
+        const camera::CameraModel& placed = result.body_in_rover.at(name);
+        const Projector placed_projector = projector(placed);
+        bt["projection_rms_px"] = score_projection(placed_projector, grid).rms_px;
+        bt["projection_rms_px_in_session_frame"] = score_projection(placed_projector, grid, est_from_true).rms_px;
         bt["centre_error_mm"] = vec_json(Vec3d((placed.c() - tm.c()) * 1e3));
       }
       t["body_cameras"][name] = bt;

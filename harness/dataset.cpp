@@ -189,7 +189,7 @@ void write_static_files(const fs::path& dir, const scenes::Scene& scene, const j
               {"mount_shift",
                {{"sigma_masthead_rad", profile.mount_shift_mast_rad}, {"sigma_body_rad", profile.mount_shift_body_rad},
                 {"applied", session != "camera-cal"}}},
-              // The items' true poses (truth/items/) carry it.
+              // The items' true poses (truth/<item>/item.json) carry it.
               {"settling",
                {{"sigma_roll_pitch_rad", profile.settle_tilt_rad}, {"sigma_yaw_rad", profile.settle_yaw_rad},
                 {"rotation_vector_rad", vec_json(geometry::Vec3d(settle.angle() * settle.axis()))},
@@ -205,12 +205,22 @@ geometry::Mat3d session_settling(const rover::ErrorProfile& profile, uint64_t se
   return rover::settling(profile, seed);
 }
 
+namespace {
+
+// The scene's rover pose settled as the session has it (untouched where there is no settling,
+// so that the default profile's bytes stay).
+void settle_rover(scenes::Scene& s, const rover::ErrorProfile& profile, uint64_t seed, const std::string& session) {
+  const geometry::Mat3d settle = session_settling(profile, seed, session);
+  if (settle != geometry::Mat3d::Identity()) s.rover.site_from_rover = s.rover.site_from_rover * geometry::Rigid3::from_rotation(settle);
+}
+
+}  // namespace
+
 scenes::Scene session_scene(const scenes::Scene& scene, const std::string& session, const rover::ErrorProfile& profile,
                             uint64_t seed) {
   scenes::Scene s = scene;
   s.rover.rig.mechanics = profile.mechanics;
-  const geometry::Mat3d settle = session_settling(profile, seed, session);
-  if (settle != geometry::Mat3d::Identity()) s.rover.site_from_rover = s.rover.site_from_rover * geometry::Rigid3::from_rotation(settle);
+  settle_rover(s, profile, seed, session);
   if (session != "camera-cal")
     for (rover::RigCamera& c : s.rover.rig.cameras) {
       const geometry::Mat3d r = rover::mount_shift(profile, seed, c.name, c.mount == rover::Mount::body);
@@ -247,8 +257,7 @@ int write_item(const fs::path& dir, const scenes::Scene& scene, const scenes::Pl
   const scenes::PlanItem& item = plan.items[index];
   // The item's own rover pose (the scene's, or the plan's tilted rover), settled in the session.
   scenes::Scene s = scenes::scene_for_item(scene, item);
-  const geometry::Mat3d settle = session_settling(profile, seed, plan.session);
-  if (settle != geometry::Mat3d::Identity()) s.rover.site_from_rover = s.rover.site_from_rover * geometry::Rigid3::from_rotation(settle);
+  settle_rover(s, profile, seed, plan.session);
   const int approach = pan_approach(plan, index);
   const rover::MastMechanics::Angles physical = s.rover.rig.mechanics.physical(item.pan, item.tilt, approach);
   // The true model of `cam` as exposed: at the item's joints, or at its repoint's.
