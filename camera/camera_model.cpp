@@ -1,5 +1,7 @@
 #include "camera/camera_model.hpp"
 
+#include "camera/internal.hpp"
+
 namespace mastsim::camera {
 
 int CameraModel::num_params() const {
@@ -30,12 +32,33 @@ std::string kind_name(ModelKind kind) {
   return "?";
 }
 
+Vec2d decenter(const CameraModel& m, const Vec2d& q) {
+  if (!m.decentering.active()) return q;
+  const Decentering& d = m.decentering;
+  const InternalParams in = internal_params(m.a(), m.h(), m.v());
+  const double x = (q.x() - in.hc) / in.hs, y = (q.y() - in.vc) / in.vs, r2 = x * x + y * y;
+  return {q.x() + in.hs * (2 * d.p1 * x * y + d.p2 * (r2 + 2 * x * x)), q.y() + in.vs * (d.p1 * (r2 + 2 * y * y) + 2 * d.p2 * x * y)};
+}
+
+std::optional<Vec2d> undecenter(const CameraModel& m, const Vec2d& q) {
+  if (!m.decentering.active()) return q;
+  const InternalParams in = internal_params(m.a(), m.h(), m.v());
+  double u, v;
+  if (!detail::undecenter_normalised(m.decentering, (q.x() - in.hc) / in.hs, (q.y() - in.vc) / in.vs, u, v)) return std::nullopt;
+  return Vec2d(in.hc + in.hs * u, in.vc + in.vs * v);
+}
+
 std::optional<Vec2d> project(const CameraModel& m, const Vec3d& p) {
-  return std::visit([&](const auto& model) { return project(model, p); }, m.params);
+  const auto q = std::visit([&](const auto& model) { return project(model, p); }, m.params);
+  if (!q || !m.decentering.active()) return q;
+  return decenter(m, *q);
 }
 
 std::optional<Ray> unproject(const CameraModel& m, const Vec2d& q) {
-  return std::visit([&](const auto& model) { return unproject(model, q); }, m.params);
+  if (!m.decentering.active()) return std::visit([&](const auto& model) { return unproject(model, q); }, m.params);
+  const auto u = undecenter(m, q);
+  if (!u) return std::nullopt;
+  return std::visit([&](const auto& model) { return unproject(model, *u); }, m.params);
 }
 
 }  // namespace mastsim::camera

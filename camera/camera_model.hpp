@@ -1,6 +1,7 @@
 #pragma once
 // A camera model chosen at run time: CAHV, CAHVOR or CAHVORE parameters plus image size and the
 // optional covariances a JPL model file carries.
+#include <cmath>
 #include <optional>
 #include <string>
 #include <variant>
@@ -16,8 +17,46 @@ enum class ModelKind { cahv, cahvor, cahvore };
 
 using ModelParams = std::variant<Cahv<double>, Cahvor<double>, Cahvore<double>>;
 
+// A lens's decentering, the Brown–Conrady tangential terms P1 and P2, which no JPL model can
+// represent. It acts on the model's image in the CAHV part's normalised coordinates
+// x = (u − hc)/hs, y = (v − vc)/vs (camera/internal.hpp):
+//   x' = x + 2·P1·x·y + P2·(r² + 2x²),   y' = y + P1·(r² + 2y²) + 2·P2·x·y,   r² = x² + y².
+// Only the simulation's true lenses carry it (error profile rocky8, docs/errors.md): a model
+// file cannot, so every model read from one has none, and the solvers never fit it.
+struct Decentering {
+  double p1 = 0, p2 = 0;
+  bool active() const { return p1 != 0 || p2 != 0; }
+};
+
+namespace detail {
+
+// Solves x + d(x) = t for the normalised coordinates x by Newton's method from x = t (the offset
+// is a small fraction of x in any image). False where it does not converge, far outside any
+// image. Shared by unproject() and the ray table.
+inline bool undecenter_normalised(const Decentering& d, double tx, double ty, double& u, double& v) {
+  u = tx;
+  v = ty;
+  for (int it = 0; it < 20; ++it) {
+    const double r2 = u * u + v * v;
+    const double fx = u + 2 * d.p1 * u * v + d.p2 * (r2 + 2 * u * u) - tx;
+    const double fy = v + d.p1 * (r2 + 2 * v * v) + 2 * d.p2 * u * v - ty;
+    const double a = 1 + 2 * d.p1 * v + 6 * d.p2 * u, b = 2 * d.p1 * u + 2 * d.p2 * v, c = 1 + 6 * d.p1 * v + 2 * d.p2 * u;
+    const double det = a * c - b * b;
+    if (!(det > 0)) return false;
+    const double su = (c * fx - b * fy) / det, sv = (a * fy - b * fx) / det;
+    u -= su;
+    v -= sv;
+    // A few ulps: the quadratic convergence reaches rounding in three or four steps.
+    if (std::abs(su) + std::abs(sv) <= 4e-16 * (1 + std::abs(u) + std::abs(v))) return true;
+  }
+  return false;
+}
+
+}  // namespace detail
+
 struct CameraModel {
   ModelParams params;
+  Decentering decentering;  // the true lens's, beyond the JPL model (zero: none)
   int width = 0;   // pixels; 0 when the file gave no Dimensions
   int height = 0;
   // S: covariance of the parameters in file order (12, 18 or 21 square).
@@ -39,7 +78,14 @@ struct CameraModel {
 // "CAHV", "CAHVOR" or "CAHVORE".
 std::string kind_name(ModelKind kind);
 
+// The model's projection, then its decentering; unproject inverts the decentering first
+// (detail::undecenter_normalised, to rounding).
 std::optional<Vec2d> project(const CameraModel& m, const Vec3d& p);
 std::optional<Ray> unproject(const CameraModel& m, const Vec2d& q);
+
+// The decentering alone, on an image point of the model (the identity when it is inactive), and
+// its inverse.
+Vec2d decenter(const CameraModel& m, const Vec2d& q);
+std::optional<Vec2d> undecenter(const CameraModel& m, const Vec2d& q);
 
 }  // namespace mastsim::camera

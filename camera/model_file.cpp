@@ -382,6 +382,11 @@ std::string format_model(const CameraModel& m, const FormatOptions& options) {
     }
     out += "\n";
   }
+  if (m.decentering.active()) {
+    // The true lens's decentering cannot be written as a JPL parameter: said, not lost silently.
+    out += "# the lens also has Brown-Conrady decentering, which this model does not represent: P1 " + num(m.decentering.p1) +
+           ", P2 " + num(m.decentering.p2) + " in the CAHV part's normalised coordinates (docs/errors.md)\n\n";
+  }
   switch (m.kind()) {
     case ModelKind::cahv:
       out += "Model = CAHV = perspective, linear\n";

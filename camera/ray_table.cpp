@@ -3,6 +3,8 @@
 #include <array>
 #include <limits>
 
+#include "camera/internal.hpp"
+
 namespace mastsim::camera {
 namespace {
 
@@ -59,6 +61,16 @@ RayTable::RayTable(const CameraModel& m, double pad, int intervals)
   n0_ = sign * v.cross(h);
   n1_ = sign * v.cross(a);
   n2_ = sign * a.cross(h);
+  if (m.decentering.active()) {
+    const InternalParams in = internal_params(a, h, v);
+    lens_ = true;
+    hc_ = in.hc;
+    hs_ = in.hs;
+    vc_ = in.vc;
+    vs_ = in.vs;
+    inv_hs_ = 1 / in.hs;
+    inv_vs_ = 1 / in.vs;
+  }
   if (kind_ == ModelKind::cahv) return;
   o_ = kind_ == ModelKind::cahvor ? std::get<Cahvor<double>>(m.params).o
                                   : std::get<Cahvore<double>>(m.params).o;

@@ -63,6 +63,10 @@ class RayTable {
  private:
   template <bool kUnit>
   [[gnu::always_inline]] bool lookup_impl(double x, double y, Ray& out) const;
+  // The JPL model's ray at its image point (x, y), the image point (x_image, y_image) before
+  // the lens's decentering was taken out (the same without one).
+  template <bool kUnit>
+  [[gnu::always_inline]] bool model_lookup(double x_image, double y_image, double x, double y, Ray& out) const;
   // Outside the table: exact unprojection.
   bool lookup_exact(double x, double y, Ray& out) const;
 
@@ -72,6 +76,8 @@ class RayTable {
   Vec3d l0_, l1_, l2_;  // λ = w - (w·O)O = l0 - x·l1 - y·l2
   double w0_ = 0, w1_ = 0, w2_ = 0;  // ω = w·O = w0 - x·w1 - y·w2
   Vec3d c_, o_, o_unit_;
+  bool lens_ = false;  // the model has a decentering: hc, hs, vc, vs normalise for it
+  double hc_ = 0, hs_ = 1, vc_ = 0, vs_ = 1, inv_hs_ = 1, inv_vs_ = 1;
   double inv_step_ = 0;   // intervals / (the τ span of the table)
   double s_max_ = -1;     // the table covers s = τ·inv_step in [0, s_max]; -1: every ray is exact
   double s_axis_ = 0;     // CAHVORE: s of χ' = 1e-8, below which JPL returns the axis O
@@ -85,6 +91,18 @@ class RayTable {
 
 template <bool kUnit>
 inline bool RayTable::lookup_impl(double x, double y, Ray& out) const {
+  // A true lens's decentering (rocky8) first: the table is the JPL model's.
+  if (lens_) [[unlikely]] {
+    double u, v;
+    if (!detail::undecenter_normalised(model_.decentering, (x - hc_) * inv_hs_, (y - vc_) * inv_vs_, u, v)) return false;
+    const double xm = hc_ + hs_ * u, ym = vc_ + vs_ * v;
+    return model_lookup<kUnit>(x, y, xm, ym, out);
+  }
+  return model_lookup<kUnit>(x, y, x, y, out);
+}
+
+template <bool kUnit>
+inline bool RayTable::model_lookup(double x_image, double y_image, double x, double y, Ray& out) const {
   if (kind_ == ModelKind::cahv) {
     const Vec3d w = n0_ - x * n1_ - y * n2_;
     const double n2 = w.squaredNorm();
@@ -104,7 +122,7 @@ inline bool RayTable::lookup_impl(double x, double y, Ray& out) const {
   const double r = 1 / omega;
   const double s = lambda.squaredNorm() * (r * r * inv_step_);
   if (!(omega > 0) || !(s <= s_max_)) [[unlikely]] {
-    return lookup_exact(x, y, out);
+    return lookup_exact(x_image, y_image, out);
   }
   const int i = static_cast<int>(s);
   const double f = s - i;

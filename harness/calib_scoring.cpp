@@ -55,6 +55,17 @@ DatasetTruth read_truth(const io::Dataset& ds) {
   for (auto it = models.raw().begin(); it != models.raw().end(); ++it) {
     t.model_in_mount[it.key()] = camera::read_model_file(ds.dir / "truth" / models.at(it.key().c_str()).string());
   }
+  // The true lenses' decentering, which no model file can hold (rocky8; docs/errors.md).
+  const fs::path errors = ds.dir / "truth" / "errors.json";
+  if (fs::is_regular_file(errors)) {
+    const json ej = io::read_json_file(errors.string());
+    const io::JsonNode e(ej, "", errors.string());
+    if (e.has("lens")) {
+      const io::JsonNode cams = e.at("lens").at("cameras");
+      for (auto& [name, model] : t.model_in_mount)
+        if (cams.has(name.c_str())) model.decentering = {cams.at(name.c_str()).at("p1").number(), cams.at(name.c_str()).at("p2").number()};
+    }
+  }
   for (const auto& it : ds.items) {
     const std::string file = (ds.dir / "truth" / it.id / "item.json").string();
     const json ij = io::read_json_file(file);

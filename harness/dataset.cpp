@@ -89,6 +89,11 @@ std::string item_problem(const fs::path& dir, const std::string& id, const std::
   return "";
 }
 
+// The seed of a dataset's measurement streams: the campaign seed and the plan's name.
+uint64_t measurement_seed(uint64_t seed, const std::string& plan_name) {
+  return stream_key(seed, 0, "measurements/" + plan_name);
+}
+
 // Prism `pi`'s centring offset (site frame) in a prism survey: the plan's one survey, or an
 // item's own. The same in every item of the survey; truth/errors.json records it.
 geometry::Vec3d prism_centring(uint64_t seed, const std::string& plan_name, const std::string& survey, uint64_t pi,
@@ -154,7 +159,8 @@ void write_static_files(const fs::path& dir, const scenes::Scene& scene, const j
       files);
   // The error profile's sources beyond the default noise, as drawn for this seed (docs/errors.md).
   if (profile.mechanics.active() || profile.prism_centring_m > 0 || profile.tape_aim_m > 0 || profile.mount_shift_mast_rad > 0 ||
-      profile.mount_shift_body_rad > 0 || profile.click_aim_px > 0 || profile.settle_tilt_rad > 0 || profile.settle_yaw_rad > 0) {
+      profile.mount_shift_body_rad > 0 || profile.click_aim_px > 0 || profile.settle_tilt_rad > 0 || profile.settle_yaw_rad > 0 ||
+      profile.lens_decentering > 0) {
     const rover::MastMechanics& m = profile.mechanics;
     // The prisms' centring offsets of a survey (site frame), in the prisms' order.
     const auto centring_offsets = [&](const std::string& survey) {
@@ -174,6 +180,10 @@ void write_static_files(const fs::path& dir, const scenes::Scene& scene, const j
                   {"mesh_phase_rad", t.mesh_phase}, {"mesh_per_rev", t.mesh_per_rev}};
     };
     const Eigen::AngleAxisd settle(session_settling(profile, ident["seed"].get<uint64_t>(), session));
+    json lens = {{"sigma", profile.lens_decentering}, {"convention", "Brown-Conrady decentering P1, P2 (OpenCV's), in the CAHV part's normalised coordinates"},
+                 {"cameras", json::object()}};
+    for (const auto& c : rig.cameras)
+      lens["cameras"][c.name] = {{"p1", c.model.decentering.p1}, {"p2", c.model.decentering.p2}};
     put(dir, "truth/errors.json",
         dump({{"profile", profile.name},
               {"mechanics",
@@ -193,7 +203,9 @@ void write_static_files(const fs::path& dir, const scenes::Scene& scene, const j
               {"settling",
                {{"sigma_roll_pitch_rad", profile.settle_tilt_rad}, {"sigma_yaw_rad", profile.settle_yaw_rad},
                 {"rotation_vector_rad", vec_json(geometry::Vec3d(settle.angle() * settle.axis()))},
-                {"applied", settle.angle() != 0}}}}),
+                {"applied", settle.angle() != 0}}},
+              // The true lenses beyond their JPL models (truth/models/ say so in a comment).
+              {"lens", lens}}),
         files);
   }
 }
@@ -221,6 +233,8 @@ scenes::Scene session_scene(const scenes::Scene& scene, const std::string& sessi
   scenes::Scene s = scene;
   s.rover.rig.mechanics = profile.mechanics;
   settle_rover(s, profile, seed, session);
+  // Each lens's decentering, in every session: the glass does not change.
+  for (rover::RigCamera& c : s.rover.rig.cameras) c.model.decentering = rover::lens_decentering(profile, seed, c.name);
   if (session != "camera-cal")
     for (rover::RigCamera& c : s.rover.rig.cameras) {
       const geometry::Mat3d r = rover::mount_shift(profile, seed, c.name, c.mount == rover::Mount::body);
@@ -255,6 +269,11 @@ int write_item(const fs::path& dir, const scenes::Scene& scene, const scenes::Pl
                const rover::ErrorProfile& profile, Clicks clicks, int threads, const std::string& dataset_hash) {
   const bool noise = profile.noise;
   const scenes::PlanItem& item = plan.items[index];
+  // What is measured anew in every dataset (sensor noise, encoder readings, survey shots, tape
+  // aims, handoff targets) draws from the plan's own streams, so that two datasets of one seed
+  // do not repeat each other's noise. What the rover and its mast are (settling, mechanics,
+  // mount shift) is the seed's alone: every dataset of a campaign sees the same hardware.
+  const uint64_t draws = measurement_seed(seed, plan.name);
   // The item's own rover pose (the scene's, or the plan's tilted rover), settled in the session.
   scenes::Scene s = scenes::scene_for_item(scene, item);
   settle_rover(s, profile, seed, plan.session);
@@ -282,7 +301,7 @@ int write_item(const fs::path& dir, const scenes::Scene& scene, const scenes::Pl
     const camera::CameraModel model = true_model(cam, true);
     render::RenderOptions o;
     o.spp = plan.spp;
-    o.seed = seed;
+    o.seed = draws;
     o.item = index * 64 + c;
     o.threads = threads;
     o.sensor.noise = noise;
@@ -314,13 +333,13 @@ int write_item(const fs::path& dir, const scenes::Scene& scene, const scenes::Pl
   json handoff_targets;
   if (plan.handoff) {
     for (auto& [cam, v] : views) v.frame = &frames.at(cam);
-    HandoffTargets t = choose_handoff_targets(world, s, *plan.handoff, item, index, seed, clicks, views);
+    HandoffTargets t = choose_handoff_targets(world, s, *plan.handoff, item, index, draws, clicks, views);
     handoff_targets = std::move(t.targets);
     put(dir, "truth/" + item.id + "/targets.json", dump({{"pixel_convention", kPixelConvention}, {"frame", "rover"}, {"rows", t.truth}}),
         files);
   }
   // The joints as the encoders read them, and what the total station sees.
-  const CounterRng enc(stream_key(seed, index, "encoders"));
+  const CounterRng enc(stream_key(draws, index, "encoders"));
   const auto& jm = s.rover.joints;
   const double pan = noise ? jm.pan.read(item.pan, enc.normal(0)) : jm.pan.read(item.pan, 0);
   const double tilt = noise ? jm.tilt.read(item.tilt, enc.normal(1)) : jm.tilt.read(item.tilt, 0);
@@ -333,13 +352,13 @@ int write_item(const fs::path& dir, const scenes::Scene& scene, const scenes::Pl
   }
   rover::TotalStation station = s.station;
   if (!noise) station.noise_m = 0;
-  const CounterRng ts(stream_key(seed, index, "total-station"));
+  const CounterRng ts(stream_key(draws, index, "total-station"));
   const geometry::Vec3d eye = station.site_from_station.translation;
   json shots = json::array();
   uint64_t counter = 0;
   // The error profile's target centring: a prism's offset is the session's (this dataset's plan),
   // the same in every item; a tape's aim is new at every shot.
-  const CounterRng aiming(stream_key(seed, index, "rocky8/tape-aim"));
+  const CounterRng aiming(stream_key(draws, index, "rocky8/tape-aim"));
   uint64_t prism_index = 0;
   for (const auto& f : features) {
     if (f.kind != "tape" && f.kind != "prism") continue;

@@ -15,7 +15,7 @@ const std::vector<std::string>& error_profile_names() {
 }
 
 const std::vector<std::string>& rocky8_sources() {
-  static const std::vector<std::string> names = {"transmission", "backlash", "sag", "wobble", "centring", "mount-shift", "aim", "settling"};
+  static const std::vector<std::string> names = {"transmission", "backlash", "sag", "wobble", "centring", "mount-shift", "aim", "settling", "lens"};
   return names;
 }
 
@@ -47,6 +47,7 @@ void drop_source(ErrorProfile& p, const std::string& s) {
   else if (s == "mount-shift") p.mount_shift_mast_rad = p.mount_shift_body_rad = 0;
   else if (s == "aim") p.click_aim_px = 0;
   else if (s == "settling") p.settle_tilt_rad = p.settle_yaw_rad = 0;
+  else if (s == "lens") p.lens_decentering = 0;
 }
 
 }  // namespace
@@ -146,10 +147,21 @@ ErrorProfile make_rocky8(uint64_t seed) {
   // yaw, which only wheel slip can turn.
   p.settle_tilt_rad = 0.2e-3;
   p.settle_yaw_rad = 0.1e-3;
+  // [estimate] Decentering from lens elements assembled off-axis: consumer lenses calibrate to
+  // P1, P2 of about 1e-3 (OpenCV's convention, normalised by the focal length); metric and
+  // scientific lenses are assembled to a few times tighter tolerances, "much smaller than radial"
+  // (PhotoModeler). 2e-4: 0.07 px at a Pancam corner, 0.19 px at a Navcam's.
+  p.lens_decentering = 2e-4;
   return p;
 }
 
 }  // namespace
+
+camera::Decentering lens_decentering(const ErrorProfile& profile, uint64_t seed, const std::string& name) {
+  if (profile.lens_decentering == 0) return {};
+  const CounterRng rng(stream_key(seed, 0, "rocky8/lens/" + name));
+  return {profile.lens_decentering * rng.normal(0), profile.lens_decentering * rng.normal(1)};
+}
 
 geometry::Mat3d mount_shift(const ErrorProfile& profile, uint64_t seed, const std::string& name, bool body) {
   const double s = body ? profile.mount_shift_body_rad : profile.mount_shift_mast_rad;

@@ -11,11 +11,13 @@
 //            drive pan/tilt unit; a person's aim when clicking a target (1 px at 1:1); and the
 //            survey targets' centring (prisms 1 mm per session, tapes 0.5 mm per shot); and
 //            the cameras' mount shift after the camera calibration (0.3 mrad masthead, 0.5 body);
-//            and the rover's settling after it (0.2 mrad roll and pitch, 0.1 mrad yaw).
+//            and the rover's settling after it (0.2 mrad roll and pitch, 0.1 mrad yaw); and each
+//            lens's decentering, which the JPL models cannot represent (P1, P2: 2e-4).
 #include <cstdint>
 #include <string>
 #include <vector>
 
+#include "camera/camera_model.hpp"
 #include "rover/mechanics.hpp"
 
 namespace mastsim::rover {
@@ -44,10 +46,17 @@ struct ErrorProfile {
   // rover frame (the same prism measurements: calibrate mast).
   double settle_tilt_rad = 0;
   double settle_yaw_rad = 0;
+  // Each true lens's decentering (camera::Decentering, Brown–Conrady's tangential terms in OpenCV's
+  // convention): P1 and P2 drawn once per camera with this σ, the same in every session. The
+  // solvers still fit CAHVOR or CAHVORE, which cannot represent it.
+  double lens_decentering = 0;
 };
 
 // The mount shift of camera `name` (a rotation to apply in its mount frame about its centre).
 geometry::Mat3d mount_shift(const ErrorProfile& profile, uint64_t seed, const std::string& name, bool body);
+
+// The decentering of camera `name`'s true lens (inactive when the profile has none).
+camera::Decentering lens_decentering(const ErrorProfile& profile, uint64_t seed, const std::string& name);
 
 // The settling of the rover after the camera calibration: the rotation R with
 // site_from_rover(settled) = site_from_rover · (R, 0), from the profile's σ and the seed (the
@@ -59,7 +68,7 @@ const std::vector<std::string>& error_profile_names();
 
 // rocky8's sources beyond the default noise, by name (docs/errors.md): transmission, backlash
 // (the pan's lost motion and the tilt's preload), sag, wobble, centring (prisms and tapes),
-// mount-shift, aim and settling.
+// mount-shift, aim, settling and lens.
 const std::vector<std::string>& rocky8_sources();
 // std::invalid_argument ("'x' is not a rocky8 source (…)", "'x' is named twice") unless every
 // name is one of rocky8_sources(), each once.

@@ -84,19 +84,26 @@ TEST_F(CalibrateCli, NoiseFreeRecoversTheMastAndTheModels) {
     EXPECT_LT(std::abs(mast_["truth"]["rotation_error_mrad"][i].get<double>()), 0.05) << i;
   }
   // The models are refined by default (the camera calibration wrote every S and the pair's
-  // cross-covariance); held as calibrated (--models fixed) the mast projection error is more
-  // than twice as large (measured five times: 0.0075 / 0.0077 px against 0.040 / 0.039 px).
+  // cross-covariance). Held as calibrated (--models fixed), they keep the camera calibration's
+  // error from the noise-free images' sampling, 0.008-0.020 px here, which the mast images take
+  // down (measured, left / right, refined against held: 0.0077 / 0.0078 against 0.0163 / 0.0155 px
+  // at this seed; 0.0097 / 0.0103 against 0.0176 / 0.0201 at seed 2; 0.0073 / 0.0077 against
+  // 0.0077 / 0.0158 at seed 3). Each camera gains, and the pair by at least a fifth.
   EXPECT_TRUE(mast_["models"]["refined"].get<bool>());
   EXPECT_TRUE(mast_["models"]["cross_covariance"].get<bool>());
   const json mast_held = mast_again("CAL-models-fixed", {"--models", "fixed"});
   EXPECT_FALSE(mast_held["models"]["refined"].get<bool>());
+  double sum_refined = 0, sum_fixed = 0;
   for (const char* cam : {"navcam_left", "navcam_right"}) {
     const double refined = mast_["truth"]["projection_rms_px"][cam].get<double>();
     const double fixed = mast_held["truth"]["projection_rms_px"][cam].get<double>();
     std::printf("%s: mast projection rms %.4f px with the models refined, %.4f px held\n", cam, refined, fixed);
-    EXPECT_LT(refined, 0.5 * fixed) << cam;
+    EXPECT_LT(refined, fixed) << cam;
+    sum_refined += refined;
+    sum_fixed += fixed;
     EXPECT_GT(mast_["models"]["change_rms_px"][cam].get<double>(), 0.0) << cam;
   }
+  EXPECT_LT(sum_refined, 0.8 * sum_fixed);
 
   // A malformed cameras_covariance.json names the file and the field, and nothing is written.
   const path cov = dir_ / "CAL" / "cameras_covariance.json";
@@ -225,11 +232,12 @@ TEST_F(CalibrateCli, TheMastSessionPlacesTheHazcamsInItsFrame) {
     std::printf("%s against the truth in the mast session's frame: %.3f px placed, %.3f px in its own session's frame "
                 "(its camera calibration, frame-aligned: %.3f px)\n", cam, placed, own, aligned);
     // Placed, the Hazcam differs from the truth in the mast cameras' frame by its own calibration
-    // error and the placement's (measured 0.24 / 0.26 px here, 0.06 / 0.16 px with the demo's
-    // full plans at 16 spp); in its own session's frame by the two surveys' difference too
-    // (measured 0.64 / 0.68 px).
-    EXPECT_LT(placed, 0.35) << cam;
-    EXPECT_GT(own, 2 * placed) << cam;
+    // error and the placement's, from three boards seen once each at 4 spp here (measured, left /
+    // right: 0.32 / 0.29 px at this seed, 0.42 / 0.40 at seed 2, 0.42 / 0.43 at seed 3; 0.09 / 0.10
+    // px with the demo's full plans at 16 spp); in its own session's frame by the two surveys'
+    // difference too (0.62 / 0.66, 0.64 / 0.62, 0.68 / 0.67 px): 1.5-2.3 times as much.
+    EXPECT_LT(placed, 0.5) << cam;
+    EXPECT_GT(own, 1.3 * placed) << cam;
   }
   // The paper's way keeps them in their own frame: no body/ models, and the rig loads cameras.json's.
   const path paper = dir_ / "CAL-own";

@@ -128,6 +128,70 @@ TEST_F(DatasetCli, Rocky8RendersThePhysicalJointsAndShardsAlike) {
   EXPECT_FALSE(fs::exists(dir_ / "mars"));
 }
 
+// Two datasets of one seed measure anew: the same plan under another name gets its own sensor,
+// encoder and survey noise (a real total station does not repeat its shots), while the hardware it
+// measures (the rocky8 mechanics, the mount shifts, the true models) is the seed's, the same in
+// both. The shots' differences are two independent draws of the 2 mm instrument noise.
+TEST_F(DatasetCli, EachPlanMeasuresAnewButSeesTheSameHardware) {
+  const std::string small = "rocky8-small.json";
+  auto plan = nlohmann::json::parse(read_text(fs::path(MASTSIM_SOURCE_DIR) / "tests" / "data" / "plans" / small));
+  plan["name"] = "rocky8-small-again";
+  write_text(dir_ / "again.json", plan.dump(1));
+  const fs::path a = dir_ / "a", b = dir_ / "b", da = dir_ / "da", db = dir_ / "db";
+  auto both = [&](const fs::path& first, const fs::path& again, const std::string& noise) {
+    ASSERT_EQ(run(args(first, {"--noise", noise}, small)).status, 0);
+    std::vector<std::string> argb = args(again, {"--noise", noise});
+    argb[2] = (dir_ / "again.json").string();
+    ASSERT_EQ(run(argb).status, 0);
+  };
+  both(a, b, "rocky8");
+  const auto ea = nlohmann::json::parse(read_text(a / "truth" / "errors.json"));
+  const auto eb = nlohmann::json::parse(read_text(b / "truth" / "errors.json"));
+  EXPECT_EQ(ea["mechanics"], eb["mechanics"]);
+  EXPECT_EQ(ea["mount_shift"], eb["mount_shift"]);
+  for (const auto& item : plan["items"]) {
+    const std::string id = item["id"].get<std::string>();
+    EXPECT_EQ(read_text(a / "truth" / id / "navcam_left_rover.cahvor"), read_text(b / "truth" / id / "navcam_left_rover.cahvor")) << id;
+    EXPECT_NE(read_text(a / "images" / id / "navcam_left.png"), read_text(b / "images" / id / "navcam_left.png")) << id;
+  }
+  EXPECT_NE(read_text(a / "joints.csv"), read_text(b / "joints.csv"));
+  // total_station.csv: item,target,kind,x,y,z. The same shots, measured twice with the default
+  // noise (rocky8 would add each survey's own prism centring).
+  both(da, db, "default");
+  auto shots = [&](const fs::path& d) {
+    std::map<std::string, std::array<double, 3>> m;
+    std::istringstream in(read_text(d / "total_station.csv"));
+    std::string line;
+    std::getline(in, line);
+    while (std::getline(in, line)) {
+      std::vector<std::string> f;
+      std::stringstream ls(line);
+      for (std::string c; std::getline(ls, c, ',');) f.push_back(c);
+      if (f.size() < 6) continue;
+      m[f[0] + "/" + f[1]] = {std::stod(f[f.size() - 3]), std::stod(f[f.size() - 2]), std::stod(f[f.size() - 1])};
+    }
+    return m;
+  };
+  const auto sa = shots(da), sb = shots(db);
+  ASSERT_EQ(sa.size(), sb.size());
+  ASSERT_GE(sa.size(), 16u);
+  double ss = 0;
+  int n = 0, equal = 0;
+  for (const auto& [k, xa] : sa) {
+    ASSERT_TRUE(sb.count(k)) << k;
+    for (int i = 0; i < 3; ++i, ++n) {
+      const double d = xa[i] - sb.at(k)[i];
+      ss += d * d;
+      equal += d == 0;
+    }
+  }
+  EXPECT_EQ(equal, 0);
+  // Per axis, the difference of two draws of σ = 2 mm has rms 2√2 mm; over n ≥ 48 values its
+  // sample rms is within ±35 % at about 3.4σ.
+  const double rms = std::sqrt(ss / n), expect = 2e-3 * std::sqrt(2.0);
+  EXPECT_NEAR(rms, expect, 0.35 * expect) << n << " coordinates";
+}
+
 TEST_F(DatasetCli, BadInputsChangeNothing) {
   const fs::path out = dir_ / "bad";
   // Bad plans: an unknown name, a plan file with an unknown camera, a malformed file.

@@ -14,6 +14,8 @@
 
 #include "calib/frames.hpp"
 #include "core/error.hpp"
+#include "camera/model_file.hpp"
+#include "harness/calib_scoring.hpp"
 #include "harness/dataset.hpp"
 #include "io/dataset_reader.hpp"
 #include "rover/error_profile.hpp"
@@ -188,6 +190,66 @@ TEST(Session, TheRoverSettlesAfterTheCameraCalibration) {
   for (int i = 0; i < 3; ++i) {
     for (int j = 0; j < 3; ++j) EXPECT_NEAR(item["rotation"][i][j].get<double>(), settled.rotation(i, j), 1e-15) << i << j;
   }
+  fs::remove_all(tmpl);
+}
+
+// rocky8's lenses: every camera's true model carries its decentering in every session (the glass
+// does not change), the dataset's truth says so (truth/errors.json, and a comment in each model
+// file, which cannot hold it), its feature truth is the projection through the lens, and the
+// calibration's scorer reads the lens back.
+TEST(Session, EveryLensKeepsItsDecenteringAndTheTruthSaysSo) {
+  const scenes::Scene scene = scenes::default_scene();
+  const rover::ErrorProfile r8 = rover::make_error_profile("rocky8:only=lens", 3);
+  for (const std::string session : {"camera-cal", "later", "approach"}) {
+    for (const rover::RigCamera& c : session_scene(scene, session, r8, 3).rover.rig.cameras) {
+      const camera::Decentering d = rover::lens_decentering(r8, 3, c.name);
+      EXPECT_TRUE(d.active()) << c.name;
+      EXPECT_EQ(c.model.decentering.p1, d.p1) << session << " " << c.name;
+      EXPECT_EQ(c.model.decentering.p2, d.p2) << session << " " << c.name;
+    }
+  }
+  for (const rover::RigCamera& c : session_scene(scene, "later", rover::make_error_profile("default", 3), 3).rover.rig.cameras)
+    EXPECT_FALSE(c.model.decentering.active()) << c.name;
+
+  namespace fs = std::filesystem;
+  std::string tmpl = (fs::temp_directory_path() / "mastsim_lens_XXXXXX").string();
+  ASSERT_NE(::mkdtemp(tmpl.data()), nullptr);
+  const fs::path plan = fs::path(tmpl) / "plan.json";
+  std::ofstream(plan) << R"({"mastsim_plan": 1, "name": "lens", "spp": 1, "items": [{"id": "a", "cameras": ["navcam_left"], "tilt_rad": -0.35}]})";
+  DatasetRequest req;
+  req.plan = plan.string();
+  req.out = fs::path(tmpl) / "D";
+  req.seed = 3;
+  req.profile = "rocky8:only=lens";
+  generate_dataset(req);
+  const auto json_of = [&](const std::string& rel) { return nlohmann::json::parse(std::ifstream(req.out / rel)); };
+  const camera::Decentering d = rover::lens_decentering(r8, 3, "navcam_left");
+  const nlohmann::json lens = json_of("truth/errors.json")["lens"]["cameras"]["navcam_left"];
+  EXPECT_EQ(lens["p1"].get<double>(), d.p1);
+  EXPECT_EQ(lens["p2"].get<double>(), d.p2);
+  camera::CameraModel site = camera::read_model_file(req.out / "truth" / "a" / "navcam_left.cahvor");
+  EXPECT_FALSE(site.decentering.active());
+  const camera::CameraModel plain = site;
+  site.decentering = d;
+  double largest = 0;
+  int features = 0;
+  const nlohmann::json feature_truth = json_of("truth/a/navcam_left.json");
+  for (const auto& f : feature_truth["features"]) {
+    if (f["uv"].is_null()) continue;
+    const Vec3d p(f["xyz"][0].get<double>(), f["xyz"][1].get<double>(), f["xyz"][2].get<double>());
+    const camera::Vec2d uv(f["uv"][0].get<double>(), f["uv"][1].get<double>());
+    // The truth is the projection through the lens; the file's model, written to 17 digits,
+    // reproduces it to rounding.
+    EXPECT_LT((*camera::project(site, p) - uv).norm(), 1e-8) << f["id"];
+    largest = std::max(largest, (*camera::project(plain, p) - uv).norm());
+    ++features;
+  }
+  EXPECT_GT(features, 20);
+  // The lens is in the truth: a few hundredths to tenths of a pixel across this Navcam image.
+  EXPECT_GT(largest, 0.01);
+  const DatasetTruth truth = read_truth(io::read_dataset(req.out));
+  EXPECT_EQ(truth.model_in_mount.at("navcam_left").decentering.p1, d.p1);
+  EXPECT_EQ(truth.model_in_mount.at("navcam_left").decentering.p2, d.p2);
   fs::remove_all(tmpl);
 }
 

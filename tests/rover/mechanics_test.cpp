@@ -171,6 +171,7 @@ TEST(ErrorProfile, SourcesAloneAndWithoutKeepRocky8sValues) {
       {"mount-shift", [](const ErrorProfile& p) { return p.mount_shift_mast_rad + p.mount_shift_body_rad; }},
       {"aim", [](const ErrorProfile& p) { return p.click_aim_px; }},
       {"settling", [](const ErrorProfile& p) { return p.settle_tilt_rad + p.settle_yaw_rad; }},
+      {"lens", [](const ErrorProfile& p) { return p.lens_decentering; }},
   };
   ASSERT_EQ(probe.size(), rocky8_sources().size());
   for (size_t i = 0; i < probe.size(); ++i) {
@@ -207,6 +208,38 @@ TEST(ErrorProfile, SourcesAloneAndWithoutKeepRocky8sValues) {
     }
   }
   EXPECT_TRUE(is_error_profile("rocky8:without=mount-shift"));
+}
+
+// Each lens's decentering: drawn once per camera name and seed from its own stream, the same in
+// every profile that keeps it, none in the others; over many lenses the draws have rocky8's σ.
+TEST(ErrorProfile, EachLensDrawsItsOwnDecentering) {
+  const ErrorProfile r8 = make_error_profile("rocky8", 4);
+  EXPECT_EQ(r8.lens_decentering, 2e-4);
+  const camera::Decentering a = lens_decentering(r8, 4, "navcam_left");
+  EXPECT_TRUE(a.active());
+  const camera::Decentering again = lens_decentering(make_error_profile("rocky8:only=lens", 4), 4, "navcam_left");
+  EXPECT_EQ(again.p1, a.p1);
+  EXPECT_EQ(again.p2, a.p2);
+  EXPECT_FALSE(lens_decentering(make_error_profile("rocky8:without=lens", 4), 4, "navcam_left").active());
+  EXPECT_FALSE(lens_decentering(make_error_profile("default", 4), 4, "navcam_left").active());
+  EXPECT_NE(lens_decentering(r8, 4, "navcam_right").p1, a.p1);
+  EXPECT_NE(lens_decentering(r8, 5, "navcam_left").p1, a.p1);
+  // 2000 lenses (names × seeds): the sample σ of 4000 normal draws is within 5 % of 2e-4 at
+  // about 4.5 of its standard errors (σ/√(2n) = 1.1 %), the mean within 4.5 standard errors.
+  double sum = 0, sum2 = 0;
+  int n = 0;
+  for (uint64_t seed = 0; seed < 500; ++seed)
+    for (const char* cam : {"pancam_left", "pancam_right", "navcam_left", "hazcam_right"}) {
+      const camera::Decentering d = lens_decentering(r8, seed, cam);
+      for (const double x : {d.p1, d.p2}) {
+        sum += x;
+        sum2 += x * x;
+        ++n;
+      }
+    }
+  const double mean = sum / n, sigma = std::sqrt(sum2 / n - mean * mean);
+  EXPECT_NEAR(sigma, 2e-4, 0.05 * 2e-4);
+  EXPECT_LT(std::abs(mean), 4.5 * 2e-4 / std::sqrt(n));
 }
 
 }  // namespace
