@@ -572,8 +572,35 @@ std::optional<std::vector<BoardFitResult>> fit_models_with_boards(const std::vec
     }
     const ceres::Solver::Options so = detail::solver_options(cameras.front().options.max_iterations, ceres::DENSE_SCHUR, 1e-14);
     ceres::Solver::Summary summary;
+    const std::vector<double> before = blocks_store;
     ceres::Solve(so, &problem, &summary);
     iterations += static_cast<int>(summary.iterations.size());
+    // A second start for the first pass: every CAHVOR camera's distortion reset (O = A, R = 0).
+    // A fixed-point fit on survey-placed boards can bend O and R to absorb the boards' pose
+    // errors, and the joint solve can then stay in that basin (measured on a seed-2 camera-cal:
+    // a Pancam at 0.10 px residuals and 1.1 px against truth from the bent start, 0.016 px and
+    // 0.04 px from the reset one). The start with the lower cost of the same problem is kept; the
+    // reset one only when it is lower by more than rounding, so that a fit that finds the same
+    // minimum either way keeps its bytes.
+    if (pass == 0 && std::any_of(s.begin(), s.end(), [](const State& sc) { return sc.kind == ModelKind::cahvor; })) {
+      // In place: the problem holds the blocks' addresses.
+      const std::vector<double> first = blocks_store;
+      std::copy(before.begin(), before.end(), blocks_store.begin());
+      for (size_t c = 0; c < nc; ++c) {
+        if (s[c].kind != ModelKind::cahvor) continue;
+        double* x = camera_x(c);
+        std::copy(x + 3 * kA, x + 3 * kA + 3, x + 3 * kO);
+        std::fill(x + 3 * kR, x + 3 * kR + 3, 0.0);
+      }
+      ceres::Solver::Summary reset;
+      ceres::Solve(so, &problem, &reset);
+      iterations += static_cast<int>(reset.iterations.size());
+      if (reset.IsSolutionUsable() && reset.final_cost < summary.final_cost * (1 - 1e-6)) {
+        summary = reset;
+      } else {
+        std::copy(first.begin(), first.end(), blocks_store.begin());
+      }
+    }
     converged = summary.termination_type == ceres::CONVERGENCE;
     for (size_t c = 0; c < nc; ++c) std::copy(camera_x(c), camera_x(c) + kStateSize, s[c].x.begin());
     bool finite = true;

@@ -258,6 +258,25 @@ TEST_F(CalibrateCli, TheMastSessionPlacesTheHazcamsInItsFrame) {
   EXPECT_FALSE(fs::exists(four / "body"));
 }
 
+// A fixed-point start on survey-placed boards can bend a CAHVOR camera's O and R to absorb the
+// boards' pose errors, and the joint board solve then stayed in that basin: on the built-in
+// camera-cal plan at seed 2 the left Pancam converged to 0.110 / 0.083 px residuals and 1.12 px
+// against truth (frame-aligned), against a detector noise of 0.016 px. The joint solve now also
+// starts once with the distortion reset and keeps the lower cost (calib/cahvor_fit.cpp). The plan
+// is that plan's ten Pancam items, left camera only, under its name: the same images and shots.
+TEST_F(CalibrateCli, ThePancamFitDoesNotStayInABentStartsBasin) {
+  const path ds = dir_ / "pancam", cal = dir_ / "CAL";
+  must({"dataset", "--plan", (kPlans / "pancam-cal-seed2.json").string(), "--seed", "2", "--out", ds.string()});
+  must({"calibrate", "cameras", ds.string(), "--out", cal.string(), "--no-budget", "--no-opencv"});
+  const json c = read_json(cal / "cameras_report.json")["cameras"]["pancam_left"];
+  std::printf("pancam_left: residual rms %.4f / %.4f px, %.3f px against truth frame-aligned\n", c["residual_rms_px"][0].get<double>(),
+              c["residual_rms_px"][1].get<double>(), c["truth"]["projection_rms_px_aligned"].get<double>());
+  // The residuals are the detector's (0.016 px measured, 0.023 px against the true dots); the
+  // model is then a few hundredths of a pixel from the truth over 1-20 m (measured 0.038 px).
+  for (int axis = 0; axis < 2; ++axis) EXPECT_LT(c["residual_rms_px"][axis].get<double>(), 0.03) << axis;
+  EXPECT_LT(c["truth"]["projection_rms_px_aligned"].get<double>(), 0.1);
+}
+
 TEST_F(CalibrateCli, BadDatasetsAreRefused) {
   const path ds = dir_ / "tiny";
   // Two Navcam items: a calibration needs more boards than that (coplanar, too few detections).
