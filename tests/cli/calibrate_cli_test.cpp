@@ -143,7 +143,7 @@ TEST_F(CalibrateCli, DefaultNoiseGivesTableVInForm) {
   }
   for (const char* cam : {"navcam_left", "navcam_right"}) {
     // Issue 5: the mast stage's frame-aligned projection rms over the whole joint range below
-    // 0.3 px (measured 0.081 / 0.084 px; with the readings held as exact, 0.74 px).
+    // 0.3 px (measured 0.086 / 0.086 px; with the readings held as exact, 1.34 px).
     EXPECT_LT(mast_["truth"]["projection_rms_px_aligned"][cam].get<double>(), 0.3) << cam;
     // Table V: six-parameter residuals about a pixel or less, four-parameter ones several times larger.
     const double r6 = std::hypot(mast_["residual_rms_px"][cam][0].get<double>(), mast_["residual_rms_px"][cam][1].get<double>());
@@ -157,8 +157,8 @@ TEST_F(CalibrateCli, DefaultNoiseGivesTableVInForm) {
   }
   EXPECT_TRUE(mast_["truth"].contains("rover_frame_error"));
   // The readings held as exact (--joints fixed, the paper's eq. 9-10): their 0.06 mrad errors pass
-  // into ψ (and the models), and the aligned error is nine times larger (measured 0.74 against
-  // 0.08 px).
+  // into ψ (and the models), and the aligned error is fifteen times larger (measured 1.34 against
+  // 0.086 px).
   const json mast_held = mast_again("CAL-held", {"--joints", "fixed"});
   EXPECT_FALSE(mast_held["joints"]["refined"].get<bool>());
   for (const char* cam : {"navcam_left", "navcam_right"}) {
@@ -169,14 +169,14 @@ TEST_F(CalibrateCli, DefaultNoiseGivesTableVInForm) {
               2 * mast_["truth"]["projection_rms_px_aligned"][cam].get<double>()) << cam;
   }
   // The models held as calibrated (--models fixed): the Navcams' calibration errors pass into ψ,
-  // and the aligned error is more than twice as large (measured 0.208 / 0.225 px against 0.081 /
-  // 0.084 px).
+  // and the aligned error is larger (measured 0.155 / 0.162 px against 0.086 / 0.086 px, a ratio
+  // of 0.55; 0.39 on the datasets before the measurement streams were keyed by the plan).
   const json mast_models_held = mast_again("CAL-models-fixed", {"--models", "fixed"});
   for (const char* cam : {"navcam_left", "navcam_right"}) {
     const double refined = mast_["truth"]["projection_rms_px_aligned"][cam].get<double>();
     const double fixed = mast_models_held["truth"]["projection_rms_px_aligned"][cam].get<double>();
     std::printf("%s: aligned mast error %.3f px with the models refined, %.3f px held\n", cam, refined, fixed);
-    EXPECT_LT(refined, 0.6 * fixed) << cam;
+    EXPECT_LT(refined, 0.7 * fixed) << cam;
   }
 
   // Same inputs, same bytes out, whatever the thread count (the timing files aside): the whole
