@@ -52,6 +52,23 @@ inline bool undecenter_normalised(const Decentering& d, double tx, double ty, do
   return false;
 }
 
+// The same inverse in two fixed steps, for the ray table's inner loop: one fixed-point step
+// x = t − d(t), then one Newton step. The first leaves an error of about |∂d/∂x|·|d|, the second
+// squares it: for |P| ≤ 1e-3 and |x| ≤ 3 (a fish-eye's corner) under 1e-11 in normalised
+// coordinates, 1e-8 px at these focal lengths; the ray table's measure_error includes it.
+[[gnu::always_inline]] inline void undecenter_normalised_fast(const Decentering& d, double tx, double ty, double& u, double& v) {
+  const double t2 = tx * tx + ty * ty;
+  u = tx - (2 * d.p1 * tx * ty + d.p2 * (t2 + 2 * tx * tx));
+  v = ty - (d.p1 * (t2 + 2 * ty * ty) + 2 * d.p2 * tx * ty);
+  const double r2 = u * u + v * v;
+  const double fx = u + 2 * d.p1 * u * v + d.p2 * (r2 + 2 * u * u) - tx;
+  const double fy = v + d.p1 * (r2 + 2 * v * v) + 2 * d.p2 * u * v - ty;
+  const double a = 1 + 2 * d.p1 * v + 6 * d.p2 * u, b = 2 * d.p1 * u + 2 * d.p2 * v, c = 1 + 6 * d.p1 * v + 2 * d.p2 * u;
+  const double inv = 1 / (a * c - b * b);
+  u -= (c * fx - b * fy) * inv;
+  v -= (a * fy - b * fx) * inv;
+}
+
 }  // namespace detail
 
 struct CameraModel {

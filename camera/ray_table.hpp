@@ -94,7 +94,7 @@ inline bool RayTable::lookup_impl(double x, double y, Ray& out) const {
   // A true lens's decentering (rocky8) first: the table is the JPL model's.
   if (lens_) [[unlikely]] {
     double u, v;
-    if (!detail::undecenter_normalised(model_.decentering, (x - hc_) * inv_hs_, (y - vc_) * inv_vs_, u, v)) return false;
+    detail::undecenter_normalised_fast(model_.decentering, (x - hc_) * inv_hs_, (y - vc_) * inv_vs_, u, v);
     const double xm = hc_ + hs_ * u, ym = vc_ + vs_ * v;
     return model_lookup<kUnit>(x, y, xm, ym, out);
   }
