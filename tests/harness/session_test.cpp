@@ -142,6 +142,26 @@ TEST(Session, MountShiftTurnsEachCameraAboutItsCentre) {
   }
 }
 
+// A one-item plan written to a temporary folder and its dataset generated there (seed 3, the
+// given profile); the folder goes with the object.
+struct OneItemDataset {
+  OneItemDataset(const std::string& plan_json, const std::string& profile) {
+    std::string tmpl = (std::filesystem::temp_directory_path() / "mastsim_session_XXXXXX").string();
+    if (!::mkdtemp(tmpl.data())) throw std::runtime_error("mkdtemp failed");
+    dir = tmpl;
+    std::ofstream(dir / "plan.json") << plan_json;
+    DatasetRequest req;
+    req.plan = (dir / "plan.json").string();
+    req.out = out = dir / "D";
+    req.seed = 3;
+    req.profile = profile;
+    generate_dataset(req);
+  }
+  ~OneItemDataset() { std::filesystem::remove_all(dir); }
+  nlohmann::json json_of(const std::string& rel) const { return nlohmann::json::parse(std::ifstream(out / rel)); }
+  std::filesystem::path dir, out;
+};
+
 // After the camera calibration the rover has settled: a turn about its origin, the same in every
 // later session (one draw per seed), of a few tenths of a milliradian in roll and pitch and less in
 // yaw (each component under 5 σ). The camera calibration's session and the approach (which
@@ -171,18 +191,9 @@ TEST(Session, TheRoverSettlesAfterTheCameraCalibration) {
   EXPECT_EQ(pose("later", rover::make_error_profile("default", 3)).rotation, scene.rover.site_from_rover.rotation);
   EXPECT_EQ(pose("later", rover::make_error_profile("rocky8:without=settling", 3)).rotation, scene.rover.site_from_rover.rotation);
 
-  namespace fs = std::filesystem;
-  std::string tmpl = (fs::temp_directory_path() / "mastsim_settling_XXXXXX").string();
-  ASSERT_NE(::mkdtemp(tmpl.data()), nullptr);
-  const fs::path plan = fs::path(tmpl) / "plan.json";
-  std::ofstream(plan) << R"({"mastsim_plan": 1, "name": "settled", "spp": 1, "items": [{"id": "a", "cameras": ["hazcam_left"]}]})";
-  DatasetRequest req;
-  req.plan = plan.string();
-  req.out = fs::path(tmpl) / "D";
-  req.seed = 3;
-  req.profile = "rocky8:only=settling";
-  generate_dataset(req);
-  const auto json_of = [&](const std::string& rel) { return nlohmann::json::parse(std::ifstream(req.out / rel)); };
+  const OneItemDataset ds(R"({"mastsim_plan": 1, "name": "settled", "spp": 1, "items": [{"id": "a", "cameras": ["hazcam_left"]}]})",
+                          "rocky8:only=settling");
+  const auto json_of = [&](const std::string& rel) { return ds.json_of(rel); };
   const nlohmann::json e = json_of("truth/errors.json")["settling"];
   EXPECT_TRUE(e["applied"].get<bool>());
   for (int i = 0; i < 3; ++i) EXPECT_NEAR(e["rotation_vector_rad"][i].get<double>(), w[i], 1e-15) << i;
@@ -190,7 +201,6 @@ TEST(Session, TheRoverSettlesAfterTheCameraCalibration) {
   for (int i = 0; i < 3; ++i) {
     for (int j = 0; j < 3; ++j) EXPECT_NEAR(item["rotation"][i][j].get<double>(), settled.rotation(i, j), 1e-15) << i << j;
   }
-  fs::remove_all(tmpl);
 }
 
 // rocky8's lenses: every camera's true model carries its decentering in every session (the glass
@@ -211,23 +221,14 @@ TEST(Session, EveryLensKeepsItsDecenteringAndTheTruthSaysSo) {
   for (const rover::RigCamera& c : session_scene(scene, "later", rover::make_error_profile("default", 3), 3).rover.rig.cameras)
     EXPECT_FALSE(c.model.decentering.active()) << c.name;
 
-  namespace fs = std::filesystem;
-  std::string tmpl = (fs::temp_directory_path() / "mastsim_lens_XXXXXX").string();
-  ASSERT_NE(::mkdtemp(tmpl.data()), nullptr);
-  const fs::path plan = fs::path(tmpl) / "plan.json";
-  std::ofstream(plan) << R"({"mastsim_plan": 1, "name": "lens", "spp": 1, "items": [{"id": "a", "cameras": ["navcam_left"], "tilt_rad": -0.35}]})";
-  DatasetRequest req;
-  req.plan = plan.string();
-  req.out = fs::path(tmpl) / "D";
-  req.seed = 3;
-  req.profile = "rocky8:only=lens";
-  generate_dataset(req);
-  const auto json_of = [&](const std::string& rel) { return nlohmann::json::parse(std::ifstream(req.out / rel)); };
+  const OneItemDataset ds(R"({"mastsim_plan": 1, "name": "lens", "spp": 1, "items": [{"id": "a", "cameras": ["navcam_left"], "tilt_rad": -0.35}]})",
+                          "rocky8:only=lens");
+  const auto json_of = [&](const std::string& rel) { return ds.json_of(rel); };
   const camera::Decentering d = rover::lens_decentering(r8, 3, "navcam_left");
   const nlohmann::json lens = json_of("truth/errors.json")["lens"]["cameras"]["navcam_left"];
   EXPECT_EQ(lens["p1"].get<double>(), d.p1);
   EXPECT_EQ(lens["p2"].get<double>(), d.p2);
-  camera::CameraModel site = camera::read_model_file(req.out / "truth" / "a" / "navcam_left.cahvor");
+  camera::CameraModel site = camera::read_model_file(ds.out / "truth" / "a" / "navcam_left.cahvor");
   EXPECT_FALSE(site.decentering.active());
   const camera::CameraModel plain = site;
   site.decentering = d;
@@ -247,10 +248,9 @@ TEST(Session, EveryLensKeepsItsDecenteringAndTheTruthSaysSo) {
   EXPECT_GT(features, 20);
   // The lens is in the truth: a few hundredths to tenths of a pixel across this Navcam image.
   EXPECT_GT(largest, 0.01);
-  const DatasetTruth truth = read_truth(io::read_dataset(req.out));
+  const DatasetTruth truth = read_truth(io::read_dataset(ds.out));
   EXPECT_EQ(truth.model_in_mount.at("navcam_left").decentering.p1, d.p1);
   EXPECT_EQ(truth.model_in_mount.at("navcam_left").decentering.p2, d.p2);
-  fs::remove_all(tmpl);
 }
 
 }  // namespace
