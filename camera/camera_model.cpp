@@ -34,10 +34,10 @@ std::string kind_name(ModelKind kind) {
 
 Vec2d decenter(const CameraModel& m, const Vec2d& q) {
   if (!m.decentering.active()) return q;
-  const Decentering& d = m.decentering;
   const InternalParams in = internal_params(m.a(), m.h(), m.v());
-  const double x = (q.x() - in.hc) / in.hs, y = (q.y() - in.vc) / in.vs, r2 = x * x + y * y;
-  return {q.x() + in.hs * (2 * d.p1 * x * y + d.p2 * (r2 + 2 * x * x)), q.y() + in.vs * (d.p1 * (r2 + 2 * y * y) + 2 * d.p2 * x * y)};
+  double dx, dy;
+  m.decentering.offset((q.x() - in.hc) / in.hs, (q.y() - in.vc) / in.vs, dx, dy);
+  return {q.x() + in.hs * dx, q.y() + in.vs * dy};
 }
 
 std::optional<Vec2d> undecenter(const CameraModel& m, const Vec2d& q) {

@@ -26,9 +26,33 @@ using ModelParams = std::variant<Cahv<double>, Cahvor<double>, Cahvore<double>>;
 struct Decentering {
   double p1 = 0, p2 = 0;
   bool active() const { return p1 != 0 || p2 != 0; }
+  // The formula above's offset d(x, y) = (x' − x, y' − y), the one place it is written.
+  [[gnu::always_inline]] void offset(double x, double y, double& dx, double& dy) const {
+    const double r2 = x * x + y * y;
+    dx = 2 * p1 * x * y + p2 * (r2 + 2 * x * x);
+    dy = p1 * (r2 + 2 * y * y) + 2 * p2 * x * y;
+  }
 };
 
 namespace detail {
+
+// One Newton step on x + d(x) = t at (u, v): the step taken (su, sv), and false where the
+// Jacobian 1 + ∂d/∂x is not positive definite (far outside any image).
+[[gnu::always_inline]] inline bool undecenter_newton_step(const Decentering& d, double tx, double ty, double& u, double& v,
+                                                          double& su, double& sv) {
+  double dx, dy;
+  d.offset(u, v, dx, dy);
+  const double fx = u + dx - tx, fy = v + dy - ty;
+  const double a = 1 + 2 * d.p1 * v + 6 * d.p2 * u, b = 2 * d.p1 * u + 2 * d.p2 * v, c = 1 + 6 * d.p1 * v + 2 * d.p2 * u;
+  const double det = a * c - b * b;
+  if (!(det > 0)) return false;
+  const double inv = 1 / det;
+  su = (c * fx - b * fy) * inv;
+  sv = (a * fy - b * fx) * inv;
+  u -= su;
+  v -= sv;
+  return true;
+}
 
 // Solves x + d(x) = t for the normalised coordinates x by Newton's method from x = t (the offset
 // is a small fraction of x in any image). False where it does not converge, far outside any
@@ -37,15 +61,8 @@ inline bool undecenter_normalised(const Decentering& d, double tx, double ty, do
   u = tx;
   v = ty;
   for (int it = 0; it < 20; ++it) {
-    const double r2 = u * u + v * v;
-    const double fx = u + 2 * d.p1 * u * v + d.p2 * (r2 + 2 * u * u) - tx;
-    const double fy = v + d.p1 * (r2 + 2 * v * v) + 2 * d.p2 * u * v - ty;
-    const double a = 1 + 2 * d.p1 * v + 6 * d.p2 * u, b = 2 * d.p1 * u + 2 * d.p2 * v, c = 1 + 6 * d.p1 * v + 2 * d.p2 * u;
-    const double det = a * c - b * b;
-    if (!(det > 0)) return false;
-    const double su = (c * fx - b * fy) / det, sv = (a * fy - b * fx) / det;
-    u -= su;
-    v -= sv;
+    double su, sv;
+    if (!undecenter_newton_step(d, tx, ty, u, v, su, sv)) return false;
     // A few ulps: the quadratic convergence reaches rounding in three or four steps.
     if (std::abs(su) + std::abs(sv) <= 4e-16 * (1 + std::abs(u) + std::abs(v))) return true;
   }
@@ -55,18 +72,14 @@ inline bool undecenter_normalised(const Decentering& d, double tx, double ty, do
 // The same inverse in two fixed steps, for the ray table's inner loop: one fixed-point step
 // x = t − d(t), then one Newton step. The first leaves an error of about |∂d/∂x|·|d|, the second
 // squares it: for |P| ≤ 1e-3 and |x| ≤ 3 (a fish-eye's corner) under 1e-11 in normalised
-// coordinates, 1e-8 px at these focal lengths; the ray table's measure_error includes it.
+// coordinates, 1e-8 px at these focal lengths; the ray table's measure_error includes it. The
+// Jacobian is near 1 wherever the fixed-point step lands, so the step's check is not needed.
 [[gnu::always_inline]] inline void undecenter_normalised_fast(const Decentering& d, double tx, double ty, double& u, double& v) {
-  const double t2 = tx * tx + ty * ty;
-  u = tx - (2 * d.p1 * tx * ty + d.p2 * (t2 + 2 * tx * tx));
-  v = ty - (d.p1 * (t2 + 2 * ty * ty) + 2 * d.p2 * tx * ty);
-  const double r2 = u * u + v * v;
-  const double fx = u + 2 * d.p1 * u * v + d.p2 * (r2 + 2 * u * u) - tx;
-  const double fy = v + d.p1 * (r2 + 2 * v * v) + 2 * d.p2 * u * v - ty;
-  const double a = 1 + 2 * d.p1 * v + 6 * d.p2 * u, b = 2 * d.p1 * u + 2 * d.p2 * v, c = 1 + 6 * d.p1 * v + 2 * d.p2 * u;
-  const double inv = 1 / (a * c - b * b);
-  u -= (c * fx - b * fy) * inv;
-  v -= (a * fy - b * fx) * inv;
+  double dx, dy, su, sv;
+  d.offset(tx, ty, dx, dy);
+  u = tx - dx;
+  v = ty - dy;
+  undecenter_newton_step(d, tx, ty, u, v, su, sv);
 }
 
 }  // namespace detail
