@@ -333,10 +333,12 @@ int write_item(const fs::path& dir, const scenes::Scene& scene, const scenes::Pl
   json handoff_targets;
   if (plan.handoff) {
     for (auto& [cam, v] : views) v.frame = &frames.at(cam);
-    HandoffTargets t = choose_handoff_targets(world, s, *plan.handoff, item, index, draws, clicks, views);
+    HandoffTargets t = choose_handoff_targets(world, s, *plan.handoff, item, index, draws, clicks, views, profile.click_aim_px);
     handoff_targets = std::move(t.targets);
     put(dir, "truth/" + item.id + "/targets.json", dump({{"pixel_convention", kPixelConvention}, {"frame", "rover"}, {"rows", t.truth}}),
         files);
+    put(dir, "truth/" + item.id + "/person_clicks.json",
+        dump({{"pixel_convention", kPixelConvention}, {"click_aim_sigma_px", profile.click_aim_px}, {"rows", t.person_clicks}}), files);
   }
   // The joints as the encoders read them, and what the total station sees.
   const CounterRng enc(stream_key(draws, index, "encoders"));
@@ -442,6 +444,7 @@ void finish(const fs::path& dir, const json& ident) {
   const bool handoff = ident.contains("handoff");
   std::string targets = "target,kind,left_u,left_v,right_u,right_v\n";
   std::string truth_targets = "target,camera,u,v,x,y,z,range_m,texture,edge_px,view_change_deg,visible\n";
+  std::string person_clicks = "target,camera,u,v\n";
   json items = json::array();
   std::vector<std::string> missing;
   const std::string dataset_hash = hash_hex(hash_bytes(dump(ident)));
@@ -484,6 +487,10 @@ void finish(const fs::path& dir, const json& ident) {
                          csv_number(r["range_m"]) + "," + csv_number(r["texture"]) + "," + csv_number(r["edge_px"]) + "," +
                          csv_number(r["view_change_deg"]) + "," + (r["visible"].get<bool>() ? "1" : "0") + "\n";
       }
+      const json pc = json::parse(read_file(dir / "truth" / id / "person_clicks.json"));
+      for (const auto& r : pc["rows"])
+        person_clicks += r["target"].get<std::string>() + "," + r["camera"].get<std::string>() + "," + csv_number(r["uv"][0]) + "," +
+                         csv_number(r["uv"][1]) + "\n";
     }
     items.push_back({{"id", id}, {"index", rec["index"]}, {"record", "items/" + id + ".json"},
                      {"record_hash", hash_hex(hash_bytes(read_file(dir / "items" / (id + ".json"))))},
@@ -502,6 +509,7 @@ void finish(const fs::path& dir, const json& ident) {
   if (handoff) {
     put(dir, "targets.csv", targets, files);
     put(dir, "truth/targets.csv", truth_targets, files);
+    put(dir, "truth/person_clicks.csv", person_clicks, files);
   }
   for (const char* f : {"dataset.json", "rig.json", "truth/rig.json"}) files[f] = hash_hex(hash_bytes(read_file(dir / f)));
   for (const auto& e : fs::directory_iterator(dir / "truth" / "models")) {

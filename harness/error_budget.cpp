@@ -40,10 +40,10 @@ const std::vector<Figure>& figures() {
       {"table5_four_rms_px", "Table V, four parameters: largest residual rms", 22.3, nan, nan},
       {"table6_first_clicked_rms_px", "Table VI, first pointing (clicked): largest rms", 1.3, 0.85, 1.75},
       {"table6_first_exact_rms_px", "Table VI, first pointing (exact landing): largest rms", 1.3, nan, nan},
-      {"handoff_pn_max_px", "Pancam to Navcam handoff, geometric: max", 2.5, 1.6, 3.4},
-      {"handoff_pn_bias_px", "Pancam to Navcam handoff, geometric: |bias|", 1.5, 0.75, 2.25},
-      {"handoff_nh_max_px", "Navcam to Hazcam handoff, geometric: max", 4.0, 2.6, 5.4},
-      {"handoff_nh_bias_px", "Navcam to Hazcam handoff, geometric: |bias|", 2.0, 1.0, 3.0},
+      {"handoff_pn_max_px", "Pancam to Navcam handoff, geometric, against the person's clicks: max", 2.5, 1.6, 3.4},
+      {"handoff_pn_bias_px", "Pancam to Navcam handoff, geometric, against the person's clicks: |bias|", 1.5, 0.75, 2.25},
+      {"handoff_nh_max_px", "Navcam to Hazcam handoff, geometric, against the person's clicks: max", 4.0, 2.6, 5.4},
+      {"handoff_nh_bias_px", "Navcam to Hazcam handoff, geometric, against the person's clicks: |bias|", 2.0, 1.0, 3.0},
   };
   return f;
 }
@@ -65,11 +65,19 @@ double max_pointing(const json& report, const char* which) {
   return m;
 }
 
-// The geometric handoff's max and |bias| over the next pair's cameras.
-std::pair<double, double> handoff_figures(const json& report) {
+// The geometric handoff's max and |bias| over the next pair's cameras, measured as the paper
+// measured them: against a person's click on the tapes in the next camera.
+std::pair<double, double> handoff_figures(const fs::path& file) {
+  const json report = io::read_json_file(file);
   double mx = 0, bias = 0;
-  for (const auto& [cam, s] : report.at("methods").at("geometric").items()) {
-    if (!s.is_object() || !s.contains("max_px") || !s.at("max_px").is_number()) continue;
+  for (const auto& [cam, c] : report.at("methods").at("geometric").items()) {
+    if (!c.is_object()) continue;
+    if (!c.contains("against_person_clicks"))
+      throw InputError(file.string(), 0, "against_person_clicks",
+                       "the handoff experiment has no person's clicks in the next cameras (made by an older mastsim): remove its "
+                       "folder and run the budget again");
+    const json& s = c.at("against_person_clicks");
+    if (!s.at("max_px").is_number()) continue;
     mx = std::max(mx, s.at("max_px").get<double>());
     bias = std::max(bias, std::hypot(s.at("bias_px")[0].get<double>(), s.at("bias_px")[1].get<double>()));
   }
@@ -156,8 +164,8 @@ json run_profile(const ErrorBudgetRequest& req, const std::string& profile, cons
     h.out = out;
     run_handoff_experiment(h);
   }
-  const auto pn = handoff_figures(io::read_json_file(dir / "handoff-pn" / "report.json"));
-  const auto nh = handoff_figures(io::read_json_file(dir / "handoff-nh" / "report.json"));
+  const auto pn = handoff_figures(dir / "handoff-pn" / "report.json");
+  const auto nh = handoff_figures(dir / "handoff-nh" / "report.json");
   const json pointing = io::read_json_file(dir / "pointing" / "report.json");
   return json{{"profile", profile},
               {"table5_six_rms_px", max_rms(io::read_json_file(cal / "mast_report.json"))},

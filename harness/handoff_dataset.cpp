@@ -178,7 +178,7 @@ json point_json(const Vec2d& p) { return json::array({p.x(), p.y()}); }
 HandoffTargets choose_handoff_targets(const render::World& world, const scenes::Scene& s,
                                       const scenes::HandoffSpec& spec, const scenes::PlanItem& item,
                                       size_t index, uint64_t seed, Clicks clicks,
-                                      const std::map<std::string, HandoffView>& views) {
+                                      const std::map<std::string, HandoffView>& views, double aim_px) {
   namespace d = handoff_dataset_detail;
   const HandoffView& L = views.at(spec.from + "_left");
   const HandoffView& R = views.at(spec.from + "_right");
@@ -224,6 +224,16 @@ HandoffTargets choose_handoff_targets(const render::World& world, const scenes::
   }
   const auto tl = render::feature_truth(world, L.model, tapes);
   const auto tr = render::feature_truth(world, R.model, tapes);
+  // A person clicks a tape's centre in each camera: the aim's error, then the integer pixel. The
+  // draws of tape k in camera j (0, 1: the current left and right; 2, 3: the next) are normals
+  // 2·(4k + j) and 2·(4k + j) + 1 of the item's stream.
+  const CounterRng aim_rng(stream_key(seed, index, "handoff/aim"));
+  const auto person_click = [&](const Vec2d& uv, size_t k, int j) {
+    const uint64_t n = 2 * (4 * k + static_cast<uint64_t>(j));
+    return Vec2d((uv + aim_px * Vec2d(aim_rng.normal(n), aim_rng.normal(n + 1))).array().round());
+  };
+  std::vector<std::vector<render::FeatureTruth>> tn;
+  for (const std::string& c : next) tn.push_back(render::feature_truth(world, views.at(c).model, tapes));
   for (size_t k = 0; k < tapes.size(); ++k) {
     const double margin = 30;
     if (!tl[k].visible || !tr[k].visible || !d::inside(tl[k].uv, W, H, margin) || !d::inside(tr[k].uv, W, H, margin)) continue;
@@ -233,8 +243,9 @@ HandoffTargets choose_handoff_targets(const render::World& world, const scenes::
     Vec2d left = tl[k].uv, right = tr[k].uv;
     Vec3d p = tapes[k].xyz;
     if (clicks == Clicks::integer) {
-      left = left.array().round();
-      right = right.array().round();
+      left = person_click(left, k, 0);
+      right = person_click(right, k, 1);
+      if (!d::inside(left, W, H, 0) || !d::inside(right, W, H, 0)) continue;
       const auto seen = d::seen_at_pixel(L.model, *L.frame, static_cast<int>(left.x()), static_cast<int>(left.y()));
       if (!seen) continue;
       p = seen->xyz;
@@ -255,6 +266,13 @@ HandoffTargets choose_handoff_targets(const render::World& world, const scenes::
       p = seen->xyz;
     }
     add(item.id + "/" + tapes[k].id, "tape", left, right, p);
+    // The paper's reference: the person's click on the tape in each next camera that sees it.
+    for (size_t j = 0; j < next.size(); ++j) {
+      const HandoffView& v = views.at(next[j]);
+      if (!tn[j][k].visible || !d::inside(tn[j][k].uv, v.frame->width, v.frame->height, 0)) continue;
+      const Vec2d c = clicks == Clicks::exact ? tn[j][k].uv : person_click(tn[j][k].uv, k, static_cast<int>(2 + j));
+      out.person_clicks.push_back({{"target", item.id + "/" + tapes[k].id}, {"camera", next[j]}, {"uv", d::point_json(c)}});
+    }
   }
 
   // Points on rocks and on the terrain, sampled in the current-left image.

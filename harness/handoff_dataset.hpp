@@ -35,6 +35,9 @@ render::RenderOptions depth_probe_options();
 struct HandoffTargets {
   nlohmann::json targets = nlohmann::json::array();  // public: target, kind, left_u/v, right_u/v
   nlohmann::json truth = nlohmann::json::array();    // truth rows (docs/handoff.md)
+  // A person's integer clicks on each tape's centre in the next-pair cameras where it is seen:
+  // the reference the paper scored its handoffs against (rows: target, camera, uv).
+  nlohmann::json person_clicks = nlohmann::json::array();
 };
 
 struct HandoffView {
@@ -42,10 +45,12 @@ struct HandoffView {
   const render::Frame* frame = nullptr;
 };
 
-// `views` holds the item's four cameras. Deterministic in (seed, item index).
+// `views` holds the item's four cameras. Deterministic in (seed, item index). `aim_px`: the
+// person's aim σ per axis before the integer pixel (the error profile's click_aim_px), for integer
+// clicks on the tapes, in the current pair and in the next; 0 rounds the exact image of the tape.
 HandoffTargets choose_handoff_targets(const render::World& world, const scenes::Scene& item_scene,
                                       const scenes::HandoffSpec& spec, const scenes::PlanItem& item,
                                       size_t item_index, uint64_t seed, Clicks clicks,
-                                      const std::map<std::string, HandoffView>& views);
+                                      const std::map<std::string, HandoffView>& views, double aim_px = 0);
 
 }  // namespace mastsim::harness

@@ -753,6 +753,22 @@ std::string handoff_paper_text(const json& report, const std::string& from, cons
       out += line;
     }
   }
+  bool clicks_header = false;
+  for (const auto& m : report.value("methods_order", json::array())) {
+    const std::string name = m.get<std::string>();
+    for (auto it = report["methods"][name].begin(); it != report["methods"][name].end(); ++it) {
+      if (!it.value().is_object() || !it.value().contains("against_person_clicks")) continue;
+      const json& c = it.value()["against_person_clicks"];
+      if (!clicks_header) out += "the paper's way: against a person's click on the tapes in the next camera (n, median, max, |bias|), px:\n";
+      clicks_header = true;
+      char bias_text[32] = "     -";
+      if (c["bias_px"].is_array()) std::snprintf(bias_text, sizeof bias_text, "%6.3f", std::hypot(c["bias_px"][0].get<double>(), c["bias_px"][1].get<double>()));
+      char line[256];
+      std::snprintf(line, sizeof line, "  %-18s %-13s %4d %s %s %s\n", name.c_str(), it.key().c_str(), c.value("n", 0),
+                    f(c, "median_px").c_str(), f(c, "max_px").c_str(), bias_text);
+      out += line;
+    }
+  }
   if (report.contains("error_budget")) {
     out += "error budget, geometric (all targets: median / max, |bias|; tapes: median / p95), px:\n";
     for (auto v = report["error_budget"]["variants"].begin(); v != report["error_budget"]["variants"].end(); ++v)

@@ -182,6 +182,9 @@ struct Truth {
   std::map<std::pair<std::string, std::string>, size_t> row_by_key;  // (target, camera) -> rows
   std::set<std::string> cameras;
   std::map<std::string, std::vector<size_t>> rows_of_camera;  // in targets.csv order
+  // truth/person_clicks.csv, when the dataset has it: (target, camera) -> the person's click.
+  bool has_person_clicks = false;
+  std::map<std::pair<std::string, std::string>, Vec2> person_clicks;
 };
 
 bool camera_name_ok(const std::string& s) {
@@ -252,6 +255,24 @@ Truth read_dataset(const fs::path& dataset) {
   for (const Target& g : t.targets)
     if (!covered[g.index]) throw InputError(tc.file, g.line, "target", "'" + g.id + "' has no row in " + truth.file);
   for (size_t i = 0; i < t.rows.size(); ++i) t.rows_of_camera[t.rows[i].camera].push_back(i);
+
+  // The person's clicks in the next cameras (optional): the paper's reference.
+  if (fs::exists(dataset / "truth" / "person_clicks.csv")) {
+    t.has_person_clicks = true;
+    const Csv pc = read_csv(dataset / "truth" / "person_clicks.csv", {"target", "camera", "u", "v"});
+    std::map<std::pair<std::string, std::string>, int> click_line;
+    for (const CsvRow& r : pc.rows) {
+      const std::string target = csv_word(pc, r, 0), camera = csv_word(pc, r, 1);
+      if (!t.target_by_id.count(target)) pc.fail(r.line, 0, "unknown target '" + target + "' (not in " + tc.file + ")");
+      const auto key = std::make_pair(target, camera);
+      if (!t.row_by_key.count(key)) pc.fail(r.line, 1, "no truth row for target '" + target + "' in camera '" + camera + "'");
+      if (const auto it = click_line.find(key); it != click_line.end())
+        pc.fail(r.line, 1, "duplicate click for target '" + target + "' in camera '" + camera + "' (also on line " +
+                               std::to_string(it->second) + ")");
+      click_line[key] = r.line;
+      t.person_clicks[key] = *csv_uv(pc, r, 2, true, "a click is a pixel");
+    }
+  }
   for (auto& [cam, idx] : t.rows_of_camera) {
     std::stable_sort(idx.begin(), idx.end(), [&](size_t a, size_t b) { return t.rows[a].target_index < t.rows[b].target_index; });
   }
@@ -745,6 +766,49 @@ plot::Image scatter_plot(const std::string& method, const std::string& cam, cons
 }
 
 // Everything score_handoff reads, read and checked before anything is written.
+// The paper's handoff error (its Figs. 6 and 8): the prediction minus the person's click in the
+// next camera, over the targets with a click whose prediction is ok. No failure threshold: the
+// paper's maximum is over every target (n_beyond_failure_px counts those beyond the threshold).
+json score_against_person_clicks(const Truth& t, const Method& m, const std::string& camera) {
+  std::vector<Vec2> e;
+  size_t n = 0;
+  for (const size_t ri : t.rows_of_camera.at(camera)) {
+    const TruthRow& tr = t.rows[ri];
+    const auto c = t.person_clicks.find({tr.target, tr.camera});
+    if (c == t.person_clicks.end()) continue;
+    ++n;
+    const auto it = m.rows.find({tr.target, tr.camera});
+    if (it == m.rows.end() || it->second.status != "ok") continue;
+    e.push_back(*it->second.uv - c->second);
+  }
+  size_t beyond = 0;
+  for (const Vec2& d : e) beyond += d.norm() > kHandoffFailurePx ? 1 : 0;
+  json j = {{"n", n}, {"n_scored", e.size()}, {"n_beyond_failure_px", beyond}};
+  if (e.empty()) {
+    for (const char* key : {"median_px", "p95_px", "max_px", "rms_px", "bias_px", "sigma_px"}) j[key] = nullptr;
+    return j;
+  }
+  const double k = static_cast<double>(e.size());
+  Vec2 bias(0, 0);
+  double sum2 = 0;
+  std::vector<double> norms;
+  for (const Vec2& d : e) {
+    bias += d / k;
+    sum2 += d.squaredNorm();
+    norms.push_back(d.norm());
+  }
+  Vec2 var(0, 0);
+  for (const Vec2& d : e) var += (d - bias).cwiseProduct(d - bias) / k;
+  std::sort(norms.begin(), norms.end());
+  j["median_px"] = num(quantile_sorted(norms, 0.5));
+  j["p95_px"] = num(quantile_sorted(norms, 0.95));
+  j["max_px"] = num(norms.back());
+  j["rms_px"] = num(std::sqrt(sum2 / k));
+  j["bias_px"] = {num(bias.x()), num(bias.y())};
+  j["sigma_px"] = {num(std::sqrt(var.x())), num(std::sqrt(var.y()))};
+  return j;
+}
+
 std::vector<Method> read_methods(const std::vector<fs::path>& predictions, const Truth& t) {
   std::vector<Method> methods;
   std::map<std::string, std::string> file_of;  // method -> file
@@ -844,7 +908,12 @@ nlohmann::json score_handoff(const std::filesystem::path& dataset, const std::ve
       {"percentiles", "linear interpolation between order statistics at p*(n-1)"},
       {"sigma", "population standard deviation (divide by n_scored) about the bias"},
       {"shares", "failure_rate and precision over the visible truth rows; flagged_share over the failures"},
-      {"not_visible", "truth rows with visible 0 are left out of every figure; counted in n_not_visible, ok_on_not_visible"}};
+      {"not_visible", "truth rows with visible 0 are left out of every figure; counted in n_not_visible, ok_on_not_visible"},
+      {"against_person_clicks",
+       "methods.<m>.<camera>.against_person_clicks (datasets with truth/person_clicks.csv): the paper's handoff error, "
+       "predicted minus a person's integer click on the target (the tapes) in the next camera; n: targets with a click, "
+       "n_scored: of these, the ok predictions (no failure threshold: the paper's maximum is over every target), "
+       "n_beyond_failure_px: of these, farther than failure_threshold_px from the click"}};
   report["truth"] = truth_j;
   json order = json::array(), files = json::object(), mj = json::object();
   std::map<std::string, std::map<std::string, d::CameraScore>> scores;
@@ -858,6 +927,7 @@ nlohmann::json score_handoff(const std::filesystem::path& dataset, const std::ve
       json clean = d::score_camera(t, m, cam, edges[cam], true).j;
       clean.erase("by");
       mj[m.name][cam]["clean"] = clean;
+      if (t.has_person_clicks) mj[m.name][cam]["against_person_clicks"] = d::score_against_person_clicks(t, m, cam);
       scores[m.name][cam] = std::move(cs);
     }
     if (cameras.empty()) mj[m.name] = json::object();

@@ -17,6 +17,10 @@
 //       view_change_deg (numbers, not negative; the angle at most 180); visible 1 or 0 (0: u, v
 //       may be empty). Every target of targets.csv has at least one row, and every row's
 //       target is in targets.csv. Camera names are letters, digits, '_', '-', '.'.
+//   D/truth/person_clicks.csv   target,camera,u,v   (optional)
+//       A person's integer click on a target (the bricks' tapes) in a next-pair camera: the
+//       reference the paper scored its handoffs against. Each row's (target, camera) has a truth
+//       row, at most once; u, v required numbers.
 //   <method>.csv          target,camera,u,v,status,score,time_us
 //       The method's name is the file stem. status: ok or one word naming a failure; ok rows
 //       need u, v; other rows may leave them empty; score, time_us: a number or empty.
@@ -55,6 +59,11 @@
 //                        [lo, hi), the last one [lo, hi]
 //   n_not_visible, ok_on_not_visible
 //   time_us              {n, median, p95} of the rows' time_us (nulls when none)
+//   against_person_clicks  (with truth/person_clicks.csv) the paper's error: predicted minus the
+//                        person's click, over the n targets with a click; n_scored: the ok ones
+//                        (no failure threshold: the paper's maximum is over every target);
+//                        n_beyond_failure_px: of these, beyond kHandoffFailurePx; median_px,
+//                        p95_px, max_px, rms_px, bias_px, sigma_px as above
 // Percentiles interpolate linearly between order statistics at position p·(n−1) (numpy's
 // default). Top level: software, benchmark, dataset, method_files, methods_order (as given),
 // cameras, n_targets, failure_threshold_px, pixel_convention, precision_thresholds_px,

@@ -8,9 +8,11 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <random>
 #include <sstream>
 #include <stdexcept>
+#include <vector>
 
 #include "core/error.hpp"
 #include "camera/move.hpp"
@@ -376,6 +378,11 @@ TEST_F(HandoffBench, GeometricWithTheTrueRigIsExact) {
     ASSERT_GT(c["n"].get<int>(), 10) << cam;
     EXPECT_EQ(c["failure_rate"].get<double>(), 0.0) << cam;
     EXPECT_LT(c["max_px"].get<double>(), 1e-6) << cam;
+    // Exact clicks: the person's click in the next camera is the tape's exact image too.
+    const auto& p = c["against_person_clicks"];
+    ASSERT_GT(p["n"].get<int>(), 3) << cam;
+    EXPECT_EQ(p["n_scored"], p["n"]) << cam;
+    EXPECT_LT(p["max_px"].get<double>(), 1e-6) << cam;
   }
 }
 
@@ -438,7 +445,80 @@ TEST_F(HandoffBench, RunsAndShardsAreByteIdentical) {
     harness::generate_dataset(r);
   }
   harness::merge_dataset(dir_ / "S");
-  for (const char* f : {"targets.csv", "truth/targets.csv"}) EXPECT_EQ(slurp(dir_ / "D" / f), slurp(dir_ / "S" / f)) << f;
+  for (const char* f : {"targets.csv", "truth/targets.csv", "truth/person_clicks.csv"})
+    EXPECT_EQ(slurp(dir_ / "D" / f), slurp(dir_ / "S" / f)) << f;
+}
+
+// A person clicks the bricks' tapes: in the current pair (targets.csv) and, as the paper's
+// reference, in the next (truth/person_clicks.csv). Without an aim each click is the exact image
+// of the tape's centre (the truth's feature) rounded, within 0.5 px per axis; with rocky8's aim
+// (σ = 1 px per axis) the rms about the exact image is √(1 + 1/12) = 1.04 px per axis. The
+// bound 0.68–1.4 px is about ±3.4 standard errors of an rms over 48 coordinates (1/√96 = 10 %
+// relative), and the aim-free rms (0.29 px) is far below it.
+TEST(HandoffDataset, APersonClicksTheTapesInEveryCamera) {
+  std::string tmpl = (fs::temp_directory_path() / "mastsim_person_clicks_XXXXXX").string();
+  ASSERT_NE(::mkdtemp(tmpl.data()), nullptr);
+  const fs::path dir = tmpl;
+  std::map<std::string, double> rms;
+  for (const std::string profile : {"default", "rocky8:only=aim"}) {
+    harness::DatasetRequest r;
+    r.plan = MASTSIM_SOURCE_DIR "/tests/data/plans/handoff-small.json";
+    r.out = dir / profile.substr(0, 6);
+    r.profile = profile;
+    harness::generate_dataset(r);
+    // The exact image of every tape in every camera, from the truth's features.
+    std::map<std::pair<std::string, std::string>, Vec2d> exact;
+    for (const auto& item : fs::directory_iterator(r.out / "truth")) {
+      if (!item.is_directory() || item.path().filename() == "models") continue;
+      for (const char* cam : {"pancam_left", "pancam_right", "navcam_left", "navcam_right"}) {
+        if (!fs::exists(item.path() / (std::string(cam) + ".json"))) continue;
+        const nlohmann::json truth = io::read_json_file(item.path() / (std::string(cam) + ".json"));
+        for (const auto& f : truth["features"])
+          if (f["kind"] == "tape" && f["uv"].is_array())
+            exact[{item.path().filename().string() + "/" + f["id"].get<std::string>(), cam}] = Vec2d(f["uv"][0], f["uv"][1]);
+      }
+    }
+    std::vector<double> d;  // click − exact, per coordinate
+    auto add = [&](const std::string& target, const std::string& cam, double u, double v) {
+      const auto it = exact.find({target, cam});
+      ASSERT_NE(it, exact.end()) << target << " " << cam;
+      EXPECT_EQ(u, std::round(u));
+      EXPECT_EQ(v, std::round(v));
+      d.push_back(u - it->second.x());
+      d.push_back(v - it->second.y());
+    };
+    std::istringstream targets(slurp(r.out / "targets.csv")), clicks(slurp(r.out / "truth" / "person_clicks.csv"));
+    std::string line;
+    std::getline(targets, line);
+    while (std::getline(targets, line)) {
+      std::vector<std::string> f;
+      std::istringstream ls(line);
+      for (std::string x; std::getline(ls, x, ',');) f.push_back(x);
+      if (f[1] != "tape") continue;
+      add(f[0], "pancam_left", std::stod(f[2]), std::stod(f[3]));
+      add(f[0], "pancam_right", std::stod(f[4]), std::stod(f[5]));
+    }
+    std::getline(clicks, line);
+    while (std::getline(clicks, line)) {
+      std::vector<std::string> f;
+      std::istringstream ls(line);
+      for (std::string x; std::getline(ls, x, ',');) f.push_back(x);
+      add(f[0], f[1], std::stod(f[2]), std::stod(f[3]));
+    }
+    ASSERT_GE(d.size(), 40u) << profile;
+    double s2 = 0, worst = 0;
+    for (const double x : d) {
+      s2 += x * x;
+      worst = std::max(worst, std::abs(x));
+    }
+    rms[profile] = std::sqrt(s2 / static_cast<double>(d.size()));
+    if (profile == "default") EXPECT_LE(worst, 0.5);
+  }
+  EXPECT_GT(rms["rocky8:only=aim"], 0.68);
+  EXPECT_LT(rms["rocky8:only=aim"], 1.4);
+  EXPECT_LT(rms["default"], 0.5);
+  std::error_code ec;
+  fs::remove_all(dir, ec);
 }
 
 // The handoff into a Navcam re-pointed between the exposures (plan field "repoint"). Noise-free,

@@ -255,6 +255,58 @@ TEST_F(HandoffScore, FiguresMatchAHandComputation) {
   EXPECT_EQ(r["methods"]["beta"]["hazcam_right"]["failure_rate"], 0.0);
 }
 
+// The paper's handoff error: predictions against a person's click in the next camera
+// (truth/person_clicks.csv), over the tapes that have one; no failure threshold.
+TEST_F(HandoffScore, AgainstAPersonsClicks) {
+  // Without the file the figure is absent.
+  EXPECT_FALSE(score_handoff(ds_, {write_alpha()}, dir_ / "out0")["methods"]["alpha"]["navcam_left"].contains("against_person_clicks"));
+  // Clicks on tapes 0..4 in both navcams, off the truth by whole and half pixels.
+  const std::vector<std::pair<double, double>> off = {{1, 0}, {-1, 1}, {0.5, -2}, {0, 0}, {2, 1}};
+  std::string clicks = "target,camera,u,v\n";
+  for (int i = 0; i < 5; ++i)
+    for (const std::string cam : {"navcam_left", "navcam_right"})
+      clicks += target_id(i) + "," + cam + "," + g17(true_u(i, cam) + off[i].first) + "," + g17(true_v(i) + off[i].second) + "\n";
+  spit(ds_ / "truth" / "person_clicks.csv", clicks);
+  const json r = score_handoff(ds_, {write_alpha()}, dir_ / "out");
+  // The test's own errors: alpha's left prediction is the truth + (0.1 (i + 1), 0); its right
+  // answers ok on tapes 0 and 1 only, with errors (3, 4) and (6, 0) from the truth.
+  const auto expect = [](const json& j, const std::vector<std::pair<double, double>>& e, size_t n) {
+    EXPECT_EQ(j["n"], n);
+    EXPECT_EQ(j["n_scored"], e.size());
+    std::vector<double> norms;
+    double bx = 0, by = 0, s2 = 0;
+    for (const auto& [x, y] : e) {
+      norms.push_back(std::hypot(x, y));
+      bx += x / static_cast<double>(e.size());
+      by += y / static_cast<double>(e.size());
+      s2 += x * x + y * y;
+    }
+    double vx = 0, vy = 0;
+    for (const auto& [x, y] : e) {
+      vx += (x - bx) * (x - bx) / static_cast<double>(e.size());
+      vy += (y - by) * (y - by) / static_cast<double>(e.size());
+    }
+    EXPECT_EQ(j["n_beyond_failure_px"], static_cast<size_t>(std::count_if(norms.begin(), norms.end(), [](double x) { return x > 5; })));
+    EXPECT_NEAR(j["median_px"].get<double>(), hand_quantile(norms, 0.5), kTolPx);
+    EXPECT_NEAR(j["p95_px"].get<double>(), hand_quantile(norms, 0.95), kTolPx);
+    EXPECT_NEAR(j["max_px"].get<double>(), *std::max_element(norms.begin(), norms.end()), kTolPx);
+    EXPECT_NEAR(j["rms_px"].get<double>(), std::sqrt(s2 / static_cast<double>(e.size())), kTolPx);
+    EXPECT_NEAR(j["bias_px"][0].get<double>(), bx, kTolPx);
+    EXPECT_NEAR(j["bias_px"][1].get<double>(), by, kTolPx);
+    EXPECT_NEAR(j["sigma_px"][0].get<double>(), std::sqrt(vx), kTolPx);
+    EXPECT_NEAR(j["sigma_px"][1].get<double>(), std::sqrt(vy), kTolPx);
+  };
+  std::vector<std::pair<double, double>> left;
+  for (int i = 0; i < 5; ++i) left.emplace_back(0.1 * (i + 1) - off[i].first, -off[i].second);
+  expect(r["methods"]["alpha"]["navcam_left"]["against_person_clicks"], left, 5);
+  // Tape 1's right error is 6 px from the truth and 7.07 from the click: counted, and beyond.
+  expect(r["methods"]["alpha"]["navcam_right"]["against_person_clicks"], {{3 - 1, 4 - 0}, {6 + 1, 0 - 1}}, 5);
+  EXPECT_EQ(r["methods"]["alpha"]["navcam_right"]["against_person_clicks"]["n_beyond_failure_px"], 1);
+  // A camera without clicks: nothing to score.
+  EXPECT_EQ(r["methods"]["alpha"]["hazcam_left"]["against_person_clicks"]["n"], 0);
+  EXPECT_TRUE(r["methods"]["alpha"]["hazcam_left"]["against_person_clicks"]["max_px"].is_null());
+}
+
 TEST_F(HandoffScore, FailureAccounting) {
   const json r = score_handoff(ds_, {write_alpha()}, dir_ / "out");
   const json& a = r["methods"]["alpha"]["navcam_right"];
@@ -563,6 +615,21 @@ TEST_F(HandoffScoreBadInput, UnknownDuplicateAndIncomplete) {
   expect_error({}, ds_ / "targets.csv", 16, "target");
   spit(ds_ / "targets.csv", targets + target_id(2) + ",rock,1,2,3,4\n");
   expect_error({}, ds_ / "targets.csv", 16, "target");
+  spit(ds_ / "targets.csv", targets);
+  // truth/person_clicks.csv: an unknown target, a camera without a truth row, a duplicate, a
+  // click that is not a number, a bad header.
+  const fs::path pc = ds_ / "truth" / "person_clicks.csv";
+  const std::string row0 = target_id(0) + ",navcam_left,100,200\n";
+  spit(pc, "target,camera,u,v\n" + row0 + "p09/x/1,navcam_left,1,2\n");
+  expect_error({}, pc, 3, "target");
+  spit(pc, "target,camera,u,v\n" + row0 + target_id(1) + ",hazcam_left,1,2\n");
+  expect_error({}, pc, 3, "camera");
+  spit(pc, "target,camera,u,v\n" + row0 + row0);
+  expect_error({}, pc, 3, "camera");
+  spit(pc, "target,camera,u,v\n" + target_id(0) + ",navcam_left,abc,200\n");
+  expect_error({}, pc, 2, "u");
+  spit(pc, "target,camera,v,u\n" + row0);
+  expect_error({}, pc, 1, "header");
 }
 
 }  // namespace
