@@ -445,6 +445,7 @@ void finish(const fs::path& dir, const json& ident) {
   std::string targets = "target,kind,left_u,left_v,right_u,right_v\n";
   std::string truth_targets = "target,camera,u,v,x,y,z,range_m,texture,edge_px,view_change_deg,visible\n";
   std::string person_clicks = "target,camera,u,v\n";
+  bool every_item_clicked = true;
   json items = json::array();
   std::vector<std::string> missing;
   const std::string dataset_hash = hash_hex(hash_bytes(dump(ident)));
@@ -487,10 +488,16 @@ void finish(const fs::path& dir, const json& ident) {
                          csv_number(r["range_m"]) + "," + csv_number(r["texture"]) + "," + csv_number(r["edge_px"]) + "," +
                          csv_number(r["view_change_deg"]) + "," + (r["visible"].get<bool>() ? "1" : "0") + "\n";
       }
-      const json pc = json::parse(read_file(dir / "truth" / id / "person_clicks.json"));
-      for (const auto& r : pc["rows"])
-        person_clicks += r["target"].get<std::string>() + "," + r["camera"].get<std::string>() + "," + csv_number(r["uv"][0]) + "," +
-                         csv_number(r["uv"][1]) + "\n";
+      // Items rendered before the person's clicks existed (a dataset resumed across versions) have
+      // none: the dataset then has no truth/person_clicks.csv, rather than some of its clicks.
+      if (!fs::exists(dir / "truth" / id / "person_clicks.json")) {
+        every_item_clicked = false;
+      } else {
+        const json pc = json::parse(read_file(dir / "truth" / id / "person_clicks.json"));
+        for (const auto& r : pc["rows"])
+          person_clicks += r["target"].get<std::string>() + "," + r["camera"].get<std::string>() + "," + csv_number(r["uv"][0]) +
+                           "," + csv_number(r["uv"][1]) + "\n";
+      }
     }
     items.push_back({{"id", id}, {"index", rec["index"]}, {"record", "items/" + id + ".json"},
                      {"record_hash", hash_hex(hash_bytes(read_file(dir / "items" / (id + ".json"))))},
@@ -509,7 +516,7 @@ void finish(const fs::path& dir, const json& ident) {
   if (handoff) {
     put(dir, "targets.csv", targets, files);
     put(dir, "truth/targets.csv", truth_targets, files);
-    put(dir, "truth/person_clicks.csv", person_clicks, files);
+    if (every_item_clicked) put(dir, "truth/person_clicks.csv", person_clicks, files);
   }
   for (const char* f : {"dataset.json", "rig.json", "truth/rig.json"}) files[f] = hash_hex(hash_bytes(read_file(dir / f)));
   for (const auto& e : fs::directory_iterator(dir / "truth" / "models")) {

@@ -333,6 +333,13 @@ def section_glance(rep):
             bias = worst(math.hypot(*b) for b in (pair(get(c, "bias_px")) for c in g.values())
                          if b and None not in b)
             ours = f"max {fmt(mx)}, |bias| {fmt(bias)}"
+            # The paper's way: against a person's click on the tapes in the next camera.
+            pc = [c.get("against_person_clicks") for c in g.values() if isinstance(c, dict)]
+            pc = [c for c in pc if isinstance(c, dict)]
+            if pc:
+                mx = worst(get(c, "max_px") for c in pc)
+                bias = worst(math.hypot(*b) for b in (pair(get(c, "bias_px")) for c in pc) if b and None not in b)
+                ours += f"; against a person's clicks, as the paper: max {fmt(mx)}, |bias| {fmt(bias)}"
         else:
             ours = NOT_RUN_CELL
         p = PAPER_HANDOFF[key]
@@ -647,6 +654,12 @@ def section_handoff(rep):
                 rows.append(handoff_row("geometric", "calibrated rig",
                                          get(cal, "methods", "geometric", cam), cam))
                 classes.append("cal")
+            for cam in cams:
+                pc = get(cal, "methods", "geometric", cam, "against_person_clicks")
+                if isinstance(pc, dict):
+                    rows.append(handoff_row("geometric, against a person's clicks on the tapes (the paper's way)",
+                                             "calibrated rig", pc, cam))
+                    classes.append("cal")
         rep_m = h["methods"]
         if rep_m is None:
             parts.append(rep.not_run(f"handoff-{key}/report.json"))
