@@ -516,7 +516,11 @@ void finish(const fs::path& dir, const json& ident) {
   if (handoff) {
     put(dir, "targets.csv", targets, files);
     put(dir, "truth/targets.csv", truth_targets, files);
-    if (every_item_clicked) put(dir, "truth/person_clicks.csv", person_clicks, files);
+    if (every_item_clicked) {
+      put(dir, "truth/person_clicks.csv", person_clicks, files);
+    } else {
+      fs::remove(dir / "truth" / "person_clicks.csv");
+    }
   }
   for (const char* f : {"dataset.json", "rig.json", "truth/rig.json"}) files[f] = hash_hex(hash_bytes(read_file(dir / f)));
   for (const auto& e : fs::directory_iterator(dir / "truth" / "models")) {
