@@ -512,7 +512,9 @@ TEST(HandoffDataset, APersonClicksTheTapesInEveryCamera) {
       worst = std::max(worst, std::abs(x));
     }
     rms[profile] = std::sqrt(s2 / static_cast<double>(d.size()));
-    if (profile == "default") EXPECT_LE(worst, 0.5);
+    if (profile == "default") {
+      EXPECT_LE(worst, 0.5);
+    }
   }
   EXPECT_GT(rms["rocky8:only=aim"], 0.68);
   EXPECT_LT(rms["rocky8:only=aim"], 1.4);
