@@ -765,7 +765,6 @@ plot::Image scatter_plot(const std::string& method, const std::string& cam, cons
   return plot::render_scatter(p);
 }
 
-// Everything score_handoff reads, read and checked before anything is written.
 // The paper's handoff error (its Figs. 6 and 8): the prediction minus the person's click in the
 // next camera, over the targets with a click whose prediction is ok. No failure threshold: the
 // paper's maximum is over every target (n_beyond_failure_px counts those beyond the threshold).
@@ -809,6 +808,7 @@ json score_against_person_clicks(const Truth& t, const Method& m, const std::str
   return j;
 }
 
+// Everything score_handoff reads, read and checked before anything is written.
 std::vector<Method> read_methods(const std::vector<fs::path>& predictions, const Truth& t) {
   std::vector<Method> methods;
   std::map<std::string, std::string> file_of;  // method -> file
