@@ -112,8 +112,9 @@ inline constexpr double kHandoffCleanTexture = 4;
 nlohmann::json score_handoff(const std::filesystem::path& dataset, const std::vector<std::filesystem::path>& predictions,
                              const std::filesystem::path& out);
 
-// Reads and checks what score_handoff reads (targets.csv, truth/targets.csv, the prediction
-// files) with the same InputErrors, and writes nothing. Returns the number of prediction rows.
+// Reads and checks what score_handoff reads (targets.csv, truth/targets.csv, truth/person_clicks.csv
+// when there, the prediction files) with the same InputErrors, and writes nothing. Returns the
+// number of prediction rows.
 size_t check_handoff_inputs(const std::filesystem::path& dataset, const std::vector<std::filesystem::path>& predictions);
 
 }  // namespace mastsim::harness
