@@ -403,6 +403,36 @@ struct CameraScore {
   std::vector<Outcome> outcomes;  // visible rows, targets.csv order
 };
 
+// The error statistics of a set of errors (predicted minus reference), into j: median_px,
+// p95_px, max_px and rms_px of their norms, bias_px and sigma_px (population, about the bias);
+// nulls when there are none.
+void put_error_statistics(const std::vector<Vec2>& e, json& j) {
+  if (e.empty()) {
+    for (const char* key : {"median_px", "p95_px", "max_px", "rms_px", "bias_px", "sigma_px"}) j[key] = nullptr;
+    return;
+  }
+  std::vector<double> norms;
+  Vec2 sum(0, 0);
+  double sum2 = 0;
+  for (const Vec2& d : e) {
+    norms.push_back(std::sqrt(d.x() * d.x() + d.y() * d.y()));
+    sum += d;
+    sum2 += d.squaredNorm();
+  }
+  std::sort(norms.begin(), norms.end());
+  const double k = static_cast<double>(e.size());
+  const Vec2 bias = sum / k;
+  Vec2 var(0, 0);
+  for (const Vec2& d : e) var += (d - bias).cwiseProduct(d - bias);
+  var /= k;
+  j["median_px"] = num(quantile_sorted(norms, 0.5));
+  j["p95_px"] = num(quantile_sorted(norms, 0.95));
+  j["max_px"] = num(norms.back());
+  j["rms_px"] = num(std::sqrt(sum2 / k));
+  j["bias_px"] = {num(bias.x()), num(bias.y())};
+  j["sigma_px"] = {num(std::sqrt(var.x())), num(std::sqrt(var.y()))};
+}
+
 CameraScore score_camera(const Truth& t, const Method& m, const std::string& camera,
                          const std::map<std::string, std::vector<double>>& edges, bool clean_only = false) {
   CameraScore cs;
@@ -437,9 +467,8 @@ CameraScore score_camera(const Truth& t, const Method& m, const std::string& cam
   const size_t n = cs.outcomes.size();
   size_t n_ok = 0, n_missing = 0, unflagged = 0;
   std::map<std::string, int> by_status;
-  std::vector<double> norms, us, vs;
-  Vec2 sum(0, 0);
-  double sum2 = 0;
+  std::vector<double> us, vs;
+  std::vector<Vec2> scored;  // the errors of the rows that are not failures
   for (const Outcome& o : cs.outcomes) {
     if (o.ok) {
       ++n_ok;
@@ -452,11 +481,9 @@ CameraScore score_camera(const Truth& t, const Method& m, const std::string& cam
       if (o.ok) ++unflagged;
       continue;
     }
-    norms.push_back(o.norm);
-    sum += o.e;
-    sum2 += o.e.squaredNorm();
+    scored.push_back(o.e);
   }
-  const size_t n_scored = norms.size(), n_failures = n - n_scored;
+  const size_t n_scored = scored.size(), n_failures = n - n_scored;
   j["n"] = n;
   j["n_ok"] = n_ok;
   j["n_scored"] = n_scored;
@@ -468,24 +495,7 @@ CameraScore score_camera(const Truth& t, const Method& m, const std::string& cam
   j["flagged_share"] = share(n_failures - unflagged, n_failures);
   j["n_not_visible"] = n_not_visible;
   j["ok_on_not_visible"] = ok_on_not_visible;
-  if (n_scored > 0) {
-    std::vector<double> sorted = norms;
-    std::sort(sorted.begin(), sorted.end());
-    const double k = static_cast<double>(n_scored);
-    const Vec2 bias = sum / k;
-    Vec2 var(0, 0);
-    for (const Outcome& o : cs.outcomes)
-      if (!o.failure) var += (o.e - bias).cwiseProduct(o.e - bias);
-    var /= k;
-    j["median_px"] = num(quantile_sorted(sorted, 0.5));
-    j["p95_px"] = num(quantile_sorted(sorted, 0.95));
-    j["max_px"] = num(sorted.back());
-    j["rms_px"] = num(std::sqrt(sum2 / k));
-    j["bias_px"] = {num(bias.x()), num(bias.y())};
-    j["sigma_px"] = {num(std::sqrt(var.x())), num(std::sqrt(var.y()))};
-  } else {
-    for (const char* key : {"median_px", "p95_px", "max_px", "rms_px", "bias_px", "sigma_px"}) j[key] = nullptr;
-  }
+  put_error_statistics(scored, j);
 
   // Precision: ok rows within t, over all visible rows.
   auto within = [&](double thr) {
@@ -783,28 +793,7 @@ json score_against_person_clicks(const Truth& t, const Method& m, const std::str
   size_t beyond = 0;
   for (const Vec2& d : e) beyond += d.norm() > kHandoffFailurePx ? 1 : 0;
   json j = {{"n", n}, {"n_scored", e.size()}, {"n_beyond_failure_px", beyond}};
-  if (e.empty()) {
-    for (const char* key : {"median_px", "p95_px", "max_px", "rms_px", "bias_px", "sigma_px"}) j[key] = nullptr;
-    return j;
-  }
-  const double k = static_cast<double>(e.size());
-  Vec2 bias(0, 0);
-  double sum2 = 0;
-  std::vector<double> norms;
-  for (const Vec2& d : e) {
-    bias += d / k;
-    sum2 += d.squaredNorm();
-    norms.push_back(d.norm());
-  }
-  Vec2 var(0, 0);
-  for (const Vec2& d : e) var += (d - bias).cwiseProduct(d - bias) / k;
-  std::sort(norms.begin(), norms.end());
-  j["median_px"] = num(quantile_sorted(norms, 0.5));
-  j["p95_px"] = num(quantile_sorted(norms, 0.95));
-  j["max_px"] = num(norms.back());
-  j["rms_px"] = num(std::sqrt(sum2 / k));
-  j["bias_px"] = {num(bias.x()), num(bias.y())};
-  j["sigma_px"] = {num(std::sqrt(var.x())), num(std::sqrt(var.y()))};
+  put_error_statistics(e, j);
   return j;
 }
 
