@@ -21,6 +21,7 @@
 #include "harness/dataset.hpp"
 #include "harness/handoff_run.hpp"
 #include "harness/handoff_score.hpp"
+#include "io/csv.hpp"
 #include "io/dataset_reader.hpp"
 #include "io/json.hpp"
 #include "rover/rig.hpp"
@@ -487,24 +488,14 @@ TEST(HandoffDataset, APersonClicksTheTapesInEveryCamera) {
       d.push_back(u - it->second.x());
       d.push_back(v - it->second.y());
     };
-    std::istringstream targets(slurp(r.out / "targets.csv")), clicks(slurp(r.out / "truth" / "person_clicks.csv"));
-    std::string line;
-    std::getline(targets, line);
-    while (std::getline(targets, line)) {
-      std::vector<std::string> f;
-      std::istringstream ls(line);
-      for (std::string x; std::getline(ls, x, ',');) f.push_back(x);
-      if (f[1] != "tape") continue;
-      add(f[0], "pancam_left", std::stod(f[2]), std::stod(f[3]));
-      add(f[0], "pancam_right", std::stod(f[4]), std::stod(f[5]));
-    }
-    std::getline(clicks, line);
-    while (std::getline(clicks, line)) {
-      std::vector<std::string> f;
-      std::istringstream ls(line);
-      for (std::string x; std::getline(ls, x, ',');) f.push_back(x);
-      add(f[0], f[1], std::stod(f[2]), std::stod(f[3]));
-    }
+    io::read_csv(r.out / "targets.csv", {"target", "kind", "left_u", "left_v", "right_u", "right_v"},
+                 [&](int, const std::vector<std::string>& f) {
+                   if (f[1] != "tape") return;
+                   add(f[0], "pancam_left", std::stod(f[2]), std::stod(f[3]));
+                   add(f[0], "pancam_right", std::stod(f[4]), std::stod(f[5]));
+                 });
+    io::read_csv(r.out / "truth" / "person_clicks.csv", {"target", "camera", "u", "v"},
+                 [&](int, const std::vector<std::string>& f) { add(f[0], f[1], std::stod(f[2]), std::stod(f[3])); });
     ASSERT_GE(d.size(), 40u) << profile;
     double s2 = 0, worst = 0;
     for (const double x : d) {
